@@ -1,0 +1,58 @@
+"""The paper's transition cost g (Eq. 1-3) and its cheap estimate h (Eq. 4-6).
+
+For the transition from state t to t+1 (dt apart) and every segment b:
+
+    g_tau[t, b] = ( tau_b . dtheta_b / dt )^2      tau_b: joint torque on b from its parent
+    g_phi[t, b] = ( phi_b . dp_b / dt )^2          phi_b: joint force on b (the load the segment carries)
+    h_N[t, b]   = ( N_b . dtheta_b / dt )^2        N_b: torque b alone needs (gravity + inertia)
+    h_F[t, b]   = ( F_b . dp_b / dt )^2            F_b: force b alone needs, m (a - g)
+
+where ``dtheta_b`` is the rotation of b relative to its parent over the transition (world-frame
+rotation vector), ``dp_b`` the displacement of b's joint origin (the point where phi_b acts, so
+``phi . dp / dt`` is the power the force delivers), and the forces and torques are the means of
+their values at the two states. Units: W^2. The root's "joint" is the residual wrench, so a motion
+that is not physically possible pays for it in g. g = sum of g_tau + g_phi over segments; h alike.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import Dynamics
+
+
+@dataclass(frozen=True)
+class TransitionCosts:
+    """Per-transition, per-segment costs ``(..., T-1, B)`` in W^2."""
+
+    g_tau: np.ndarray
+    g_phi: np.ndarray
+    h_N: np.ndarray
+    h_F: np.ndarray
+
+    @property
+    def g(self) -> np.ndarray:
+        """``(..., T-1)`` total transition cost."""
+        return self.g_tau.sum(axis=-1) + self.g_phi.sum(axis=-1)
+
+    @property
+    def h(self) -> np.ndarray:
+        """``(..., T-1)`` total estimated cost."""
+        return self.h_N.sum(axis=-1) + self.h_F.sum(axis=-1)
+
+
+def _power_squared(load: np.ndarray, step: np.ndarray, dt: float) -> np.ndarray:
+    mean_load = 0.5 * (load[..., 1:, :, :] + load[..., :-1, :, :])
+    return (np.sum(mean_load * step, axis=-1) / dt) ** 2
+
+
+def transition_costs(dyn: Dynamics) -> TransitionCosts:
+    """g_tau, g_phi, h_N and h_F of every transition of a motion (batched like ``dyn``)."""
+    kin = dyn.kinematics
+    return TransitionCosts(
+        _power_squared(dyn.joint_torque, kin.joint_step, kin.dt),
+        _power_squared(dyn.joint_force, kin.position_step, kin.dt),
+        _power_squared(dyn.segment_torque, kin.joint_step, kin.dt),
+        _power_squared(dyn.segment_force, kin.position_step, kin.dt),
+    )

@@ -1,0 +1,171 @@
+"""The paper's body parts and character presets (mass, length, muscle strength C_m, segment strength C_b).
+
+A *part* is one of the 18 mass-carrying regions of the paper's standard character (Fig. 4 of
+the paper, METHOD.md). Limb parts come in pairs with ``_l`` / ``_r`` suffixes. These names are used
+everywhere: presets, the command line, reports and the Blender panel.
+
+A *preset* fixes the character: total mass (kg), height (m) or ``None`` to keep the clip's
+own height, and per part a mass share (fraction of total mass), a length (m, used to build the
+analytic standard body) and the strength ratios C_m and C_b (1.0 = the standard character).
+Presets are JSON (``presets/NAME.json``); they are parsed and validated, never executed.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+AXIAL_PARTS = ("head", "thoracic", "lumbar", "pelvis")
+LIMB_PARTS = ("upperarm", "forearm", "hand", "thigh", "calf", "foot")
+PART_NAMES = AXIAL_PARTS + tuple(f"{limb}_{side}" for limb in LIMB_PARTS for side in ("l", "r"))
+
+# The paper's standard character (Fig. 4): whole body 60 kg, 1.85 m. Limb rows are per side.
+STANDARD_MASS_KG = 60.0
+STANDARD_HEIGHT_M = 1.85
+_STANDARD_TABLE = {  # part: (mass kg, length m)
+    "head": (7.80, 0.18), "thoracic": (14.40, 0.27), "lumbar": (7.44, 0.13), "pelvis": (6.60, 0.24),
+    "upperarm": (1.80, 0.29), "forearm": (0.60, 0.29), "hand": (0.48, 0.11),
+    "thigh": (6.00, 0.43), "calf": (2.40, 0.52), "foot": (0.60, 0.14),
+}
+
+PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
+
+
+class PresetError(ValueError):
+    """A preset that cannot be used; the message is one line meant for the user."""
+
+
+@dataclass(frozen=True)
+class PartParameters:
+    """One part of a character: mass share (fraction of the total), length (m), C_m, C_b."""
+
+    mass_share: float
+    length: float
+    C_m: float = 1.0
+    C_b: float = 1.0
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A character: name, total mass (kg), height (m, None = the clip's own) and per-part values."""
+
+    name: str
+    mass: float
+    height: float | None
+    parts: dict = field(default_factory=dict)  # part name -> PartParameters
+    description: str = ""
+
+    def part_mass(self, part: str) -> float:
+        """Mass of one part in kg."""
+        return self.mass * self.parts[part].mass_share
+
+    def with_strengths(self, C_m: dict | None = None, C_b: dict | None = None) -> "Preset":
+        """A copy with some parts' C_m / C_b replaced (``{part: value}``), validated."""
+        parts = dict(self.parts)
+        for key, values in (("C_m", C_m or {}), ("C_b", C_b or {})):
+            for part, value in values.items():
+                _check_part(part)
+                parts[part] = replace(parts[part], **{key: _positive(value, f"{key} of {part}")})
+        return replace(self, parts=parts)
+
+    def to_json(self) -> dict:
+        return {
+            "name": self.name, "description": self.description, "mass_kg": self.mass,
+            "height_m": self.height,
+            "parts": {p: {"mass_share": round(v.mass_share, 6), "length_m": v.length, "C_m": v.C_m, "C_b": v.C_b}
+                      for p, v in self.parts.items()},
+        }
+
+
+def standard_preset() -> Preset:
+    """The paper's standard character, exactly as in its Fig. 4 (C_m = C_b = 1 everywhere)."""
+    parts = {}
+    for part in PART_NAMES:
+        mass, length = _STANDARD_TABLE[part.rsplit("_", 1)[0] if part.endswith(("_l", "_r")) else part]
+        parts[part] = PartParameters(mass / STANDARD_MASS_KG, length)
+    return Preset("standard", STANDARD_MASS_KG, STANDARD_HEIGHT_M, parts,
+                  "The paper's standard character (Fig. 4): 60 kg, 1.85 m, C_m = C_b = 1.")
+
+
+def preset_from_json(data: dict, *, origin: str = "preset") -> Preset:
+    """Validate a preset document and build a :class:`Preset`.
+
+    Every field is optional except ``name``; missing parts and fields take the standard
+    character's values. Unknown parts or keys, non-numbers, values <= 0 or not finite are
+    refused with a :class:`PresetError` naming the problem.
+    """
+    if not isinstance(data, dict):
+        raise PresetError(f"{origin}: a preset must be a JSON object")
+    unknown = set(data) - {"name", "description", "mass_kg", "height_m", "parts"}
+    if unknown:
+        raise PresetError(f"{origin}: unknown key(s) {', '.join(sorted(unknown))}")
+    base = standard_preset()
+    name = data.get("name", Path(origin).stem)
+    if not isinstance(name, str) or not name:
+        raise PresetError(f"{origin}: 'name' must be a non-empty string")
+    mass = _positive(data.get("mass_kg", base.mass), f"{origin}: mass_kg")
+    height = data.get("height_m", base.height)
+    height = None if height is None else _positive(height, f"{origin}: height_m")
+    parts_data = data.get("parts", {})
+    if not isinstance(parts_data, dict):
+        raise PresetError(f"{origin}: 'parts' must be an object keyed by part name")
+    parts = dict(base.parts)
+    for part, values in parts_data.items():
+        _check_part(part, origin)
+        if not isinstance(values, dict):
+            raise PresetError(f"{origin}: part {part} must be an object")
+        bad = set(values) - {"mass_share", "length_m", "C_m", "C_b"}
+        if bad:
+            raise PresetError(f"{origin}: part {part} has unknown key(s) {', '.join(sorted(bad))}")
+        current = parts[part]
+        parts[part] = PartParameters(
+            _positive(values.get("mass_share", current.mass_share), f"{origin}: {part}.mass_share"),
+            _positive(values.get("length_m", current.length), f"{origin}: {part}.length_m"),
+            _positive(values.get("C_m", current.C_m), f"{origin}: {part}.C_m"),
+            _positive(values.get("C_b", current.C_b), f"{origin}: {part}.C_b"),
+        )
+    total = sum(p.mass_share for p in parts.values())
+    if abs(total - 1.0) > 1e-3:
+        raise PresetError(f"{origin}: mass shares add up to {total:.4f}, not 1")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise PresetError(f"{origin}: 'description' must be a string")
+    return Preset(name, mass, height, parts, description)
+
+
+def load_preset(name_or_path: str | Path, preset_dir: Path = PRESET_DIR) -> Preset:
+    """A preset by name (``presets/NAME.json``) or by path to a JSON file."""
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith(".json") or path.is_file()):
+        path = preset_dir / f"{text}.json"
+        if not path.is_file():
+            known = ", ".join(list_presets(preset_dir)) or "none"
+            raise PresetError(f"unknown preset '{text}' (known: {known})")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise PresetError(f"preset file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise PresetError(f"{path.name}: not a valid JSON preset ({error})") from None
+    return preset_from_json(data, origin=path.name)
+
+
+def list_presets(preset_dir: Path = PRESET_DIR) -> list:
+    """Names of the presets shipped in ``presets/``."""
+    return sorted(p.stem for p in preset_dir.glob("*.json")) if preset_dir.is_dir() else []
+
+
+def _check_part(part: str, origin: str = "") -> None:
+    if part not in PART_NAMES:
+        prefix = f"{origin}: " if origin else ""
+        raise PresetError(f"{prefix}unknown part '{part}' (parts: {', '.join(PART_NAMES)})")
+
+
+def _positive(value, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PresetError(f"{what} must be a number, got {value!r}")
+    if not math.isfinite(value) or value <= 0.0:
+        raise PresetError(f"{what} must be a finite number > 0, got {value!r}")
+    return float(value)
