@@ -12,7 +12,8 @@ list (with its -r includes) and the interpreter version makes a second
     python3 tools/testenv.py test [--env NAME ...] [--require-all] [PYTEST ARGS ...]
 
 ``test`` ensures the environments, then runs pytest: tests/engine in ``engine``
-(no bpy installed) and the whole tests/ in every blender-* env.  Extra
+(no bpy installed) and the whole tests/ in every blender-* env (test paths
+given among the pytest args replace these defaults).  Extra
 arguments are passed to pytest (put ``--`` before them if they could be mistaken
 for ours).  A missing interpreter skips that env with a printed reason; pytest
 exit 5 ("no tests collected") is reported but is not a failure.
@@ -391,16 +392,20 @@ def cmd_test(args, pytest_args: list[str]) -> int:
     print(f"==> environments prepared in {time.monotonic() - t0:.1f}s", flush=True)
 
     # 2. run pytest in each
+    explicit = [a for a in pytest_args
+                if not a.startswith("-") and os.path.exists(os.path.join(REPO, a.split("::")[0]))]
     totals = {"passed": 0, "failed": 0, "skipped": 0}
     for n in names:
         if n not in ready:
             continue
         ver, paths = ENVS[n]
+        if explicit:  # the caller named test paths: run those instead of the env's default ones
+            paths = []
         paths = [p for p in paths if os.path.exists(os.path.join(REPO, p))]
         bar = "=" * 78
         print(f"\n{bar}\n== [{n}] Python {ver} | pytest {' '.join(paths) or '(no test dir)'}"
               f"{' | no bpy' if not n.startswith('blender-') else ''}\n== {ready[n]}\n{bar}", flush=True)
-        if not paths:
+        if not paths and not explicit:
             status[n] = ("NO TESTS", f"none of {', '.join(ENVS[n][1])} exist")
             print(f"[{n}] no test directory yet: {', '.join(ENVS[n][1])}", flush=True)
             continue
