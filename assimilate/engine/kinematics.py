@@ -3,8 +3,9 @@
 Derivatives are finite differences at the working rate, consistent with how the transition costs
 see a motion: half-step velocities ``v[t+1/2] = (x[t+1] - x[t]) / dt`` (angular: the rotation
 vector of ``R[t+1] R[t]^T`` over dt, world frame); state velocities are the mean of the two
-neighbouring half steps; accelerations the difference of half steps over dt. At the first and last
-state the neighbouring state's acceleration is used, so clip ends show no spikes. Noise is removed
+neighbouring half steps (second-order one-sided at the ends); accelerations the difference of half
+steps over dt. At the first and last state the neighbouring state's acceleration is used, so clip
+ends show no spikes. Noise is removed
 before this, when the states are made (:mod:`motion`).
 """
 from __future__ import annotations
@@ -100,7 +101,7 @@ def _from_half_steps(half: np.ndarray, dt: float, axis: int) -> tuple:
     half = np.moveaxis(half, axis, 0)
     velocity = np.empty((half.shape[0] + 1,) + half.shape[1:])
     velocity[1:-1] = 0.5 * (half[1:] + half[:-1])
-    velocity[0], velocity[-1] = half[0], half[-1]
+    velocity[0], velocity[-1] = 1.5 * half[0] - 0.5 * half[1], 1.5 * half[-1] - 0.5 * half[-2]
     acceleration = np.empty_like(velocity)
     acceleration[1:-1] = np.diff(half, axis=0) / dt
     acceleration[0], acceleration[-1] = acceleration[1], acceleration[-2]
