@@ -1,0 +1,1 @@
+"""The thin Blender layer: armatures, actions and BVH files to and from plain arrays."""

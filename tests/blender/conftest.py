@@ -1,0 +1,39 @@
+"""Shared helpers for the Blender-layer tests: finding the real mocap clips."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+# Where the clips live: the repo's own copies first, then the shared folder next to the repo.
+MOCAP_ROOTS = (REPO / "data" / "mocap", REPO.parent / "shared" / "mocap")
+
+
+def find_clip(sub: str, name: str) -> Path | None:
+    """Path of mocap clip ``<sub>/<name>`` (e.g. ``"cmu", "12_01_walk.bvh"``), or None."""
+    for root in MOCAP_ROOTS:
+        path = root / sub / name
+        if path.is_file():
+            return path
+    return None
+
+
+def require_clip(sub: str, name: str) -> Path:
+    """Path of a mocap clip, skipping the test (with the places looked in) when it is absent."""
+    path = find_clip(sub, name)
+    if path is None:
+        looked = ", ".join(str(root / sub / name) for root in MOCAP_ROOTS)
+        print(f"mocap clip {sub}/{name} not found (looked in {looked})")
+        pytest.skip(f"mocap clip {sub}/{name} not found (looked in {looked})")
+    return path
+
+
+@pytest.fixture
+def mocap_clip():
+    """``mocap_clip(sub, name) -> Path`` (see ``require_clip``): a test skips when it is absent."""
+    return require_clip
