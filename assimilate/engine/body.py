@@ -108,30 +108,30 @@ class Body:
 
     def with_preset(self, preset: Preset) -> "Body":
         """The same geometry with another preset's masses, C_m and C_b."""
-        return assemble_body(self.segment_names, self.segment_class, self.parents, self._rest_heads(),
-                             self._rest_distals(), self._rest_world_rotations(), preset,
-                             self._sole_world())
+        return assemble_body(self.segment_names, self.segment_class, self.parents, self.rest_heads(),
+                             self.rest_distals(), self.rest_world_rotations(), preset,
+                             self.rest_sole_points())
 
-    # Rest geometry in world, recovered from the model (used to re-assemble with another preset).
-    def _rest_world_rotations(self) -> np.ndarray:
+    # Rest geometry in world (m), recovered from the model.
+    def rest_world_rotations(self) -> np.ndarray:
         rot = np.empty_like(self.rest_rotation)
         for b, p in enumerate(self.parents):
             rot[b] = self.rest_rotation[b] if p < 0 else rot[p] @ self.rest_rotation[b]
         return rot
 
-    def _rest_heads(self) -> np.ndarray:
-        rot = self._rest_world_rotations()
+    def rest_heads(self) -> np.ndarray:
+        rot = self.rest_world_rotations()
         heads = np.empty_like(self.joint_offset)
         for b, p in enumerate(self.parents):
             heads[b] = self.joint_offset[b] if p < 0 else heads[p] + rot[p] @ self.joint_offset[b]
         return heads
 
-    def _rest_distals(self) -> np.ndarray:
-        rot, heads = self._rest_world_rotations(), self._rest_heads()
+    def rest_distals(self) -> np.ndarray:
+        rot, heads = self.rest_world_rotations(), self.rest_heads()
         return heads + np.einsum("bij,bj->bi", rot, self.axis * self.length[:, None])
 
-    def _sole_world(self) -> np.ndarray:
-        rot, heads = self._rest_world_rotations(), self._rest_heads()
+    def rest_sole_points(self) -> np.ndarray:
+        rot, heads = self.rest_world_rotations(), self.rest_heads()
         seg = self.sole_segment
         return heads[seg] + np.einsum("sxij,sxj->sxi", rot[seg], self.sole_point)
 

@@ -32,17 +32,23 @@ class ContactModel:
     """Floor and contact thresholds (m, m/s).
 
     Attributes:
-        floor: height of the ground plane (world z).
+        floor: height of the ground plane at the world origin (world z).
+        slope: ``(2,)`` the plane's rise dz/dx, dz/dy (captures are not always level).
         clearance: ``(2, 3)`` height above the floor of each sole point when planted.
     """
 
     floor: float = 0.0
+    slope: np.ndarray = field(default_factory=lambda: np.zeros(2))
     clearance: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     height_on: float = 0.03
     height_off: float = 0.05
     speed_on: float = 0.6
     speed_off: float = 1.0
     friction: float = 0.8
+
+    def floor_height(self, xy: np.ndarray) -> np.ndarray:
+        """Floor height (m) below horizontal positions ``(..., 2)``."""
+        return self.floor + xy @ self.slope
 
 
 def sole_positions(body: Body, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -51,23 +57,48 @@ def sole_positions(body: Body, position: np.ndarray, rotation: np.ndarray) -> np
     return position[..., seg, :] + np.einsum("...ij,...j->...i", rotation[..., seg, :, :], body.sole_point)
 
 
-def calibrate(body: Body, soles: np.ndarray) -> ContactModel:
-    """A contact model fitted to a captured clip: its floor and each sole point's planted height.
+def calibrate(body: Body, soles: np.ndarray, dt: float) -> ContactModel:
+    """A contact model fitted to a captured clip: its floor plane and each sole point's planted height.
 
-    The floor is the 2nd percentile of the lowest sole point's height over the clip; a point's
-    planted height is its own 5th percentile above that floor (at most 0.12 m).
+    Sole samples that barely move (under 0.3 m/s horizontally) are taken as planted. The floor is
+    the plane through them (least squares, after removing each point's own planted height, twice);
+    a point's planted height is the 10th percentile of its height above that plane while slow, at
+    most 0.12 m. A clip with too few slow samples gets a level floor at its lowest sole point.
     """
-    z = soles[..., 2].reshape(-1, 2, 3)
-    floor = float(np.percentile(z.min(axis=(1, 2)), 2))
-    clearance = np.clip(np.percentile(z, 5, axis=0) - floor, 0.0, 0.12)
-    return ContactModel(floor=floor, clearance=clearance)
+    points = soles.reshape((-1,) + soles.shape[-4:])[0] if soles.ndim > 4 else soles  # (T, 2, 3, 3)
+    speed = _horizontal_speed(points, dt)
+    slow = speed < 0.3
+    z = points[..., 2]
+    if slow.sum() < 12 or len(np.unique(np.round(points[slow][:, :2], 2), axis=0)) < 6:
+        floor = float(np.percentile(z.min(axis=(1, 2)), 2))
+        return ContactModel(floor=floor, clearance=np.clip(np.percentile(z, 5, axis=0) - floor, 0.0, 0.12))
+    model = ContactModel(floor=float(np.percentile(z[slow], 2)))
+    for _ in range(2):
+        above = z - model.floor_height(points[..., :2])
+        clearance = np.array([[np.percentile(above[:, s, i][slow[:, s, i]], 10) if slow[:, s, i].any() else 0.0
+                               for i in range(3)] for s in range(2)])
+        xy = points[..., :2][slow]
+        target = (z - clearance)[slow]
+        design = np.column_stack((np.ones(len(xy)), xy))
+        coef, *_ = np.linalg.lstsq(design, target, rcond=None)
+        level = float(np.percentile(target - design @ coef, 10))  # the plane under the planted points
+        model = ContactModel(floor=float(coef[0] + level), slope=coef[1:], clearance=np.clip(clearance, 0.0, 0.12))
+    above = z - model.floor_height(points[..., :2])
+    clearance = np.array([[np.percentile(above[:, s, i][slow[:, s, i]], 10) if slow[:, s, i].any() else 0.0
+                           for i in range(3)] for s in range(2)])
+    return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance, 0.0, 0.12))
+
+
+def _horizontal_speed(soles: np.ndarray, dt: float) -> np.ndarray:
+    if soles.shape[-4] < 2:
+        return np.zeros(soles.shape[:-1])
+    return np.linalg.norm(np.gradient(soles[..., :2], dt, axis=-4), axis=-1)
 
 
 def detect(model: ContactModel, soles: np.ndarray, dt: float) -> np.ndarray:
     """Planted flags ``(..., T, 2, 3)`` for sole positions ``(..., T, 2, 3, 3)``, with hysteresis."""
-    height = soles[..., 2] - model.floor - model.clearance
-    velocity = np.gradient(soles[..., :2], dt, axis=-4) if soles.shape[-4] > 1 else np.zeros(soles[..., :2].shape)
-    speed = np.linalg.norm(velocity, axis=-1)
+    height = soles[..., 2] - model.floor_height(soles[..., :2]) - model.clearance
+    speed = _horizontal_speed(soles, dt)
     on = (height < model.height_on) & (speed < model.speed_on)
     off = (height > model.height_off) | (speed > model.speed_off)
     steps = np.arange(soles.shape[-4]).reshape((-1, 1, 1))
@@ -85,12 +116,13 @@ def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray,
         force, moment: ``(..., T, 3)`` external force and moment about the world origin the body
             needs besides gravity.
     """
-    z = model.floor
     feet_down = planted.any(axis=-1)  # (..., T, 2)
     normal = np.where(feet_down.any(axis=-1), np.maximum(force[..., 2], 0.0), 0.0)
+    z = model.floor_height(soles[..., :2].mean(axis=(-3, -2)))[..., None]  # (..., T, 1) under the feet
     fz = force[..., 2]
     safe = np.where(np.abs(fz) > 1e-6, fz, 1.0)
-    cop = np.stack(((z * force[..., 0] - moment[..., 1]) / safe, (moment[..., 0] + z * force[..., 1]) / safe), -1)
+    cop = np.stack(((z[..., 0] * force[..., 0] - moment[..., 1]) / safe,
+                    (moment[..., 0] + z[..., 0] * force[..., 1]) / safe), -1)
     flat = soles[..., :2]  # (..., T, 2, 3, 2)
     first = np.argmax(planted, axis=-1)
     last = 2 - np.argmax(planted[..., ::-1], axis=-1)
@@ -110,7 +142,7 @@ def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray,
     tangential = tangential * np.where(size > limit, limit / np.maximum(size, 1e-12), 1.0)[..., None]
     total = np.concatenate((tangential, normal[..., None]), axis=-1)
     contact_force = weight[..., None] * total[..., None, :]
-    contact_point = np.concatenate((q, np.full(q.shape[:-1] + (1,), z)), axis=-1)
+    contact_point = np.concatenate((q, model.floor_height(q)[..., None]), axis=-1)
     return contact_force, contact_point
 
 

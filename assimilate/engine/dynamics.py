@@ -93,7 +93,7 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
     kin = motion if isinstance(motion, Kinematics) else kinematics(body, motion)
     force, torque_com = segment_wrenches(body, kin)
     soles = contact.sole_positions(body, kin.position, kin.rotation)
-    model = contact_model if contact_model is not None else contact.calibrate(body, soles)
+    model = contact_model if contact_model is not None else contact.calibrate(body, soles, kin.dt)
     planted = contact.detect(model, soles, kin.dt)
     moment_origin = torque_com + np.cross(kin.com_position, force)
     side_force, side_point = contact.ground_reaction(model, planted, soles, force.sum(axis=-2),

@@ -9,7 +9,7 @@ from assimilate.engine.dynamics import inverse_dynamics
 from assimilate.engine.kinematics import kinematics
 from assimilate.engine.motion import Motion
 
-from .helpers import body, smooth_random, still, with_rotation
+from synthetic import body, smooth_random, still, with_rotation
 
 G = 9.81
 NO_GROUND = ContactModel(floor=-100.0)
