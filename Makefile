@@ -18,7 +18,7 @@ envs:
 
 # Newest Blender first; falls back to blender-5.0 when no Python 3.13 is available.
 demo:
-	PY=$$($(TESTENV) python blender-5.2 blender-5.0) && "$$PY" -m assimilate demo $(ARGS)
+	PY=$$($(TESTENV) python blender-5.2 blender-5.0) && "$$PY" -m assimilate run $(ARGS)
 
 bench:
 	PY=$$($(TESTENV) python engine) && "$$PY" tools/bench.py $(ARGS)

@@ -52,10 +52,23 @@ class ClipAnalysis:
             "contact_share": float(dyn.planted.any(axis=(-1, -2)).mean()),
             "residual_force_peak_N": float(residual.max()),
             "residual_force_rms_N": float(np.sqrt(np.mean(residual ** 2))),
+            "residual_torque_peak_Nm": float(np.linalg.norm(dyn.residual_torque, axis=-1).max()),
+            "residual_torque_rms_Nm": float(np.sqrt(np.mean(np.sum(dyn.residual_torque ** 2, axis=-1)))),
             "h_over_g": float(h.sum() / g.sum()) if g.sum() > 0 else float("nan"),
             "h_over_g_median": float(np.median(h[moving] / g[moving])) if moving.any() else float("nan"),
             "share_h_above_g": float(np.mean(h[moving] > g[moving])) if moving.any() else float("nan"),
         }
+
+    def figure_height(self) -> float:
+        """The figure's standing height (m): 95th percentile of its head top above the floor.
+
+        Rest poses of captured skeletons are often not upright, so the clip is measured instead.
+        """
+        body, kin = self.body, self.dynamics.kinematics
+        head = body.segment_class.index("head")
+        top = kin.position[:, head] + np.einsum("tij,j->ti", kin.rotation[:, head], body.axis[head] * body.length[head])
+        floor = self.dynamics.contact_model.floor_height(top[:, :2])
+        return float(np.percentile(top[:, 2] - floor, 95))
 
     def arrays(self) -> dict:
         """The body and per-state results as named arrays (all SI, world frame unless said)."""
@@ -88,16 +101,18 @@ def analyse_clip(skeleton: Skeleton, animation: SkeletonAnimation, preset: Prese
         raise ValueError(f"the state rate must be a positive number, got {rate}")
     bone_map = map_bones(skeleton.names, scheme=scheme, override=bone_override)
     body, binding = body_from_skeleton(skeleton, bone_map, preset, unit_scale)
-    if height is not None:
-        scale = height / standing_height(body)
-        body, _ = body_from_skeleton(skeleton, bone_map, preset, binding.unit_scale * scale)
-        binding = ArmatureBinding(binding.bone_index, binding.unit_scale * scale, binding.scheme, binding.unit_name)
     motion, info = motion_from_animation(body, binding, skeleton, animation, rate=rate, cutoff=cutoff)
     dyn = inverse_dynamics(body, motion)
-    return ClipAnalysis(body, binding, motion, info, dyn, transition_costs(dyn))
+    analysis = ClipAnalysis(body, binding, motion, info, dyn, transition_costs(dyn))
+    if height is None:
+        return analysis
+    scale = height / analysis.figure_height()
+    return analyse_clip(skeleton, animation, preset, rate=rate, cutoff=cutoff, bone_override=bone_override,
+                        scheme=scheme, unit_scale=binding.unit_scale * scale)
 
 
 def standing_height(body: Body) -> float:
-    """Rest-pose height (m) from the lowest sole point to the top of the head."""
+    """Rest-pose height (m) from the lowest sole point to the top of the head (for upright rest
+    poses such as the analytic standard body; a clip is measured with ``figure_height``)."""
     top = max(body.rest_distals()[:, 2].max(), body.rest_heads()[:, 2].max())
     return float(top - min(body.rest_sole_points()[..., 2].min(), body.rest_heads()[:, 2].min()))

@@ -4,6 +4,7 @@ Each foot has three sole points (heel, ball, toe tip; :attr:`body.Body.sole_poin
 *planted* when it is within ``height_on`` of its planted height and slower than ``speed_on``
 (horizontal); it is released when it rises above ``height_off`` or moves faster than
 ``speed_off``. The gap between the two thresholds (hysteresis) keeps contacts from flickering.
+Once a foot is down, each of its sole points within ``height_off`` of the floor bears weight too.
 
 The ground reaction is what the whole body needs from outside besides gravity (total force F and
 moment M from the segments' motion). With any point planted:
@@ -104,7 +105,10 @@ def detect(model: ContactModel, soles: np.ndarray, dt: float) -> np.ndarray:
     steps = np.arange(soles.shape[-4]).reshape((-1, 1, 1))
     last_on = np.maximum.accumulate(np.where(on, steps, -1), axis=-3)
     last_off = np.maximum.accumulate(np.where(off, steps, -1), axis=-3)
-    return last_on > last_off
+    planted = last_on > last_off
+    # A foot that is down bears weight on every sole point near the floor, not only on those that
+    # passed the stricter test (heel strike and toe-off are quick, and detection lags them).
+    return planted | (planted.any(axis=-1, keepdims=True) & (height < model.height_off))
 
 
 def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray, force: np.ndarray,

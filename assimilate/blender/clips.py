@@ -1,0 +1,66 @@
+"""Clips into the engine: a BVH file or an armature's Action -> ``ClipAnalysis``.
+
+The only place where the command line and the operators meet Blender data on the way in.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+from dataclasses import dataclass
+
+import bpy
+
+from ..engine.body import UNITS
+from ..engine.clip import ClipAnalysis, analyse_clip
+from ..engine.parts import Preset
+from .armature_data import animation_from_action, skeleton_from_armature
+from .bvh import import_bvh
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """How to read a clip: state rate (Hz), filter cut-off (Hz, None = off), units, bone map."""
+
+    rate: float = 30.0
+    cutoff: float | None = 6.0
+    units: str = "auto"  # auto, m, cm or cmu
+    scheme: str | None = None
+    bone_override: dict | None = None
+    height: float | None = None
+
+
+def unit_scale(units: str) -> float | None:
+    """Metres per armature unit for a ``--units`` value (None = detect)."""
+    if units == "auto":
+        return None
+    if units not in UNITS:
+        raise ValueError(f"unknown units '{units}' (use auto, {', '.join(UNITS)})")
+    return UNITS[units]
+
+
+def import_clip(path) -> bpy.types.Object:
+    """Import a BVH file with Blender's importer; the scene takes the file's frame rate.
+
+    The importer's progress chatter on stdout is kept out of the command's own output.
+    """
+    with contextlib.redirect_stdout(io.StringIO()):
+        return import_bvh(path, update_scene_fps=True)
+
+
+def analyse_action(obj, action, preset: Preset, options: AnalysisOptions = AnalysisOptions()) -> ClipAnalysis:
+    """Analyse ``action`` played on the armature ``obj`` (nothing in Blender is changed)."""
+    if obj is None or obj.type != "ARMATURE":
+        raise ValueError("the object is not an armature")
+    if action is None:
+        raise ValueError(f"armature '{obj.name}' has no action to analyse")
+    skeleton = skeleton_from_armature(obj)
+    animation = animation_from_action(obj, action)
+    return analyse_clip(skeleton, animation, preset, rate=options.rate, cutoff=options.cutoff,
+                        bone_override=options.bone_override, scheme=options.scheme,
+                        unit_scale=unit_scale(options.units), height=options.height)
+
+
+def analyse_bvh(path, preset: Preset, options: AnalysisOptions = AnalysisOptions()) -> tuple:
+    """Import a BVH file and analyse it: ``(armature Object, ClipAnalysis)``."""
+    obj = import_clip(path)
+    return obj, analyse_action(obj, obj.animation_data.action, preset, options)

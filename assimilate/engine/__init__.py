@@ -1,0 +1,1 @@
+"""The bpy-free engine: body model, states, inverse dynamics, costs and the stages."""
