@@ -46,6 +46,41 @@ def _frame_count(path: str):
     return None
 
 
+def _check_motion_values(path: str) -> None:
+    """Refuse a MOTION section with NaN/inf values or rows of the wrong length.
+
+    Blender's importer silently turns such values into rest rotations, so they are checked on
+    the text first. Raises ``ValueError`` naming the frame and the channel.
+    """
+    channels, in_motion, frame = [], False, 0
+    joint = None
+    with open(path, "r", encoding="utf-8", errors="replace") as file:
+        for line in file:
+            words = line.split()
+            if not words:
+                continue
+            if not in_motion:
+                if words[0] in ("ROOT", "JOINT"):
+                    joint = words[1] if len(words) > 1 else "?"
+                elif words[0] == "CHANNELS":
+                    channels += [f"{joint} {name}" for name in words[2:]]
+                elif words[0] == "MOTION":
+                    in_motion = True
+                continue
+            if words[0].lower().startswith("frame"):  # the "Frames:" and "Frame Time:" lines
+                continue
+            frame += 1
+            try:
+                values = [float(word) for word in words]
+            except ValueError:
+                raise ValueError(f"BVH frame {frame} has a value that is not a number: {path}") from None
+            if len(values) != len(channels):
+                raise ValueError(f"BVH frame {frame} has {len(values)} values for {len(channels)} channels: {path}")
+            bad = [i for i, v in enumerate(values) if v != v or v in (float("inf"), float("-inf"))]
+            if bad:
+                raise ValueError(f"BVH frame {frame} has a NaN or infinite value ({channels[bad[0]]}): {path}")
+
+
 def _pointers(collection) -> set:
     return {item.as_pointer() for item in collection}
 
@@ -88,6 +123,7 @@ def import_bvh(path, *, rotate_mode: str = "QUATERNION", global_scale: float = 1
         raise ValueError(f"not a BVH file (first line is {first[:40]!r}, expected HIERARCHY): {path}")
     if not _frame_count(path):
         raise ValueError(f"BVH file has no frames (missing or zero 'Frames:'): {path}")
+    _check_motion_values(path)
     _ensure_bvh_addon()
     before = {name: _pointers(getattr(bpy.data, name)) for name in ("objects", "armatures", "actions")}
     try:
