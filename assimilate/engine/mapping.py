@@ -48,17 +48,27 @@ def schemes() -> dict:
 
 
 def _match_scheme(names, scheme: dict) -> dict:
+    """Bones of ``names`` the scheme knows. With several prefixes (Rigify's ``DEF-``, ``ORG-``) or
+    prefixed and bare names in one armature (a generated Rigify rig holds the DEF- and ORG- copies
+    of every bone and controls with bare names), only one group is used: the one covering the most
+    parts, the first listed prefix on a tie; bare names come last."""
     table = {key.lower(): cls for key, cls in scheme["bones"].items()}
-    prefix = re.compile("^(?:" + "|".join(scheme.get("prefixes", [])) + ")", re.IGNORECASE) \
-        if scheme.get("prefixes") else None
-    matched = {}
+    prefixes = [re.compile("^(?:" + p + ")", re.IGNORECASE) for p in scheme.get("prefixes", [])]
+    groups = {}  # index of the prefix that matched (len(prefixes): none) -> {bone: class}
     for name in names:
-        key = prefix.sub("", name) if prefix else name
-        key = key.split(":")[-1] if prefix is None and ":" in key else key  # a namespace, e.g. "Take1:Hips"
+        group, key = len(prefixes), name
+        for i, prefix in enumerate(prefixes):
+            if prefix.match(name):
+                group, key = i, prefix.sub("", name, count=1)
+                break
+        key = key.split(":")[-1] if not prefixes and ":" in key else key  # a namespace, e.g. "Take1:Hips"
         cls = table.get(key.lower())
         if cls is not None:
-            matched[name] = cls
-    return matched
+            groups.setdefault(group, {})[name] = cls
+    if not groups:
+        return {}
+    best = max(sorted(groups), key=lambda g: len(set(groups[g].values()) & set(PART_NAMES)))
+    return groups[best]
 
 
 def map_bones(names, scheme: str | None = None, override: dict | None = None) -> BoneMap:
