@@ -114,9 +114,13 @@ def motion_from_animation(body: Body, binding: ArmatureBinding, skeleton: Skelet
 
 
 def lowpass(signal: np.ndarray, rate: float, cutoff: float, axis: int = 0) -> np.ndarray:
-    """Zero-phase 4th-order Butterworth low-pass of ``signal`` along ``axis`` (time)."""
+    """Zero-phase 4th-order Butterworth low-pass of ``signal`` along ``axis`` (time).
+
+    The ends are padded (odd extension, which continues a linear trend exactly) over six cut-off
+    periods, long enough for the filter's start-up transient to die out inside the padding.
+    """
     sos = butter(4, cutoff, fs=rate, output="sos")
-    padlen = min(3 * (2 * len(sos) + 1), signal.shape[axis] - 1)
+    padlen = min(max(3 * (2 * len(sos) + 1), int(np.ceil(6.0 * rate / cutoff))), signal.shape[axis] - 1)
     return sosfiltfilt(sos, signal, axis=axis, padlen=padlen)
 
 
