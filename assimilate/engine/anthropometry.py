@@ -24,7 +24,9 @@ DE_LEVA_MALE = {
     "pelvis": (1 - 0.6115, 0.615, 0.551, 0.587),    # lower trunk
     "upperarm": (0.5772, 0.285, 0.269, 0.158),
     "forearm": (0.4574, 0.276, 0.265, 0.121),
-    "hand": (0.7900, 0.628, 0.513, 0.401),
+    # de Leva's hand runs from the wrist to the middle finger's knuckle (MET3), about 0.53 of the
+    # wrist-to-fingertip length our hands reach: the fraction and radii are rescaled to that length.
+    "hand": (0.7900 * 0.53, 0.628 * 0.53, 0.513 * 0.53, 0.401 * 0.53),
     "thigh": (0.4095, 0.329, 0.329, 0.149),
     "calf": (0.4459, 0.255, 0.249, 0.103),
     "foot": (0.4415, 0.257, 0.245, 0.124),

@@ -19,7 +19,8 @@ from skeletons import CMU_UNIT, bone_lengths, cmu_3dsmax_bones, cmu_bones, make_
 DE_LEVA = {
     "upperarm": (0.5772, 0.285, 0.269, 0.158),
     "forearm": (0.4574, 0.276, 0.265, 0.121),
-    "hand": (0.7900, 0.628, 0.513, 0.401),
+    # de Leva's hand ends at the MET3 knuckle, 0.53 of the wrist-to-fingertip length used here
+    "hand": (0.7900 * 0.53, 0.628 * 0.53, 0.513 * 0.53, 0.401 * 0.53),
     "thigh": (0.4095, 0.329, 0.329, 0.149),
     "calf": (0.4459, 0.255, 0.249, 0.103),
     "foot": (0.4415, 0.257, 0.245, 0.124),
