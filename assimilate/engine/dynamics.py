@@ -14,6 +14,12 @@ with Fc_d the ground force on d applied at r_d (:mod:`contact`). The subtree sum
 product with the (B, B) subtree matrix, so the inward pass has no Python loop at all. For the root
 the "parent" is nothing: its joint force and torque are the residual wrench that no contact
 explains.
+
+Implementation: the contact-free parts (segment wrenches, subtree sums of F and of the moments) are
+computed chunk by chunk while :mod:`kinematics` has each chunk in cache; the contacts, which need
+the whole clip (floor fit, hysteresis), come after, and only change the rows of the feet and their
+ancestors: ``joint_force[b] -= sum_f Fc_f``, ``joint_torque[b] -= sum_f (r_f - p_b) x Fc_f`` over the
+feet f in b's subtree.
 """
 from __future__ import annotations
 
@@ -23,8 +29,9 @@ import numpy as np
 
 from . import contact
 from .body import GRAVITY, Body
-from .kinematics import Kinematics, kinematics
+from .kinematics import Kinematics, _chunks, _kinematics, _put
 from .motion import Motion
+from .rotations import _cross_planes, _rotate_planes
 
 
 @dataclass(frozen=True)
@@ -71,13 +78,55 @@ def subtree_sum(body: Body, values: np.ndarray) -> np.ndarray:
 def segment_wrenches(body: Body, kin: Kinematics) -> tuple:
     """``(F (..., T, B, 3), N about the COM (..., T, B, 3))`` from each segment's own motion."""
     force = body.mass[:, None] * (kin.com_acceleration - GRAVITY)
-    rotation = kin.rotation
-    omega = np.einsum("...ji,...j->...i", rotation, kin.angular_velocity)  # segment frame
-    alpha = np.einsum("...ji,...j->...i", rotation, kin.angular_acceleration)
-    inertia = body.inertia
-    spin = np.einsum("bij,...bj->...bi", inertia, omega)
-    local = np.einsum("bij,...bj->...bi", inertia, alpha) + np.cross(omega, spin)
-    return force, np.einsum("...ij,...j->...i", rotation, local)
+    planes = _planes_of(kin, ("rotation", "angular_velocity", "angular_acceleration"))
+    torque = _torque_planes(_Constants(body), planes["rotation"], planes["angular_velocity"],
+                            planes["angular_acceleration"])
+    return force, np.moveaxis(torque, 0, -1).reshape(force.shape)
+
+
+class _Constants:
+    """Per-call constants of a body in component-plane layout."""
+
+    def __init__(self, body: Body):
+        self.mass = body.mass
+        self.inertia = np.ascontiguousarray(np.moveaxis(body.inertia, 0, -1))  # (3, 3, B)
+        self.subtree_t = np.ascontiguousarray(body.subtree.T)
+
+
+def _torque_planes(c: _Constants, rotation: np.ndarray, omega: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """N about each COM, planes ``(3, ...)``: ``R (I w + w x I w)`` with w, alpha in the segment frame."""
+    omega_local = _rotate_planes(rotation, omega, transpose=True)
+    spin = _rotate_planes(c.inertia, omega_local)
+    local = _rotate_planes(c.inertia, _rotate_planes(rotation, alpha, transpose=True))
+    local += _cross_planes(omega_local, spin)
+    return _rotate_planes(rotation, local)
+
+
+BLAS_ROWS = 512  # (512, 21) @ (21, 21) stays under OpenBLAS's threading threshold (65536 * 4 multiply-adds)
+
+
+def _subtree_planes(c: _Constants, planes: np.ndarray) -> np.ndarray:
+    """Subtree sums of planes ``(3, m, t, B)``: BLAS products ``(rows, B) @ subtree.T``.
+
+    In blocks of :data:`BLAS_ROWS` rows: small single-threaded products beat OpenBLAS's threaded
+    path here, which stalls whenever the other core is busy.
+    """
+    flat = planes.reshape(-1, planes.shape[-1])
+    out = np.empty_like(flat)
+    for start in range(0, len(flat), BLAS_ROWS):
+        np.matmul(flat[start:start + BLAS_ROWS], c.subtree_t, out=out[start:start + BLAS_ROWS])
+    return out.reshape(planes.shape)
+
+
+def _planes_of(kin: Kinematics, names, where=(Ellipsis,)) -> dict:
+    """Component planes of some Kinematics fields (any batch shape: flattened to one axis)."""
+    out = {}
+    for name in names:
+        x = getattr(kin, name)
+        tail = 2 if name == "rotation" else 1
+        x = x.reshape((-1,) + x.shape[-2 - tail:])[where]
+        out[name] = np.ascontiguousarray(np.moveaxis(x, (-2, -1), (0, 1)) if tail == 2 else np.moveaxis(x, -1, 0))
+    return out
 
 
 def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: contact.ContactModel | None = None
@@ -90,22 +139,67 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
         contact_model: floor and thresholds; ``None`` fits one to this motion (:func:`contact.calibrate`),
             which is right for a captured clip and wrong for a motion that never touches the ground.
     """
-    kin = motion if isinstance(motion, Kinematics) else kinematics(body, motion)
-    force, torque_com = segment_wrenches(body, kin)
-    soles = contact.sole_positions(body, kin.position, kin.rotation)
+    constants = _Constants(body)
+    seg = body.sole_segment
+    out = {}
+
+    def visit(chunk: dict, where: tuple, keep: slice) -> None:
+        """Everything that does not need the contacts, on one chunk of planes (see the module docstring)."""
+        if not out:  # first chunk: allocate (M, T, ...) results
+            count, T = kin_shape
+            B = body.segment_count
+            for name in ("segment_force", "segment_torque", "joint_force", "joint_torque"):
+                out[name] = np.empty((count, T, B, 3))
+            out["total_force"], out["total_moment"] = np.empty((count, T, 3)), np.empty((count, T, 3))
+            out["soles"] = np.empty((count, T, 2, 3, 3))
+        rotation, position, com = chunk["rotation"], chunk["position"], chunk["com_position"]
+        force = constants.mass * (chunk["com_acceleration"] - GRAVITY[:, None, None, None])
+        torque_com = _torque_planes(constants, rotation, chunk["angular_velocity"], chunk["angular_acceleration"])
+        moment_origin = torque_com + _cross_planes(com, force)
+        joint_force = _subtree_planes(constants, force)
+        joint_torque = _subtree_planes(constants, moment_origin)
+        total_moment = joint_torque[..., 0].copy()  # the root's subtree is the whole body
+        joint_torque -= _cross_planes(position, joint_force)
+        segment_torque = torque_com + _cross_planes(com - position, force)
+        for name, planes in (("segment_force", force), ("segment_torque", segment_torque),
+                             ("joint_force", joint_force), ("joint_torque", joint_torque),
+                             ("total_force", joint_force[..., 0]), ("total_moment", total_moment)):
+            _put(out[name], where, planes, keep)
+        # sole points: (3, m, t, 2, 3) planes
+        soles = position[..., seg] + _rotate_planes(rotation[..., seg], np.moveaxis(body.sole_point, -1, 0))
+        for c in range(3):
+            out["soles"][where + (Ellipsis, c)] = soles[c, :, keep]
+
+    if isinstance(motion, Kinematics):
+        kin = motion
+        count, T = int(np.prod(kin.position.shape[:-3], dtype=int)), kin.position.shape[-3]
+        kin_shape = (count, T)
+        names = ("rotation", "position", "com_position", "com_acceleration", "angular_velocity",
+                 "angular_acceleration")
+        for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
+            visit(_planes_of(kin, names, (slice(m0, m1), slice(w0, w1))), (slice(m0, m1), slice(s0, s1)), slice(None))
+    else:
+        kin_shape = (int(np.prod(np.shape(motion.rotation)[:-3], dtype=int)), motion.state_count)
+        kin = _kinematics(body, motion, visit)
+    batch = kin.position.shape[:-3]
+    out = {name: x.reshape(batch + x.shape[1:]) for name, x in out.items()}
+    soles = out["soles"]
     model = contact_model if contact_model is not None else contact.calibrate(body, soles, kin.dt)
     planted = contact.detect(model, soles, kin.dt)
-    moment_origin = torque_com + np.cross(kin.com_position, force)
-    side_force, side_point = contact.ground_reaction(model, planted, soles, force.sum(axis=-2),
-                                                     moment_origin.sum(axis=-2))
-    feet = body.sole_segment[:, 0]
-    contact_force = np.zeros_like(force)
+    side_force, side_point = contact.ground_reaction(model, planted, soles, out["total_force"], out["total_moment"])
+    feet = seg[:, 0]
+    contact_force = np.zeros_like(out["segment_force"])
     contact_point = kin.position.copy()
     contact_force[..., feet, :] = side_force
     contact_point[..., feet, :] = side_point
-    joint_force = subtree_sum(body, force - contact_force)
-    moment = moment_origin - np.cross(contact_point, contact_force)
-    joint_torque = subtree_sum(body, moment) - np.cross(kin.position, joint_force)
-    segment_torque = torque_com + np.cross(kin.com_position - kin.position, force)
-    return Dynamics(kin, model, planted, contact_force, contact_point, joint_force, joint_torque, force,
-                    segment_torque)
+    joint_force, joint_torque = out["joint_force"], out["joint_torque"]
+    # The contact terms of the subtree sums: only the rows of the feet and their ancestors change.
+    feet = np.unique(feet)
+    ground = {f: np.ascontiguousarray(contact_force[..., f, :]) for f in feet}
+    lever = {f: np.ascontiguousarray(contact_point[..., f, :]) for f in feet}
+    for row in np.flatnonzero(body.subtree[:, feet].any(axis=1)):
+        for f in feet[body.subtree[row, feet] > 0]:
+            joint_force[..., row, :] -= ground[f]
+            joint_torque[..., row, :] -= np.cross(lever[f] - kin.position[..., row, :], ground[f])
+    return Dynamics(kin, model, planted, contact_force, contact_point, joint_force, joint_torque,
+                    out["segment_force"], out["segment_torque"])

@@ -7,6 +7,11 @@ neighbouring half steps (second-order one-sided at the ends); accelerations the 
 steps over dt. At the first and last state the neighbouring state's acceleration is used, so clip
 ends show no spikes. Noise is removed
 before this, when the states are made (:mod:`motion`).
+
+Implementation: the work runs over chunks of about :data:`CHUNK_STATES` states (whole short motions
+of a batch, or overlapping windows of a long clip: each window carries one neighbouring state on
+either side for the derivatives), in component-first arrays (see :mod:`rotations`), so that the
+working set stays in cache and long clips need little memory beyond their results.
 """
 from __future__ import annotations
 
@@ -16,7 +21,9 @@ import numpy as np
 
 from .body import Body
 from .motion import Motion
-from .rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_to_matrix, quat_to_rotvec
+from .rotations import _qmatrix_planes, _qmul_planes, _qrotvec_planes, _rotate_planes, matrix_to_quat
+
+CHUNK_STATES = 512  # states per chunk (several short motions, or a window of a long clip): fastest here
 
 
 @dataclass(frozen=True)
@@ -54,55 +61,179 @@ def forward_kinematics(body: Body, motion: Motion) -> tuple:
 
     One numpy step per tree depth: every segment at the same depth is placed at once.
     """
-    rest = matrix_to_quat(body.rest_rotation)
-    local = quat_multiply(rest, motion.rotation)  # (..., T, B, 4): segment frame in parent frame
-    quat = np.empty_like(local)
-    position = np.empty(local.shape[:-1] + (3,))
-    quat[..., 0, :] = local[..., 0, :]
-    position[..., 0, :] = motion.root_position
-    for level in range(1, int(body.depth.max()) + 1):
-        segments = np.flatnonzero(body.depth == level)
-        parents = body.parents[segments]
-        quat[..., segments, :] = quat_multiply(quat[..., parents, :], local[..., segments, :])
-        parent_rotation = quat_to_matrix(quat[..., parents, :])
-        position[..., segments, :] = position[..., parents, :] + np.einsum(
-            "...ij,...j->...i", parent_rotation, body.joint_offset[segments])
-    return quat, quat_to_matrix(quat), position
+    tree = _Tree(body)
+    rotation_in, root_in, batch, count = _flat_motion(motion)
+    T, B = motion.state_count, body.segment_count
+    quat, matrix, position = (np.empty((count, T, B) + tail) for tail in ((4,), (3, 3), (3,)))
+    for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
+        q, rot, pos = _fk_planes(tree, _planes(rotation_in[m0:m1, w0:w1]), _planes(root_in[m0:m1, w0:w1]))
+        where = (slice(m0, m1), slice(s0, s1))
+        _put(quat, where, q)
+        _put(matrix, where, rot)
+        _put(position, where, pos)
+    return (quat.reshape(batch + quat.shape[1:]), matrix.reshape(batch + matrix.shape[1:]),
+            position.reshape(batch + position.shape[1:]))
 
 
 def kinematics(body: Body, motion: Motion) -> Kinematics:
     """Forward kinematics plus finite-difference derivatives (see the module docstring)."""
+    return _kinematics(body, motion)
+
+
+class _Tree:
+    """Per-call constants of a body in the layouts the chunk code wants."""
+
+    def __init__(self, body: Body):
+        self.body = body
+        self.parents = np.maximum(body.parents, 0)
+        self.rest = np.ascontiguousarray(np.moveaxis(matrix_to_quat(body.rest_rotation), -1, 0))  # (4, B)
+        self.offset = np.ascontiguousarray(body.joint_offset.T)  # (3, B)
+        self.com = np.ascontiguousarray(body.com.T)  # (3, B)
+        self.levels = [(np.flatnonzero(body.depth == level), body.parents[body.depth == level])
+                       for level in range(1, int(body.depth.max()) + 1)]
+
+
+def _flat_motion(motion: Motion) -> tuple:
+    """``(rotation (M, T, B, 4), root (M, T, 3), batch shape, M)`` with the batch axes flattened."""
+    rotation = np.asarray(motion.rotation, dtype=float)
+    batch = rotation.shape[:-3]
+    count = int(np.prod(batch, dtype=int))
+    root = np.broadcast_to(np.asarray(motion.root_position, dtype=float), batch + rotation.shape[-3:-2] + (3,))
+    return rotation.reshape((count,) + rotation.shape[-3:]), root.reshape((count,) + root.shape[-2:]), batch, count
+
+
+def _chunks(count: int, states: int, overlap: int):
+    """Chunks of ``count`` motions of ``states`` states: ``(m0, m1, w0, w1, s0, s1)``.
+
+    Motions m0:m1, states w0:w1 computed (the window), states s0:s1 of it kept. Short motions go
+    whole, several at a time; a long one goes in windows that reach ``overlap`` states beyond the
+    kept ones (so derivatives there see their neighbours) and are never shorter than 3 states.
+    """
+    if states <= CHUNK_STATES:
+        step = max(1, CHUNK_STATES // states)
+        for m0 in range(0, count, step):
+            yield m0, min(m0 + step, count), 0, states, 0, states
+        return
+    bounds = list(range(0, states, CHUNK_STATES)) + [states]
+    if bounds[-1] - bounds[-2] < 2:  # a last chunk of one state joins the one before
+        del bounds[-2]
+    for m in range(count):
+        for s0, s1 in zip(bounds[:-1], bounds[1:]):
+            yield m, m + 1, max(s0 - overlap, 0), min(s1 + overlap, states), s0, s1
+
+
+def _planes(x: np.ndarray) -> np.ndarray:
+    """``(C, ...)`` contiguous component-first copy of ``x (..., C)``."""
+    return np.ascontiguousarray(np.moveaxis(x, -1, 0))
+
+
+def _put(out: np.ndarray, where: tuple, planes: np.ndarray, keep: slice = slice(None)) -> None:
+    """Write component planes ``(C, m, t, ...)`` (or ``(3, 3, m, t, ...)``), states ``keep`` of the window,
+    into ``out[where]`` of shape ``(m, t, ..., C)`` (or ``(..., 3, 3)``), one component at a time."""
+    if out.ndim == 5:  # matrices (m, t, B, 3, 3): one assignment, numpy orders the 9 components well
+        out[where] = np.moveaxis(planes[:, :, :, keep], (0, 1), (-2, -1))
+    else:  # vectors: one contiguous plane at a time is faster here
+        for c in range(planes.shape[0]):
+            out[where + (Ellipsis, c)] = planes[c, :, keep]
+
+
+def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
+    """Planes of world quaternions ``(4, m, t, B)``, matrices ``(3, 3, m, t, B)``, joint origins ``(3, m, t, B)``."""
+    local = _qmul_planes(tree.rest, rotation)  # segment frame in parent frame
+    quat = np.empty_like(local)
+    quat[..., 0] = local[..., 0]
+    for segments, parents in tree.levels:
+        quat[..., segments] = _qmul_planes(quat[..., parents], local[..., segments])
+    matrix = _qmatrix_planes(quat)
+    position = np.empty((3,) + local.shape[1:])
+    position[..., 0] = root
+    for segments, parents in tree.levels:
+        position[..., segments] = position[..., parents] + _rotate_planes(matrix[..., parents],
+                                                                           tree.offset[:, segments])
+    return quat, matrix, position
+
+
+def _kinematics(body: Body, motion: Motion, visit=None) -> Kinematics:
+    """:func:`kinematics`, calling ``visit(chunk, where, keep)`` on every chunk's planes.
+
+    ``chunk`` maps Kinematics field names to the window's component planes (``(C, m, t, B)``,
+    rotation ``(3, 3, m, t, B)``), ``where`` is the (motions, states) slice of the results it fills
+    and ``keep`` the window's states kept. Lets :mod:`dynamics` work on each chunk while it is in cache.
+    """
     if motion.state_count < 3:
         raise ValueError("a motion needs at least 3 states for accelerations")
     dt = motion.dt
-    quat, rotation, position = forward_kinematics(body, motion)
-    com = position + np.einsum("...ij,...j->...i", rotation, body.com)
-    com_velocity, com_acceleration = _linear_derivatives(com, dt, axis=-3)
-    root_velocity, root_acceleration = _linear_derivatives(position[..., 0, :], dt, axis=-2)
-    half_omega = quat_to_rotvec(quat_multiply(quat[..., 1:, :, :], quat_conjugate(quat[..., :-1, :, :]))) / dt
-    angular_velocity, angular_acceleration = _from_half_steps(half_omega, dt, axis=-3)
-    parent_quat = quat[..., np.maximum(body.parents, 0), :]
-    relative = quat_multiply(quat_conjugate(parent_quat), quat)
-    relative[..., 0, :] = quat[..., 0, :]
-    # step of the relative rotation, in the child's frame at t, mapped to world
-    local_step = quat_to_rotvec(quat_multiply(quat_conjugate(relative[..., :-1, :, :]), relative[..., 1:, :, :]))
-    joint_step = np.einsum("...ij,...j->...i", rotation[..., :-1, :, :, :], local_step)
-    position_step = np.diff(position, axis=-3)
-    return Kinematics(dt, rotation, quat, position, com, com_velocity, com_acceleration, angular_velocity,
-                      angular_acceleration, root_velocity, root_acceleration, joint_step, position_step)
+    tree = _Tree(body)
+    rotation_in, root_in, batch, count = _flat_motion(motion)
+    T, B = motion.state_count, body.segment_count
+    per_state = {name: np.empty((count, T, B) + tail) for name, tail in (
+        ("rotation", (3, 3)), ("quaternion", (4,)), ("position", (3,)), ("com_position", (3,)),
+        ("com_velocity", (3,)), ("com_acceleration", (3,)), ("angular_velocity", (3,)),
+        ("angular_acceleration", (3,)))}
+    per_state.update(root_velocity=np.empty((count, T, 3)), root_acceleration=np.empty((count, T, 3)))
+    per_step = {name: np.empty((count, T - 1, B, 3)) for name in ("joint_step", "position_step")}
+    parents = body.parents[1:]  # of every segment but the root (segment 0)
+    for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=1):
+        where, keep = (slice(m0, m1), slice(s0, s1)), slice(s0 - w0, s1 - w0)
+        steps_where, kept_steps = (where[0], slice(s0, min(s1, T - 1))), slice(s0 - w0, min(s1, T - 1) - w0)
+        chunk = {}
+
+        def put(name, planes, kept=keep, out_where=where):  # write each result while it is still in cache
+            chunk[name] = planes
+            _put(per_state[name] if name in per_state else per_step[name], out_where, planes, kept)
+
+        quat, matrix, position = _fk_planes(tree, _planes(rotation_in[m0:m1, w0:w1]), _planes(root_in[m0:m1, w0:w1]))
+        put("quaternion", quat)
+        put("rotation", matrix)
+        put("position", position)
+        put("position_step", np.diff(position, axis=-2), kept_steps, steps_where)
+        com = position + _rotate_planes(matrix, tree.com)
+        put("com_position", com)
+        com_velocity, com_acceleration = _linear_derivatives(com, dt)
+        put("com_velocity", com_velocity)
+        put("com_acceleration", com_acceleration)
+        root_velocity, root_acceleration = _linear_derivatives(position[..., 0], dt)
+        put("root_velocity", root_velocity)
+        put("root_acceleration", root_acceleration)
+        # half-step rotations in world: q[t+1] = step[t] q[t]
+        step = _qmul_planes(quat[:, :, 1:], quat[:, :, :-1], conj_b=True)
+        half_omega = _qrotvec_planes(step, 1.0 / dt)
+        # Joint step in world: R_t rotvec(rel_t^-1 rel_t+1) = rotvec(step[parent]^-1 step[b]) (rel = parent^-1 q).
+        joint_step = np.empty_like(half_omega)
+        joint_step[..., 0] = half_omega[..., 0] * dt
+        joint_step[..., 1:] = _qrotvec_planes(_qmul_planes(step[..., parents], step[..., 1:], conj_a=True))
+        put("joint_step", joint_step, kept_steps, steps_where)
+        angular_velocity, angular_acceleration = _from_half_steps(half_omega, dt)
+        put("angular_velocity", angular_velocity)
+        put("angular_acceleration", angular_acceleration)
+        if visit is not None:
+            visit(chunk, where, keep)
+    shaped = {name: out.reshape(batch + out.shape[1:]) for name, out in {**per_state, **per_step}.items()}
+    return Kinematics(dt, **shaped)
 
 
-def _linear_derivatives(x: np.ndarray, dt: float, axis: int) -> tuple:
+def _linear_derivatives(x: np.ndarray, dt: float) -> tuple:
+    """Velocity and acceleration of planes ``x (..., t, [B])`` along the states axis (-2 for 4-D, else -1)."""
+    axis = -2 if x.ndim == 4 else -1
     return _from_half_steps(np.diff(x, axis=axis) / dt, dt, axis)
 
 
-def _from_half_steps(half: np.ndarray, dt: float, axis: int) -> tuple:
-    """State velocity and acceleration from half-step velocities ``(..., T-1, ...)`` along ``axis``."""
-    half = np.moveaxis(half, axis, 0)
-    velocity = np.empty((half.shape[0] + 1,) + half.shape[1:])
-    velocity[1:-1] = 0.5 * (half[1:] + half[:-1])
-    velocity[0], velocity[-1] = 1.5 * half[0] - 0.5 * half[1], 1.5 * half[-1] - 0.5 * half[-2]
-    acceleration = np.empty_like(velocity)
-    acceleration[1:-1] = np.diff(half, axis=0) / dt
-    acceleration[0], acceleration[-1] = acceleration[1], acceleration[-2]
-    return np.moveaxis(velocity, 0, axis), np.moveaxis(acceleration, 0, axis)
+def _from_half_steps(half: np.ndarray, dt: float, axis: int = -2) -> tuple:
+    """State velocity and acceleration from half-step velocities ``(..., t-1, ...)`` along ``axis`` (negative)."""
+    tail = (slice(None),) * (-axis - 1)
+
+    def at(start, stop):  # states start:stop along the axis
+        return (Ellipsis, slice(start, stop)) + tail
+
+    shape = list(half.shape)
+    shape[axis] += 1
+    velocity = np.empty(shape)
+    np.add(half[at(1, None)], half[at(None, -1)], out=velocity[at(1, -1)])
+    velocity[at(1, -1)] *= 0.5
+    velocity[at(None, 1)] = 1.5 * half[at(None, 1)] - 0.5 * half[at(1, 2)]
+    velocity[at(-1, None)] = 1.5 * half[at(-1, None)] - 0.5 * half[at(-2, -1)]
+    acceleration = np.empty(shape)
+    np.subtract(half[at(1, None)], half[at(None, -1)], out=acceleration[at(1, -1)])
+    acceleration[at(1, -1)] /= dt
+    acceleration[at(None, 1)], acceleration[at(-1, None)] = acceleration[at(1, 2)], acceleration[at(-2, -1)]
+    return velocity, acceleration

@@ -171,3 +171,96 @@ def yaw_matrix(angle: np.ndarray) -> np.ndarray:
     zero, one = np.zeros_like(c), np.ones_like(c)
     return np.stack((np.stack((c, -s, zero), -1), np.stack((s, c, zero), -1),
                      np.stack((zero, zero, one), -1)), -2)
+
+
+# ------------------------------------------------------------------------------------------------
+# Component-plane helpers for the hot paths (kinematics, dynamics). A "plane" array has the
+# components FIRST: quaternions ``(4, ...)``, vectors ``(3, ...)``, matrices ``(3, 3, ...)``, so
+# every arithmetic step runs over contiguous memory. Operands broadcast over the trailing axes.
+
+
+def _qmul_planes(a: np.ndarray, b: np.ndarray, conj_a: bool = False, conj_b: bool = False) -> np.ndarray:
+    """Hamilton product of quaternion planes ``(4, ...)``; ``conj_a``/``conj_b`` conjugate an operand first."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    if conj_a:
+        ax, ay, az = -ax, -ay, -az
+    if conj_b:
+        bx, by, bz = -bx, -by, -bz
+    out = np.empty((4,) + np.broadcast_shapes(aw.shape, bw.shape))
+    w, x, y, z = out
+    np.multiply(aw, bw, out=w)
+    w -= ax * bx
+    w -= ay * by
+    w -= az * bz
+    np.multiply(aw, bx, out=x)
+    x += ax * bw
+    x += ay * bz
+    x -= az * by
+    np.multiply(aw, by, out=y)
+    y -= ax * bz
+    y += ay * bw
+    y += az * bx
+    np.multiply(aw, bz, out=z)
+    z += ax * by
+    z -= ay * bx
+    z += az * bw
+    return out
+
+
+def _qmatrix_planes(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix planes ``(3, 3, ...)`` of quaternion planes ``(4, ...)`` (any norm; zero -> identity)."""
+    w, x, y, z = q
+    n2 = w * w + x * x + y * y + z * z
+    s = np.divide(2.0, n2, out=np.zeros_like(n2), where=n2 > 1e-24)  # 2/|q|^2 normalises on the fly
+    xs, ys, zs = x * s, y * s, z * s
+    wx, wy, wz = w * xs, w * ys, w * zs
+    xx, xy, xz = x * xs, x * ys, x * zs
+    yy, yz, zz = y * ys, y * zs, z * zs
+    m = np.empty((3, 3) + w.shape)
+    np.subtract(1.0, yy + zz, out=m[0, 0])
+    np.subtract(xy, wz, out=m[0, 1])
+    np.add(xz, wy, out=m[0, 2])
+    np.add(xy, wz, out=m[1, 0])
+    np.subtract(1.0, xx + zz, out=m[1, 1])
+    np.subtract(yz, wx, out=m[1, 2])
+    np.subtract(xz, wy, out=m[2, 0])
+    np.add(yz, wx, out=m[2, 1])
+    np.subtract(1.0, xx + yy, out=m[2, 2])
+    return m
+
+
+def _qrotvec_planes(q: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """``scale`` times the shortest-arc rotation vectors ``(3, ...)`` of quaternion planes ``(4, ...)`` (any norm)."""
+    w, v = q[0], q[1:]
+    sin_half = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    angle = np.arctan2(sin_half, np.abs(w))  # half angle in [0, pi/2]: the arc of +q or -q, whichever is shorter
+    factor = angle / np.maximum(sin_half, 1e-300)  # exact for tiny angles too: atan2 is accurate there
+    factor *= 2.0 * scale
+    np.copysign(factor, w, out=factor)  # w < 0: the shorter arc is that of -q
+    return v * factor
+
+
+def _rotate_planes(m: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """``m @ v`` (or ``m.T @ v``) for matrix planes ``(3, 3, ...)`` and vector planes ``(3, ...)``."""
+    if transpose:
+        m = m.swapaxes(0, 1)
+    missing = v.ndim - 1 - (m.ndim - 2)
+    if missing > 0:  # a constant matrix per segment against many states: align the trailing axes
+        m = m.reshape(m.shape[:2] + (1,) * missing + m.shape[2:])
+    out = m[:, 0] * v[0]
+    out += m[:, 1] * v[1]
+    out += m[:, 2] * v[2]
+    return out
+
+
+def _cross_planes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of vector planes ``(3, ...)``."""
+    out = np.empty((3,) + np.broadcast_shapes(a[0].shape, b[0].shape))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out

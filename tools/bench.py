@@ -1,0 +1,232 @@
+#!/usr/bin/env python3
+"""Engine benchmark: inverse dynamics + transition costs on the standard 21-segment body.
+
+    make bench                      # or: "$(python3 tools/testenv.py python engine)" tools/bench.py
+    tools/bench.py --quick          # fewer repeats, no 100k-frame timing (a smoke run)
+
+Prints readable lines, then ends with exactly one JSON line of figures:
+
+    id_us_per_frame     {"100": us, "1000": us, "10000": us, "100000": us}: median microseconds per
+                        frame of the whole per-clip pipeline, inverse_dynamics(body, motion) with its
+                        contact model fitted to the clip, plus transition_costs(...).
+    transitions_per_s   candidate transitions per second (median) when the search evaluates a
+                        batch of N short motions (N, T, B, 4) in one call with a fixed ContactModel();
+                        one candidate = one short motion. transition_costs_per_s counts every
+                        (T-1) transition of each short motion instead.
+    peak_mb_100k        peak memory (MB) of the 100k-frame pipeline: ru_maxrss of a child process
+                        that runs it minus that of a child that only imports the engine and builds
+                        the motion.
+
+Sections are functions ``section_<name>(body, args) -> dict`` listed in SECTIONS; each prints its
+own lines and returns the figures it adds to the JSON line. Only numpy/scipy and the engine are
+used (no bpy). The environment is left as it is (OPENBLAS_CORETYPE etc. are only reported).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from assimilate.engine.body import standard_body  # noqa: E402
+from assimilate.engine.contact import ContactModel  # noqa: E402
+from assimilate.engine.costs import transition_costs  # noqa: E402
+from assimilate.engine.dynamics import inverse_dynamics  # noqa: E402
+from assimilate.engine.motion import Motion  # noqa: E402
+from assimilate.engine.parts import standard_preset  # noqa: E402
+from assimilate.engine.rotations import rotvec_to_quat  # noqa: E402
+
+TARGET_US_PER_FRAME_10K = 10.0  # on a 2-core machine; Pinocchio from Python: ~6.5 us/frame on such a body
+PINOCCHIO_US_PER_FRAME = 6.5
+TARGET_PEAK_MB_100K = 2048.0
+FRAME_COUNTS = (100, 1000, 10000, 100000)
+
+
+# ------------------------------------------------------------------------------------------------
+# Motions
+
+
+def smooth_random(body, states: int, dt: float = 1 / 30, seed: int = 0, amplitude: float = 0.4,
+                  batch: tuple = (), chunk: int = 20000) -> Motion:
+    """Smooth random joint motion (sums of 3 sinusoids per rotation-vector component) and a swaying root.
+
+    Same recipe as tests/engine/synthetic.py, generated ``chunk`` states at a time so that building
+    a 100k-state motion costs little more memory than the motion itself.
+    """
+    rng = np.random.default_rng(seed)
+    shape = batch + (body.segment_count, 3, 3)
+    freq = rng.uniform(0.3, 1.5, shape)
+    phase = rng.uniform(0, 2 * np.pi, shape)
+    amp = rng.uniform(0, amplitude / 3, shape)
+    root_phase = rng.uniform(0, 6, batch + (1, 3))
+    rotation = np.empty(batch + (states, body.segment_count, 4))
+    root = np.empty(batch + (states, 3))
+    lead = len(batch)
+    for start in range(0, states, chunk):
+        t = np.arange(start, min(start + chunk, states)) * dt
+        where = (slice(None),) * lead + (slice(start, start + len(t)),)  # the time axis follows the batch axes
+        angle = 2 * np.pi * freq[..., None, :, :, :] * t[:, None, None, None] + phase[..., None, :, :, :]
+        rotvec = np.sum(amp[..., None, :, :, :] * np.sin(angle), axis=-1)
+        rotation[where] = rotvec_to_quat(rotvec)
+        sway = 0.1 * np.sin(2 * np.pi * 0.5 * t[:, None] + root_phase)
+        root[where] = body.joint_offset[0] + sway
+        del angle, rotvec
+    return Motion(dt, root, rotation)
+
+
+def pipeline(body, motion, contact_model=None):
+    """What a clip (or a batch of candidates) goes through: dynamics, then costs."""
+    dyn = inverse_dynamics(body, motion, contact_model)
+    return dyn, transition_costs(dyn)
+
+
+def timed(fn, repeats: int, warmup: int = 1) -> np.ndarray:
+    for _ in range(warmup):
+        fn()
+    times = np.empty(repeats)
+    for i in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times[i] = time.perf_counter() - start
+    return times
+
+
+# ------------------------------------------------------------------------------------------------
+# Sections
+
+
+def section_environment(body, args) -> dict:
+    print(f"python {platform.python_version()}  numpy {np.__version__}  "
+          f"scipy {__import__('scipy').__version__}  cpus {os.cpu_count()}  {platform.machine()}")
+    for name in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        if name in os.environ:
+            print(f"  {name}={os.environ[name]}")
+    try:
+        from threadpoolctl import threadpool_info
+        for pool in threadpool_info():
+            print(f"  threadpool: {pool.get('internal_api')} {pool.get('version')} "
+                  f"threads={pool.get('num_threads')} arch={pool.get('architecture')}")
+    except ImportError:
+        blas = np.__config__.CONFIG.get("Build Dependencies", {}).get("blas", {}) \
+            if hasattr(np.__config__, "CONFIG") else {}
+        print(f"  blas: {blas.get('name', '?')} {blas.get('version', '')} (threadpoolctl not installed)")
+    print(f"body: {body.segment_count} segments, {body.total_mass:.1f} kg")
+    return {"numpy": np.__version__, "segments": body.segment_count}
+
+
+def section_inverse_dynamics(body, args) -> dict:
+    print("\ninverse_dynamics(body, motion) + transition_costs(dyn), contact model fitted to the clip:")
+    figures = {}
+    for frames in args.frames:
+        motion = smooth_random(body, frames, seed=1)
+        repeats = args.repeats if frames <= 10000 else args.repeats_long
+        times = timed(lambda: pipeline(body, motion), repeats) / frames * 1e6
+        figures[str(frames)] = round(float(np.median(times)), 3)
+        print(f"  {frames:>7} frames: median {np.median(times):8.2f} us/frame  "
+              f"(min {times.min():.2f}, max {times.max():.2f}; {repeats} runs, "
+              f"{np.median(times) * frames * 1e-6:.3f} s/clip)")
+    if "10000" in figures:
+        at_10k = figures["10000"]
+        ratio = at_10k / TARGET_US_PER_FRAME_10K
+        print(f"  target <= {TARGET_US_PER_FRAME_10K:g} us/frame at 10k frames on 2 cores: {at_10k:.3f} "
+              f"-> ratio {ratio:.2f} ({'met' if ratio <= 1 else 'NOT met'}); "
+              f"vs Pinocchio from Python ~{PINOCCHIO_US_PER_FRAME:g} us/frame: {at_10k / PINOCCHIO_US_PER_FRAME:.2f}x")
+    return {"id_us_per_frame": figures}
+
+
+def section_transitions(body, args) -> dict:
+    n, states = args.batch, args.batch_states
+    print(f"\ncandidate transitions: batch of N={n} motions x T={states} states, one call, fixed ContactModel():")
+    motion = smooth_random(body, states, seed=2, batch=(n,))
+    model = ContactModel()
+
+    def run():
+        _, costs = pipeline(body, motion, model)
+        return costs.g, costs.h
+
+    times = timed(run, args.repeats)
+    per_s = n / times
+    print(f"  median {np.median(times) * 1e3:.1f} ms/batch (min {times.min() * 1e3:.1f}, max {times.max() * 1e3:.1f}) "
+          f"-> {np.median(per_s):,.0f} candidates/s, {np.median(per_s) * (states - 1):,.0f} transition costs/s")
+    return {"transitions_per_s": round(float(np.median(per_s))),
+            "transition_costs_per_s": round(float(np.median(per_s) * (states - 1))),
+            "transition_batch": [n, states]}
+
+
+def section_peak_memory(body, args) -> dict:
+    frames = 100000
+    print(f"\npeak memory of the {frames}-frame pipeline (ru_maxrss of child processes):")
+    base = _child_maxrss_mb(frames, run=False)
+    full = _child_maxrss_mb(frames, run=True)
+    peak = full - base
+    print(f"  baseline (import + motion): {base:.0f} MB; with dynamics + costs: {full:.0f} MB "
+          f"-> pipeline peak {peak:.0f} MB")
+    print(f"  target < {TARGET_PEAK_MB_100K:.0f} MB: ratio {peak / TARGET_PEAK_MB_100K:.2f} "
+          f"({'met' if peak < TARGET_PEAK_MB_100K else 'NOT met'})")
+    return {"peak_mb_100k": round(peak, 1), "peak_mb_100k_baseline": round(base, 1),
+            "peak_mb_100k_total": round(full, 1)}
+
+
+def _child_maxrss_mb(frames: int, run: bool) -> float:
+    """ru_maxrss (MB) of a fresh child running :func:`child`.
+
+    Read from RUSAGE_CHILDREN in a small launcher process, not in this one: Linux carries the
+    high-water RSS of the process that forks over exec, so a child of this (by now large) process
+    would report at least our own size.
+    """
+    command = [sys.executable, os.path.abspath(__file__), "--child-frames", str(frames)] + ([] if run else ["--no-run"])
+    launcher = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True); "
+                "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    out = subprocess.run([sys.executable, "-c", launcher] + command, check=True, capture_output=True, text=True)
+    kb = int(out.stdout.split()[-1])  # kilobytes on Linux (bytes on macOS)
+    return kb / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
+
+
+def child(frames: int, run: bool) -> None:
+    """Peak-memory child: build the motion and (unless told not to) run the pipeline, keeping its results."""
+    body = standard_body(standard_preset())
+    motion = smooth_random(body, frames, seed=1)
+    if run:
+        dyn, costs = pipeline(body, motion)
+        assert np.isfinite(costs.g).all()
+
+
+SECTIONS = (section_environment, section_inverse_dynamics, section_transitions, section_peak_memory)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, frames up to 10k, no peak memory")
+    parser.add_argument("--repeats", type=int, default=7, help="timed runs at <= 10k frames (after one warm-up)")
+    parser.add_argument("--repeats-long", type=int, default=3, help="timed runs at 100k frames")
+    parser.add_argument("--batch", type=int, default=4096, help="candidate motions per batch")
+    parser.add_argument("--batch-states", type=int, default=4, help="states per candidate motion")
+    parser.add_argument("--child-frames", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--no-run", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child_frames:
+        child(args.child_frames, not args.no_run)
+        return
+    args.frames = FRAME_COUNTS
+    sections = SECTIONS
+    if args.quick:
+        args.repeats, args.frames = 3, FRAME_COUNTS[:-1]
+        sections = tuple(s for s in SECTIONS if s is not section_peak_memory)
+    body = standard_body(standard_preset())
+    figures = {}
+    for section in sections:
+        figures.update(section(body, args))
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
