@@ -9,8 +9,9 @@ For the transition from state t to t+1 (dt apart) and every segment b:
 
 where ``dtheta_b`` is the rotation of b relative to its parent over the transition (world-frame
 rotation vector), ``dp_b`` the displacement of b's joint origin (the point where phi_b acts, so
-``phi . dp / dt`` is the power the force delivers), and the forces and torques are the means of
-their values at the two states. Units: W^2. The root's "joint" is the residual wrench, so a motion
+``phi . dp / dt`` is the power the force delivers). The load is taken at both states of the
+transition and the two squared powers are averaged (averaging the loads first would cancel the
+push at one end of a fast transition against the brake at the other). Units: W^2. The root's "joint" is the residual wrench, so a motion
 that is not physically possible pays for it in g. g = sum of g_tau + g_phi over segments; h alike.
 """
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import Dynamics
+from .kinematics import _chunks
 
 
 @dataclass(frozen=True)
@@ -43,8 +45,21 @@ class TransitionCosts:
 
 
 def _power_squared(load: np.ndarray, step: np.ndarray, dt: float) -> np.ndarray:
-    mean_load = 0.5 * (load[..., 1:, :, :] + load[..., :-1, :, :])
-    return (np.sum(mean_load * step, axis=-1) / dt) ** 2
+    """``((load[t] . step[t])^2 + (load[t+1] . step[t])^2) / (2 dt^2)`` for loads ``(..., T, B, 3)``
+    and steps ``(..., T-1, B, 3)``: the squared power at both states of the transition, averaged."""
+    load = load.reshape((-1,) + load.shape[-3:])
+    flat_step = step.reshape((-1,) + step.shape[-3:])
+    count, T = load.shape[:2]
+    out = np.empty(flat_step.shape[:-1])
+    for m0, m1, _, _, s0, s1 in _chunks(count, T - 1, overlap=0):  # chunks of transitions stay in cache
+        motions = slice(m0, m1)
+        steps = flat_step[motions, s0:s1]
+        first = np.einsum("...k,...k->...", load[motions, s0:s1], steps)
+        second = np.einsum("...k,...k->...", load[motions, s0 + 1:s1 + 1], steps)
+        np.multiply(first, first, out=out[motions, s0:s1])
+        out[motions, s0:s1] += second * second
+        out[motions, s0:s1] *= 0.5 / dt ** 2
+    return out.reshape(step.shape[:-1])
 
 
 def transition_costs(dyn: Dynamics) -> TransitionCosts:

@@ -160,12 +160,12 @@ def test_costs_follow_the_paper_equations():
     costs = transition_costs(dyn)
     kin = dyn.kinematics
     t, s = 10, b.segment_names.index("thigh_l")
-    tau = 0.5 * (dyn.joint_torque[t, s] + dyn.joint_torque[t + 1, s])
-    phi = 0.5 * (dyn.joint_force[t, s] + dyn.joint_force[t + 1, s])
     step = kin.joint_step[t, s]
     move = kin.position[t + 1, s] - kin.position[t, s]
-    assert costs.g_tau[t, s] == pytest.approx((tau @ step / motion.dt) ** 2)
-    assert costs.g_phi[t, s] == pytest.approx((phi @ move / motion.dt) ** 2)
+    tau_power = [dyn.joint_torque[k, s] @ step / motion.dt for k in (t, t + 1)]
+    phi_power = [dyn.joint_force[k, s] @ move / motion.dt for k in (t, t + 1)]
+    assert costs.g_tau[t, s] == pytest.approx(0.5 * (tau_power[0] ** 2 + tau_power[1] ** 2))
+    assert costs.g_phi[t, s] == pytest.approx(0.5 * (phi_power[0] ** 2 + phi_power[1] ** 2))
     assert costs.g[t] == pytest.approx(costs.g_tau[t].sum() + costs.g_phi[t].sum())
     # A leaf segment with no ground contact carries only itself: there h equals g exactly.
     hand = b.segment_names.index("hand_l")
