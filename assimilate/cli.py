@@ -11,6 +11,8 @@ one-line message on stderr and exit code 2; nothing is written.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import os
 import sys
 import tempfile
@@ -37,8 +39,15 @@ def _require_bpy():
                          "test env (python3 tools/testenv.py python blender-5.2) or pip install bpy") from None
 
 
-def _add_clip_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="standard", help="preset name from presets/ or a JSON file (default: standard)")
+def _add_clip_options(parser: argparse.ArgumentParser, many: bool = False) -> None:
+    if many:
+        parser.add_argument("--preset", dest="preset_list", action="append", default=None, metavar="NAME|FILE",
+                            help="a character: preset name from presets/ or a JSON file (repeatable; default: "
+                                 "standard, strong-muscles and weak-segments)")
+        parser.set_defaults(preset="standard")
+    else:
+        parser.add_argument("--preset", default="standard",
+                            help="preset name from presets/ or a JSON file (default: standard)")
     parser.add_argument("--rate", type=float, default=30.0, help="working state rate in Hz (default: 30)")
     parser.add_argument("--cutoff", type=float, default=6.0, help="low-pass filter cut-off in Hz, 0 = off (default: 6)")
     parser.add_argument("--units", default="auto", help="units of the file: auto, m, cm or cmu (default: auto)")
@@ -122,12 +131,229 @@ def command_dynamics(args) -> int:
     return 0
 
 
+PAPER_PRESETS = ("standard", "strong-muscles", "weak-segments")
+
+
+def _parse_vector(text: str, what: str) -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise UsageError(f"{what} takes three numbers X,Y,Z in metres, got '{text}'") from None
+    if values.shape != (3,) or not np.isfinite(values).all():
+        raise UsageError(f"{what} takes three finite numbers X,Y,Z in metres, got '{text}'")
+    return values
+
+
+def _parse_strengths(items, what: str) -> dict:
+    from .engine.parts import PART_NAMES
+
+    values = {}
+    for item in items or []:
+        part, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"{what} takes PART=VALUE, got '{item}'")
+        if part not in PART_NAMES:
+            raise UsageError(f"unknown part '{part}' in {what} (parts: {', '.join(PART_NAMES)})")
+        try:
+            number = float(value)
+        except ValueError:
+            raise UsageError(f"{what} {part} must be a number, got '{value}'") from None
+        if not np.isfinite(number) or number <= 0:
+            raise UsageError(f"{what} {part} must be a finite number > 0, got '{value}'")
+        values[part] = number
+    return values
+
+
+def _characters(args) -> dict:
+    """Presets by name, plus a 'custom' character when --cm/--cb are given."""
+    names = args.preset_list or list(PAPER_PRESETS)
+    presets = {}
+    for name in names:
+        preset = load_preset(name)
+        if args.mass is not None:
+            from dataclasses import replace
+
+            preset = replace(preset, mass=args.mass)
+        presets[preset.name] = preset
+    cm, cb = _parse_strengths(args.cm, "--cm"), _parse_strengths(args.cb, "--cb")
+    if cm or cb:
+        base = presets.get("standard") or load_preset("standard")
+        presets["custom"] = base.with_strengths(cm, cb)
+    return presets
+
+
+def _state_at_frame(analysis, frame, what: str) -> int:
+    frames = analysis.info.source_frames
+    if frame is None:
+        return 0
+    if not (frames[0] - 1e-6 <= frame <= frames[-1] + 1e-6):
+        raise UsageError(f"{what} {frame:g} is outside the clip (frames {frames[0]:g} to {frames[-1]:g})")
+    return int(np.argmin(np.abs(frames - frame)))
+
+
+def _output_path(path: str, suffix: str, what: str) -> Path:
+    path = Path(path)
+    if path.suffix.lower() != suffix:
+        raise UsageError(f"{what} must name a {suffix} file, got {path}")
+    if not path.parent.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
 def command_run(args) -> int:
-    source = Path(args.source)
-    analysis = _analyse(source, args)
-    print_summary(source.name, analysis)
-    print("stages     not implemented yet (identify, complement, compose, adapt: see the stages issue)")
+    import json
+
+    from .engine.stages.experiment import generate, goal_from_offset, rest_state
+    from .engine.stages.states import take
+
+    # Everything the user gave is checked before anything is imported or written.
+    offset = _parse_vector(args.goal_offset, "--goal-offset")
+    characters = _characters(args)
+    if args.start not in (None, "rest"):
+        raise UsageError(f"--start takes 'rest', got '{args.start}'")
+    if (args.goal_clip is None) != (args.goal_frame is None):
+        raise UsageError("--goal-clip and --goal-frame go together")
+    out = _output_path(args.out, ".blend", "--out")
+    report_path = _output_path(args.report or str(out.with_suffix(".json")), ".json", "--report")
+    bvh_path = _output_path(args.bvh, ".bvh", "--bvh") if args.bvh else None
+    _require_bpy()
+    import bpy
+
+    from .blender import stage_actions
+    from .blender.bvh import export_bvh, new_empty_scene
+    from .blender.clips import analyse_action, analyse_bvh, import_clip
+
+    options = _options(args)
+    standard_preset = characters.get("standard") or load_preset("standard")
+    new_empty_scene()
+    source_path = Path(args.source)
+    obj, analysis = analyse_bvh(source_path, standard_preset, options)
+    source_action = obj.animation_data.action
+    body = analysis.body
+    source = analysis.motion
+
+    def other_clip(path, frame, what):
+        other = import_clip(path)
+        try:
+            if [b.name for b in other.data.bones] != [b.name for b in obj.data.bones]:
+                raise UsageError(f"{path} has another skeleton than the source (the bone names differ)")
+            clip = analyse_action(other, other.animation_data.action, standard_preset, options)
+            return take(clip.motion, _state_at_frame(clip, frame, what))
+        finally:
+            data, action = other.data, other.animation_data.action
+            bpy.data.objects.remove(other)
+            bpy.data.armatures.remove(data)
+            bpy.data.actions.remove(action)
+
+    if args.start == "rest":
+        start = rest_state(body, analysis.dynamics.contact_model, source.root_position[0])
+        start = type(start)(source.dt, start.root_position, start.rotation)
+    elif args.start_clip:
+        start = other_clip(args.start_clip, args.start_frame, "--start-frame")
+    else:
+        start = take(source, _state_at_frame(analysis, args.start_frame, "--start-frame"))
+    pose = other_clip(args.goal_clip, args.goal_frame, "--goal-frame") if args.goal_clip else None
+    goal = goal_from_offset(body, start, offset, pose)
+    bodies = {name: (body if name == "standard" and preset == standard_preset else body.with_preset(preset))
+              for name, preset in characters.items()}
+    if "standard" in bodies:
+        bodies["standard"] = body
+    generation = generate(body, source, analysis.dynamics.contact_model, start, goal, bodies,
+                          source_frames=analysis.info.source_frames, budget=args.search_budget)
+
+    # Blender: one new Action per stage result and character; the source action is left as it is.
+    scene = bpy.context.scene
+    frame_start = float(scene.frame_start)
+    composition = generation.composition
+    stem = source_path.stem
+    ident = generation.identification
+    reused = take(generation.placed_source, np.arange(ident.s_star, ident.s_star_star + 1))
+    stage_actions.write_motion(obj, analysis, reused, f"{stem} | identify | M_R",
+                               frame_start=stage_actions.state_frame(composition.reused[0], source.rate, frame_start))
+    for label, (lo, hi) in (("M_C0", (0, composition.reused[0] + 1)),
+                            ("M_C1", (composition.reused[1] - 1, composition.motion.state_count))):
+        piece = take(composition.motion, np.arange(lo, hi))
+        stage_actions.write_motion(obj, analysis, piece, f"{stem} | complement | {label}",
+                                   frame_start=stage_actions.state_frame(lo, source.rate, frame_start))
+    written = {}
+    for name, motion in generation.adapted.items():
+        stage = "compose" if name == "standard" else "adapt"
+        written[name] = stage_actions.write_motion(obj, analysis, motion, f"{stem} | {stage} | {name}",
+                                                   frame_start=frame_start)
+    last = scene.frame_start + int(round((composition.motion.state_count - 1) * stage_actions.scene_fps(scene)
+                                         / source.rate))
+    scene.frame_end = max(scene.frame_end, last)
+    stage_actions.add_markers({"I": 0, "S*": composition.reused[0], "S**": composition.reused[1] - 1,
+                               "G": composition.motion.state_count - 1}, source.rate, frame_start)
+    source_action.use_fake_user = True
+    final = written.get("standard") or next(iter(written.values()))
+    obj.animation_data.action = final
+    if hasattr(obj.animation_data, "action_slot") and len(final.slots):
+        obj.animation_data.action_slot = final.slots[0]
+
+    report = generation.report
+    report["source"] = {"clip": source_path.name, "frames": len(analysis.info.source_frames),
+                        "rate_hz": analysis.info.source_rate, "states": source.state_count,
+                        "state_rate_hz": source.rate}
+    report["characters"] = {name: preset.to_json() for name, preset in characters.items()}
+    report["actions"] = [a.name for a in bpy.data.actions if a != source_action]
+    _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last)
+    _print_run(report, out, report_path)
     return 0
+
+
+def _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last) -> None:
+    """Write the .blend, the report and the BVH files, each through a temporary name."""
+    import json
+
+    import bpy
+
+    from .blender.bvh import export_bvh
+
+    temporary = []
+    try:
+        if bvh_path is not None:
+            for name, action in written.items():
+                path = bvh_path if len(written) == 1 else bvh_path.with_name(f"{bvh_path.stem}-{name}.bvh")
+                obj.animation_data.action = action
+                if hasattr(obj.animation_data, "action_slot") and len(action.slots):
+                    obj.animation_data.action_slot = action.slots[0]
+                part = path.with_name(path.name + ".part")
+                export_bvh(obj, part, scene.frame_start, last)
+                temporary.append((part, path))
+        part = report_path.with_name(report_path.name + ".part")
+        part.write_text(json.dumps(report, indent=1, default=float))
+        temporary.append((part, report_path))
+        blend_part = out.with_name(out.stem + ".part.blend")
+        with contextlib.redirect_stdout(io.StringIO()):  # Blender's "Info: Saved copy as ..." line
+            bpy.ops.wm.save_as_mainfile(filepath=str(blend_part), copy=True)
+        temporary.append((blend_part, out))
+        for part, path in temporary:
+            os.replace(part, path)
+        temporary = []
+    finally:
+        for part, _ in temporary:
+            if part.exists():
+                part.unlink()
+
+
+def _print_run(report: dict, out: Path, report_path: Path) -> None:
+    ident, lengths, seconds = report["identify"], report["lengths"], report["seconds"]
+    print(f"identify   S* = frame {ident['s_star']:.0f}, S** = frame {ident['s_star_star']:.0f}: "
+          f"M_R {lengths['M_R']} states of the source's {lengths['M_S']}")
+    print(f"complement M_C0 {lengths['M_C0']} states, M_C1 {lengths['M_C1']} states "
+          f"(expanded {report['search']['expanded'][0]} + {report['search']['expanded'][1]} nodes; gap cost "
+          + ", ".join(f"{b:.3g} -> {a:.3g}" for b, a in zip(report["search"]["gap_cost_before"],
+                                                        report["search"]["gap_cost_after"])) + ")")
+    print(f"compose    M_T {lengths['M_T']} states; h/g {report['costs']['h_over_g']:.3f}")
+    print(f"seconds    identify {seconds['identify']:.3f}, complement {seconds['complement']:.3f}, "
+          f"compose {seconds['compose']:.4f} (the paper: about 10 s for these three); adapt "
+          + ", ".join(f"{k} {v:.3f}" for k, v in seconds["adapt"].items()) + " (the paper: about 30 s each)")
+    for name, q in report["quality"].items():
+        print(f"quality    {name:15s} goal {q['goal_root_error_cm']:.2f} cm / {q['goal_joint_error_deg']:.2f} deg, "
+              f"junction jump {q['junction_jump_ratio']:.2f} x source p95, skate {q['foot_skate_cm_per_frame']:.2f} "
+              f"cm/state, penetration {q['penetration_cm']:.1f} cm, residual peak {q['residual_force_peak_N']:.0f} N")
+    print(f"wrote      {out} and {report_path}")
 
 
 def command_presets(args) -> int:
@@ -145,9 +371,25 @@ def build_parser() -> argparse.ArgumentParser:
     dynamics.add_argument("--out", required=True, help="the .npz file to write")
     _add_clip_options(dynamics)
     dynamics.set_defaults(handler=command_dynamics)
-    run = commands.add_parser("run", help="the paper's experiment on a source clip (default: the bundled walk)")
+    run = commands.add_parser("run", help="the four stages on a source clip (default: the paper's experiment)")
     run.add_argument("--source", default=str(DEFAULT_CLIP), help="source clip (default: the bundled CMU 131_01)")
-    _add_clip_options(run)
+    run.add_argument("--start-frame", type=float, default=None, help="start state I: this frame of the source "
+                     "(default: its first), or of --start-clip")
+    run.add_argument("--start", default=None, help="'rest': start from the rest pose")
+    run.add_argument("--start-clip", default=None, help="take I from a frame of this clip (same skeleton)")
+    run.add_argument("--goal-offset", default="0,3,0", help="G = I moved by X,Y,Z metres (sideways to the right, "
+                     "forward, up) relative to where I faces (default: 0,3,0 = 3 m ahead)")
+    run.add_argument("--goal-clip", default=None, help="take G's pose from a frame of this clip (with --goal-frame)")
+    run.add_argument("--goal-frame", type=float, default=None, help="the frame of --goal-clip")
+    run.add_argument("--cm", action="append", default=[], metavar="PART=VALUE",
+                     help="muscle strength of a part for an extra 'custom' character (repeatable)")
+    run.add_argument("--cb", action="append", default=[], metavar="PART=VALUE",
+                     help="segment strength of a part for the 'custom' character (repeatable)")
+    run.add_argument("--out", default=str(REPO / "out" / "assimilate.blend"), help="the .blend to write")
+    run.add_argument("--bvh", default=None, help="also write the final motion(s) with Blender's BVH exporter")
+    run.add_argument("--report", default=None, help="the JSON report (default: next to --out)")
+    run.add_argument("--search-budget", type=int, default=400, help="nodes the complement search may expand")
+    _add_clip_options(run, many=True)
     run.set_defaults(handler=command_run)
     presets = commands.add_parser("presets", help="list the character presets")
     presets.set_defaults(handler=command_presets)

@@ -1,0 +1,41 @@
+"""The stages' results into Blender: one new Action per stage result and character, markers.
+
+Never touches the source action: every result is written to a new Action (see
+``armature_data.write_action``), which keeps the previously assigned one with a fake user.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import bpy
+
+from ..engine.motion import Motion, pose_channels
+from ..engine.stages.compose import resample_for_output
+from .armature_data import skeleton_from_armature, write_action
+
+
+def scene_fps(scene) -> float:
+    return scene.render.fps / scene.render.fps_base
+
+
+def write_motion(obj, analysis, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
+    """Write ``motion`` (states at the working rate) as a new Action at the scene's frame rate."""
+    skeleton = skeleton_from_armature(obj)
+    frames = resample_for_output(motion, scene_fps(bpy.context.scene))
+    location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, frames)
+    bones = [skeleton.names[k] for k in np.flatnonzero(driven)]
+    return write_action(obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+
+
+def state_frame(state_index: int, motion_rate: float, frame_start: float) -> int:
+    """The scene frame where a working-rate state lands."""
+    return int(round(frame_start + state_index * scene_fps(bpy.context.scene) / motion_rate))
+
+
+def add_markers(marks: dict, motion_rate: float, frame_start: float) -> None:
+    """Timeline markers ``{name: state index}`` (replacing older ones of the same names)."""
+    markers = bpy.context.scene.timeline_markers
+    for name, index in marks.items():
+        for old in [m for m in markers if m.name == name]:
+            markers.remove(old)
+        markers.new(name, frame=state_frame(index, motion_rate, frame_start))

@@ -1,0 +1,1 @@
+"""The paper's four stages: identify, complement, compose, adapt (pure numpy/scipy)."""

@@ -1,0 +1,289 @@
+"""Stage 2, complement: insert states into a gap (s0, s1) until every transition is natural.
+
+The search (the paper's A*-style procedure, made exact):
+
+- A node is a chain s0, x_1, ..., x_k of inserted states. Its cost so far is the sum of the step
+  costs of its transitions, where a transition costs ``max(g, tau)``: ``tau``, the *natural
+  threshold*, is the 95th percentile of the source clip's own transition costs g. Below it a
+  transition is as natural as the capture, and every state spent costs at least that much, so
+  the search trades smoothness against length instead of inserting states forever.
+- Nodes are expanded in order of cost so far + estimate to go. The estimate uses the paper's cheap
+  cost h: ``n * max(tau, h(one natural step from x_k towards s1))``, n being the fewest natural
+  steps still needed (the root and every joint moving no faster than the source's 95th percentile).
+- A node is a goal when its direct transition to s1 is natural (``g(x_k, s1) <= tau``).
+- Successors of x_k (the paper's "change the angles of the joints adjacent to the joint with the
+  largest transition cost"): the root and every joint move 1/m of the way to s1, m = n, n+1, n+2;
+  then for each of the two joints with the largest cost in (x_k, s1), the joints adjacent to it
+  (itself, its parent and its children) move at half or twice that pace instead.
+- A transition inside the chain is costed in the window (x_k-1, x_k, x_k+1, extrapolated next),
+  the last one in (x_k, s1 and the state after s1).
+- The budget bounds the number of expanded nodes; running out raises :class:`SearchBudgetError`.
+
+Steepest descent then refines the states found (:func:`refine`), each in turn, with batched
+finite-difference gradients of the chain's total g.
+"""
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..motion import Motion
+from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
+from .identify import StageError
+from .states import batch, interpolate, join, slerp, take
+from .transitions import Evaluator
+
+DEFAULT_BUDGET = 400
+TOP_JOINTS = 2
+MAX_INSERTED = 90
+BEAM = 256
+PROBE_STEPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 90)
+
+
+class SearchBudgetError(StageError):
+    """The complement search ran out of its budget before the gap became natural."""
+
+
+@dataclass(frozen=True)
+class Complement:
+    """Inserted states and what the search did.
+
+    Attributes:
+        states: the k inserted states (a Motion of length k, possibly 0).
+        expanded: nodes expanded. path_cost: the search's cost of the chain (sum of max(g, tau)).
+        gap_cost_before: g of the direct transition s0 -> s1 (in context).
+        gap_cost_after: sum of g over the chain s0 -> x_1 ... -> s1 (in context), after refinement.
+    """
+
+    states: Motion
+    expanded: int
+    path_cost: float
+    gap_cost_before: float
+    gap_cost_after: float
+
+
+@dataclass
+class _Node:
+    state: Motion          # x_k, one state
+    previous: Motion       # x_k-1 (or the state before s0), for windows
+    parent: "_Node | None"
+    cost: float            # sum of step costs so far
+    depth: int
+
+
+def _extrapolate(a: Motion, b: Motion) -> Motion:
+    """The state after b at constant velocity (batched over a leading axis)."""
+    root = 2 * b.root_position - a.root_position
+    rotation = slerp(a.rotation, b.rotation, np.full(a.rotation.shape[:-1], 2.0))
+    return Motion(a.dt, root, rotation)
+
+
+@dataclass(frozen=True)
+class Pace:
+    """How far the source moves in one natural step: root (m) and each segment's rotation (rad).
+
+    95th percentiles of the source's own per-state steps; they set how many steps a gap needs.
+    """
+
+    root: float
+    joint: np.ndarray  # (B,)
+
+    @classmethod
+    def of(cls, motion: Motion, joint_step: np.ndarray) -> "Pace":
+        root = np.linalg.norm(np.diff(motion.root_position, axis=-2), axis=-1)
+        angle = np.linalg.norm(joint_step, axis=-1)  # (T-1, B)
+        return cls(max(float(np.percentile(root, 95)), 1e-3), np.maximum(np.percentile(angle, 95, axis=0), 1e-3))
+
+    def steps(self, a: Motion, b: Motion) -> np.ndarray:
+        """``(N,)`` the fewest natural steps from each state of batch ``a (N, 1)`` to the single state b."""
+        root = np.linalg.norm(b.root_position[..., 0, :] - a.root_position[..., 0, :], axis=-1) / self.root
+        relative = quat_multiply(quat_conjugate(a.rotation[..., 0, :, :]), b.rotation[..., 0, :, :])
+        angle = np.linalg.norm(quat_to_rotvec(relative), axis=-1) / self.joint
+        return np.maximum(np.ceil(np.maximum(root, angle.max(axis=-1)) - 1e-9), 1.0)
+
+
+def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
+           pace: Pace, *, budget: int = DEFAULT_BUDGET, use_h: bool = True, steps_scale: float = 1.0,
+           top_joints: int = TOP_JOINTS, max_inserted: int = MAX_INSERTED, beam: int = BEAM) -> tuple:
+    """A* over inserted states between ``s0`` and ``s1``: ``(inserted states, expanded, path cost)``.
+
+    ``before`` is the state before s0 and ``after`` the state after s1 (context for accelerations).
+    A transition costs ``1 + g / tau`` (a state of time plus its effort against the natural
+    threshold). The estimate to go from x is ``k n (1 + h / tau)``: n natural steps still needed,
+    ``k = steps_scale`` the gap's measured ratio of steps needed to that count, and h the cheap cost
+    of one natural step from x towards s1. ``use_h=False`` makes the estimate 0 (uniform-cost
+    search), for checks. The frontier keeps the ``beam`` best nodes.
+    """
+    tau = float(threshold)
+    direct = evaluator.costs(join(before, s0, s1, after))
+    if direct.g[0, 1] <= tau:
+        return take(s0, []), 0, 1.0 + float(direct.g[0, 1]) / tau
+    parents = np.asarray(evaluator.body.parents)
+    count = len(parents)
+    adjacent = [np.flatnonzero((np.arange(count) == j) | (parents == j) | (np.arange(count) == parents[j]))
+                for j in range(count)]
+    frontier = [(0.0, 0, _Node(s0, before, None, 0.0, 0), direct.g_tau[0, 1] + direct.g_phi[0, 1])]
+    counter, expanded = 1, 0
+    while frontier:
+        f, _, node, cost_to_s1 = heapq.heappop(frontier)
+        if cost_to_s1 is None:  # a goal: its last transition into s1 is natural
+            return _chain_states(node), expanded, f
+        if expanded >= budget:
+            break
+        expanded += 1
+        if node.depth >= max_inserted:
+            continue
+        # successors: 1/m of the way to s1 for m around the steps still needed; the costliest
+        # joints (and their neighbours) at half or twice that pace
+        needed = int(pace.steps(_batched(node.state, 1), s1)[0])
+        worst = np.argsort(cost_to_s1)[::-1][:top_joints]
+        root_fraction, joint_fraction = [], []
+        for m in range(max(needed, 2), max(needed, 2) + 3):
+            alpha = 1.0 / m
+            base = np.full(count, alpha)
+            root_fraction.append(alpha)
+            joint_fraction.append(base)
+            for j in worst:
+                for joint_pace in (0.5 * alpha, min(1.0, 2.0 * alpha)):
+                    varied = base.copy()
+                    varied[adjacent[j]] = joint_pace
+                    root_fraction.append(alpha)
+                    joint_fraction.append(varied)
+        n = len(root_fraction)
+        children = interpolate(node.state, s1, np.array(root_fraction), np.array(joint_fraction))  # (N, 1, ...)
+        previous, here, target = _batched(node.previous, n), _batched(node.state, n), _batched(s1, n)
+        remaining = pace.steps(children, s1)
+        probe = interpolate_batch(children, target, 1.0 / remaining)   # one natural step towards s1
+        windows = [join(previous, here, children, _extrapolate(here, children)),  # x_k -> child: g
+                   join(here, children, target, _batched(after, n)),             # child -> s1: goal test
+                   join(children, children, probe, probe)]                       # one step: h
+        costs = evaluator.costs(Motion(s0.dt, np.concatenate([w.root_position for w in windows]),
+                                       np.concatenate([w.rotation for w in windows])))
+        step_g, final_g = costs.g[:n, 1], costs.g[n:2 * n, 1]
+        final_segments = costs.g_tau[n:2 * n, 1] + costs.g_phi[n:2 * n, 1]
+        estimate = steps_scale * remaining * (1.0 + costs.h[2 * n:, 1] / tau) if use_h else np.zeros(n)
+        for c in range(n):
+            child = _Node(Motion(s0.dt, children.root_position[c], children.rotation[c]),
+                          node.state, node, node.cost + 1.0 + float(step_g[c]) / tau, node.depth + 1)
+            if final_g[c] <= tau:
+                heapq.heappush(frontier, (child.cost + 1.0 + float(final_g[c]) / tau, counter, child, None))
+            else:
+                heapq.heappush(frontier, (child.cost + float(estimate[c]), counter, child, final_segments[c]))
+            counter += 1
+        if len(frontier) > 2 * beam:
+            frontier = heapq.nsmallest(beam, frontier)
+            heapq.heapify(frontier)
+    raise SearchBudgetError(
+        f"the complement search found no natural way into the gap within {budget} expanded states "
+        "(raise the search budget, or choose a start or goal closer to the source motion)")
+
+
+def _batched(state: Motion, n: int) -> Motion:
+    """A single state repeated as a batch ``(n, 1, ...)`` (views, no copies)."""
+    return Motion(state.dt, np.broadcast_to(state.root_position, (n,) + state.root_position.shape),
+                  np.broadcast_to(state.rotation, (n,) + state.rotation.shape))
+
+
+def interpolate_batch(a: Motion, b: Motion, fraction: np.ndarray) -> Motion:
+    """Batches of single states ``(N, 1)``: each a moved by ``fraction (N,)`` of the way to b."""
+    root = a.root_position + fraction[:, None, None] * (b.root_position - a.root_position)
+    rotation = slerp(a.rotation, b.rotation, np.broadcast_to(fraction[:, None, None], a.rotation.shape[:-1]))
+    return Motion(a.dt, root, rotation)
+
+
+def steps_by_uniform_probe(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion,
+                           threshold: float) -> int:
+    """The fewest evenly spaced inserted states (of :data:`PROBE_STEPS`) that make every transition
+    of the gap natural, all probes in one batch; the largest probe when none does."""
+    chains = []
+    longest = PROBE_STEPS[-1]
+    for k in PROBE_STEPS:
+        fraction = np.arange(1, k + 1) / (k + 1)
+        inner = interpolate(s0, s1, fraction, np.tile(fraction[:, None], (1, s0.rotation.shape[-2])))
+        inner = Motion(s0.dt, inner.root_position[:, 0], inner.rotation[:, 0])
+        pad = take(s1, np.zeros(longest - k, dtype=int))  # equal lengths: s1 held still after the gap
+        chains.append(join(before, s0, inner, s1, *( [pad] if longest > k else []), after))
+    g = evaluator.costs(batch(chains)).g
+    for row, k in enumerate(PROBE_STEPS):
+        if g[row, 1:k + 2].max() <= threshold:
+            return k
+    return longest
+
+
+def _chain_states(node: _Node) -> Motion:
+    states = []
+    while node.parent is not None:
+        states.append(node.state)
+        node = node.parent
+    return join(*states[::-1]) if states else take(node.state, [])
+
+
+def chain_cost(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion,
+               after: Motion) -> float:
+    """Sum of g over the transitions s0 -> inserted ... -> s1, in context."""
+    chain = join(before, s0, inserted, s1, after) if inserted.state_count else join(before, s0, s1, after)
+    g = evaluator.costs(chain).g[0]
+    return float(g[1:-1].sum())
+
+
+def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
+           sweeps: int = 2, epsilon: float = 1e-3) -> Motion:
+    """Steepest descent on the inserted states, one state at a time (block coordinates).
+
+    Each state's root position (m) and segment rotations (rad, as small rotation vectors) move
+    along the negative gradient of the chain's total g, with a backtracking line search over a
+    few step lengths evaluated in one batch. A step is only taken when it lowers the cost.
+    """
+    k = inserted.state_count
+    if k == 0:
+        return inserted
+    chain = join(before, s0, inserted, s1, after)
+    root, rotation = chain.root_position.copy(), chain.rotation.copy()
+    B = rotation.shape[1]
+    params = 3 + 3 * B
+    for _ in range(sweeps):
+        for m in range(2, 2 + k):  # chain index of inserted state m-2
+            lo, hi = max(0, m - 3), min(chain.state_count, m + 4)
+            local_root, local_rot = root[lo:hi], rotation[lo:hi]
+            centre = m - lo
+
+            def cost_of(deltas):  # deltas (N, params) -> local chain costs (N,)
+                n = len(deltas)
+                r = np.broadcast_to(local_root, (n,) + local_root.shape).copy()
+                q = np.broadcast_to(local_rot, (n,) + local_rot.shape).copy()
+                r[:, centre] += deltas[:, :3]
+                q[:, centre] = quat_multiply(q[:, centre], rotvec_to_quat(deltas[:, 3:].reshape(n, B, 3)))
+                g = evaluator.costs(Motion(chain.dt, r, q)).g
+                return g[:, 1:-1].sum(axis=1)
+
+            probes = np.vstack((np.zeros(params), epsilon * np.eye(params)))
+            values = cost_of(probes)
+            gradient = (values[1:] - values[0]) / epsilon
+            norm = np.linalg.norm(gradient)
+            if not np.isfinite(norm) or norm == 0.0:
+                continue
+            direction = -gradient / norm
+            steps = np.array([0.001, 0.003, 0.01, 0.03, 0.1])  # m / rad along the unit direction
+            trial = cost_of(steps[:, None] * direction[None, :])
+            best = int(np.argmin(trial))
+            if trial[best] < values[0]:
+                delta = steps[best] * direction
+                root[m] += delta[:3]
+                rotation[m] = quat_multiply(rotation[m], rotvec_to_quat(delta[3:].reshape(B, 3)))
+    return Motion(chain.dt, root[2:2 + k], rotation[2:2 + k])
+
+
+def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
+               pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2) -> Complement:
+    """Search, then refine: the inserted states of the gap (s0, s1)."""
+    cost_before = chain_cost(evaluator, before, s0, take(s0, []), s1, after)
+    uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold)
+    scale = max(1.0, uniform / float(pace.steps(_batched(s0, 1), s1)[0]))
+    states, expanded, path_cost = search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
+                                         steps_scale=scale, max_inserted=max(8, 2 * uniform))
+    refined = refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps)
+    if chain_cost(evaluator, before, s0, refined, s1, after) <= chain_cost(evaluator, before, s0, states, s1, after):
+        states = refined
+    return Complement(states, expanded, path_cost, cost_before, chain_cost(evaluator, before, s0, states, s1, after))

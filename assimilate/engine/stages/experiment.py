@@ -1,0 +1,141 @@
+"""The whole method on one request: identify, complement, compose, then adapt to each character.
+
+Placement of the source (docs/MODEL.md): the capture's floor plane is levelled (each state's root
+height is corrected by the plane's rise under it), then the source is turned about the vertical
+and moved on the ground so that its first state stands where I stands, facing where I faces. The
+target motion's floor is level, at the height of the source's floor under I.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..body import Body
+from ..contact import ContactModel
+from ..motion import Motion
+from .adapt import adapt
+from .complement import DEFAULT_BUDGET, Pace, complement
+from .compose import Composition, compose
+from .identify import Identification, StageError, identify
+from .quality import quality, range_of_motion, velocity_jumps
+from .states import heading, take, turn_and_move
+from .transitions import Evaluator, hold_ends, natural_threshold
+
+GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
+
+
+@dataclass
+class Generation:
+    """Everything the stages made, for the Blender layer and the report."""
+
+    placed_source: Motion
+    contact: ContactModel
+    threshold: float
+    identification: Identification
+    complements: tuple
+    composition: Composition
+    adapted: dict = field(default_factory=dict)   # character -> Motion
+    report: dict = field(default_factory=dict)
+
+
+def level_and_place(body: Body, source: Motion, source_contact: ContactModel, start: Motion) -> tuple:
+    """The source levelled and placed at I (see the module docstring), and the target floor."""
+    xy = source.root_position[:, :2]
+    rise = source_contact.floor_height(xy) - source_contact.floor_height(start.root_position[0, :2])
+    levelled = Motion(source.dt, source.root_position - np.stack((0 * rise, 0 * rise, rise), -1), source.rotation)
+    yaw = float(heading(body, take(start, 0))[0] - heading(body, take(levelled, 0))[0])
+    pivot = levelled.root_position[0].copy()
+    shift = np.array([*(start.root_position[0, :2] - pivot[:2]), 0.0])
+    placed = turn_and_move(body, levelled, yaw, pivot, shift)
+    floor = float(source_contact.floor_height(start.root_position[0, :2]))
+    return placed, replace(source_contact, floor=floor, slope=np.zeros(2))
+
+
+def generate(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
+             characters: dict, *, source_frames: np.ndarray | None = None, budget: int = DEFAULT_BUDGET) -> Generation:
+    """Run the four stages; ``characters`` maps names to bodies (same geometry, other presets)."""
+    seconds = {}
+    clock = time.perf_counter()
+    placed, contact = level_and_place(standard, source, source_contact, start)
+    path = np.linalg.norm(placed.root_position[:, :2] - start.root_position[0, :2], axis=-1)
+    nearest = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()
+    if nearest > GOAL_REACH:
+        raise StageError(f"the goal is {nearest:.1f} m from anywhere the source goes (it reaches "
+                         f"{path.max():.1f} m from the start); choose a goal within {GOAL_REACH:g} m of its path")
+    evaluator = Evaluator(standard, contact)
+    source_costs = evaluator.costs(placed)
+    threshold = natural_threshold(source_costs.g[0])
+    ident = identify(evaluator, placed, start, goal)
+    seconds["identify"] = time.perf_counter() - clock
+
+    clock = time.perf_counter()
+    i, j = ident.s_star, ident.s_star_star
+    pace = Pace.of(placed, evaluator.dynamics(placed).kinematics.joint_step)
+    c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget)
+    c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget)
+    seconds["complement"] = time.perf_counter() - clock
+
+    clock = time.perf_counter()
+    composition = compose(start, c0.states, placed, i, j, c1.states, goal)
+    seconds["compose"] = time.perf_counter() - clock
+    generation = Generation(placed, contact, threshold, ident, (c0, c1), composition)
+
+    frames = source_frames if source_frames is not None else np.arange(source.state_count)
+    jumps_p95 = float(np.percentile(velocity_jumps(evaluator.dynamics(placed))[1:-1], 95))
+    motion = composition.motion
+    costs = evaluator.costs(hold_ends(motion))
+    report = {
+        "identify": {"s_star": float(frames[i]), "s_star_star": float(frames[j]),
+                     "s_star_state": i, "s_star_star_state": j,
+                     "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},
+        "lengths": {"M_S": source.state_count, "M_R": j - i + 1, "M_C0": c0.states.state_count,
+                    "M_C1": c1.states.state_count, "M_T": motion.state_count},
+        "seconds": {**seconds, "adapt": {}},
+        "costs": {"g": float(costs.g.sum()), "h": float(costs.h.sum()),
+                  "h_over_g": float(costs.h.sum() / max(costs.g.sum(), 1e-30)),
+                  "natural_threshold": threshold},
+        "search": {"expanded": [c0.expanded, c1.expanded], "gap_cost_before": [c0.gap_cost_before, c1.gap_cost_before],
+                   "gap_cost_after": [c0.gap_cost_after, c1.gap_cost_after], "budget": budget},
+        "quality": {}, "range_of_motion": {},
+    }
+    for name, body in characters.items():
+        clock = time.perf_counter()
+        if name == "standard" and body is standard:
+            adapted = motion
+        else:
+            adapted = adapt(evaluator, Evaluator(body, contact), motion).motion
+        report["seconds"]["adapt"][name] = time.perf_counter() - clock
+        generation.adapted[name] = adapted
+        dyn = Evaluator(body, contact).dynamics(hold_ends(adapted))
+        report["quality"][name] = quality(body, dyn, adapted, goal, composition.junctions, jumps_p95)
+        report["range_of_motion"][name] = range_of_motion(body, adapted)
+    generation.report = report
+    return generation
+
+
+
+def rest_state(body: Body, contact: ContactModel, at: np.ndarray) -> Motion:
+    """The rest pose as a state: root above ``at`` (3,) horizontally, soles on the floor."""
+    from ..contact import sole_positions
+    from ..kinematics import forward_kinematics
+
+    rotation = np.zeros((1, body.segment_count, 4))
+    rotation[..., 0] = 1.0
+    state = Motion(1.0, np.array([[at[0], at[1], 0.0]]), rotation)
+    _, frames, position = forward_kinematics(body, state)
+    soles = sole_positions(body, position, frames)[0]
+    lift = float(np.max(contact.floor_height(soles[..., :2]) + contact.clearance - soles[..., 2]))
+    return Motion(1.0, state.root_position + [0.0, 0.0, lift], rotation)
+
+
+def goal_from_offset(body: Body, start: Motion, offset, pose: Motion | None = None) -> Motion:
+    """G: ``pose`` (default: I's) with its root at I's moved by ``offset`` = (right, forward, up) m,
+    relative to the direction I faces."""
+    from .states import offset_in_world
+
+    pose = start if pose is None else pose
+    yaw = float(heading(body, take(start, 0))[0])
+    root = start.root_position[:1] + offset_in_world(yaw, offset)
+    return Motion(start.dt, root, pose.rotation[:1].copy())

@@ -1,0 +1,56 @@
+"""Transition costs of candidate state sequences, many at once.
+
+A transition's g and h need the accelerations at its two states, so a transition (a, b) is
+evaluated inside a short *window* (before a, a, b, after b). The engine's inverse dynamics runs on
+a whole batch of windows ``(N, W)`` in one call; :func:`window_costs` returns the costs of every
+transition of every window.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..body import Body
+from ..contact import ContactModel
+from ..costs import TransitionCosts, transition_costs
+from ..dynamics import Dynamics, inverse_dynamics
+from ..motion import Motion
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """Costs on one body over one floor: what the stages call for every candidate.
+
+    Attributes:
+        body: the character. contact: the floor and contact thresholds of the target motion.
+    """
+
+    body: Body
+    contact: ContactModel
+
+    def dynamics(self, motion: Motion) -> Dynamics:
+        """Inverse dynamics of a sequence ``(T)`` or batch ``(N, T)`` on this body and floor."""
+        return inverse_dynamics(self.body, motion, self.contact)
+
+    def costs(self, windows: Motion) -> TransitionCosts:
+        """Per-transition, per-segment costs ``(N, W-1, B)`` of a batch of windows ``(N, W)``."""
+        if windows.root_position.ndim == 2:
+            windows = Motion(windows.dt, windows.root_position[None], windows.rotation[None])
+        return transition_costs(self.dynamics(windows))
+
+    def chain_g(self, chain: Motion) -> np.ndarray:
+        """g of every transition ``(T-1,)`` of one sequence, its first and last states held still."""
+        padded = hold_ends(chain)
+        return self.costs(padded).g[0, 1:-1]
+
+
+def hold_ends(chain: Motion) -> Motion:
+    """The sequence with its first and last states repeated: it starts and ends at rest."""
+    index = np.concatenate(([0], np.arange(chain.state_count), [chain.state_count - 1]))
+    return Motion(chain.dt, chain.root_position[..., index, :], chain.rotation[..., index, :, :])
+
+
+def natural_threshold(source_g: np.ndarray, percentile: float = 95.0) -> float:
+    """The largest transition cost still called natural: a percentile of the source's own g."""
+    return float(np.percentile(source_g, percentile))
