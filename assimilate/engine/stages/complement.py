@@ -113,8 +113,10 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
     A transition costs ``1 + g / tau`` (a state of time plus its effort against the natural
     threshold). The estimate to go from x is ``k n (1 + h / tau)``: n natural steps still needed,
     ``k = steps_scale`` the gap's measured ratio of steps needed to that count, and h the cheap cost
-    of one natural step from x towards s1. ``use_h=False`` makes the estimate 0 (uniform-cost
-    search), for checks. The frontier keeps the ``beam`` best nodes.
+    of one natural step from x towards s1 taken at an even pace (no acceleration at its ends).
+    With k = 1 it does not overestimate when h <= g. ``use_h=False`` makes the estimate 0
+    (uniform-cost search), for checks. The frontier keeps the ``beam`` best nodes; a state reached
+    again (same root, predecessor's root and joint angles, rounded) at no lower cost is dropped.
     """
     tau = float(threshold)
     direct = evaluator.costs(join(before, s0, s1, after))
@@ -126,6 +128,7 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
                 for j in range(count)]
     frontier = [(0.0, 0, _Node(s0, before, None, 0.0, 0), direct.g_tau[0, 1] + direct.g_phi[0, 1])]
     counter, expanded = 1, 0
+    best_cost = {}  # closed set: a state (with its predecessor) reached again at no lower cost is dropped
     while frontier:
         f, _, node, cost_to_s1 = heapq.heappop(frontier)
         if cost_to_s1 is None:  # a goal: its last transition into s1 is natural
@@ -158,15 +161,21 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
         probe = interpolate_batch(children, target, 1.0 / remaining)   # one natural step towards s1
         windows = [join(previous, here, children, _extrapolate(here, children)),  # x_k -> child: g
                    join(here, children, target, _batched(after, n)),             # child -> s1: goal test
-                   join(children, children, probe, probe)]                       # one step: h
+                   join(_extrapolate(probe, children), children, probe,          # one step at an
+                        _extrapolate(children, probe))]                           # even pace: h
         costs = evaluator.costs(Motion(s0.dt, np.concatenate([w.root_position for w in windows]),
                                        np.concatenate([w.rotation for w in windows])))
         step_g, final_g = costs.g[:n, 1], costs.g[n:2 * n, 1]
         final_segments = costs.g_tau[n:2 * n, 1] + costs.g_phi[n:2 * n, 1]
         estimate = steps_scale * remaining * (1.0 + costs.h[2 * n:, 1] / tau) if use_h else np.zeros(n)
+        keys = _state_keys(children, here, target)
         for c in range(n):
+            cost = node.cost + 1.0 + float(step_g[c]) / tau
+            if best_cost.get(keys[c], np.inf) <= cost:
+                continue
+            best_cost[keys[c]] = cost
             child = _Node(Motion(s0.dt, children.root_position[c], children.rotation[c]),
-                          node.state, node, node.cost + 1.0 + float(step_g[c]) / tau, node.depth + 1)
+                          node.state, node, cost, node.depth + 1)
             if final_g[c] <= tau:
                 heapq.heappush(frontier, (child.cost + 1.0 + float(final_g[c]) / tau, counter, child, None))
             else:
@@ -178,6 +187,15 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
     raise SearchBudgetError(
         f"the complement search found no natural way into the gap within {budget} expanded states "
         "(raise the search budget, or choose a start or goal closer to the source motion)")
+
+
+def _state_keys(children: Motion, here: Motion, target: Motion) -> list:
+    """Hashable keys of candidate states: root (5 mm), predecessor's root (5 mm, so velocity counts)
+    and every segment's rotation from s1 (0.02 rad), rounded."""
+    relative = quat_to_rotvec(quat_multiply(quat_conjugate(target.rotation[:, 0]), children.rotation[:, 0]))
+    grid = np.concatenate((children.root_position[:, 0] / 0.005, here.root_position[:, 0] / 0.005,
+                           relative.reshape(len(relative), -1) / 0.02), axis=1)
+    return [row.tobytes() for row in np.round(grid).astype(np.int64)]
 
 
 def _batched(state: Motion, n: int) -> Motion:
