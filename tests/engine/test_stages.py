@@ -1,0 +1,110 @@
+"""The four stages on synthetic motions with known answers."""
+import numpy as np
+import pytest
+
+from assimilate.engine.contact import ContactModel
+from assimilate.engine.motion import Motion
+from assimilate.engine.stages import complement as C
+from assimilate.engine.stages.adapt import adapt
+from assimilate.engine.stages.compose import compose
+from assimilate.engine.stages.experiment import goal_from_offset
+from assimilate.engine.stages.identify import StageError, identify
+from assimilate.engine.stages.states import heading, join, offset_in_world, take, turn_and_move
+from assimilate.engine.stages.transitions import Evaluator
+
+from synthetic import body, smooth_random, still
+
+FLOOR = ContactModel()
+
+
+def _slide(b, distance):
+    s0 = still(b, 1)
+    return s0, Motion(s0.dt, s0.root_position + [0.0, -distance, 0.0], s0.rotation.copy())
+
+
+def test_search_with_h_finds_the_uniform_cost_optimum_expanding_fewer_nodes():
+    b = body()
+    s0, s1 = _slide(b, 0.12)
+    evaluator = Evaluator(b, FLOOR)
+    pace = C.Pace(0.05, np.full(b.segment_count, 0.05))
+    for tau in (1e5, 3e5):
+        states_h, expanded_h, cost_h = C.search(evaluator, s0, s0, s1, s1, tau, pace, budget=5000, beam=10 ** 6)
+        states_0, expanded_0, cost_0 = C.search(evaluator, s0, s0, s1, s1, tau, pace, budget=5000, beam=10 ** 6,
+                                                use_h=False)
+        assert cost_h == pytest.approx(cost_0, rel=1e-9)
+        assert expanded_h < expanded_0
+        assert states_h.state_count == states_0.state_count > 0
+        # the result is a real answer: every transition of the chain is natural at its end
+        g = evaluator.costs(join(s0, s0, states_h, s1, s1)).g[0]
+        assert g[-2] <= tau
+
+
+def test_search_budget_too_small_ends_with_a_clear_message():
+    b = body()
+    s0, s1 = _slide(b, 0.5)
+    pace = C.Pace(0.05, np.full(b.segment_count, 0.05))
+    with pytest.raises(C.SearchBudgetError, match="within 3 expanded states"):
+        C.search(Evaluator(b, FLOOR), s0, s0, s1, s1, 1e5, pace, budget=3)
+
+
+def test_complement_lowers_the_gap_cost_and_keeps_its_ends():
+    b = body()
+    s0, s1 = _slide(b, 0.3)
+    result = C.complement(Evaluator(b, FLOOR), s0, s0, s1, s1, 2e5, C.Pace(0.04, np.full(b.segment_count, 0.05)))
+    assert result.states.state_count > 0
+    assert result.gap_cost_after < result.gap_cost_before
+    # the inserted states lie between the ends: the root moves forward monotonically
+    y = np.concatenate((s0.root_position[:, 1], result.states.root_position[:, 1], s1.root_position[:, 1]))
+    assert np.all(np.diff(y) < 0)
+
+
+def test_identify_finds_the_states_that_match_start_and_goal():
+    b = body()
+    source = smooth_random(b, states=60, seed=7, amplitude=0.5)
+    start, goal = take(source, 12), take(source, 47)
+    result = identify(Evaluator(b, FLOOR), source, start, goal)
+    assert (result.s_star, result.s_star_star) == (12, 47)
+    assert result.h_start[12] == pytest.approx(0.0, abs=1e-6) and result.h_goal[47] == pytest.approx(0.0, abs=1e-6)
+    assert np.isnan(result.h_start[0]) and np.isnan(result.h_goal[-1])  # 1 < i < j < f
+
+
+def test_identify_refuses_a_source_shorter_than_four_states():
+    b = body()
+    source = still(b, 3)
+    with pytest.raises(StageError, match="at least 4"):
+        identify(Evaluator(b, FLOOR), source, take(source, 0), take(source, 2))
+
+
+def test_compose_joins_the_pieces_in_order_with_a_contiguous_reused_part():
+    b = body()
+    source = smooth_random(b, states=40, seed=1)
+    start, goal = still(b, 1), still(b, 1)
+    c0, c1 = take(source, [3, 4]), take(source, [30])
+    composition = compose(start, c0, source, 10, 25, c1, goal)
+    assert composition.motion.state_count == 1 + 2 + 16 + 1 + 1
+    reused = composition.source_index[composition.reused[0]:composition.reused[1]]
+    np.testing.assert_array_equal(reused, np.arange(10, 26))
+    np.testing.assert_allclose(composition.motion.root_position[composition.reused[0]], source.root_position[10])
+
+
+def test_adapting_to_the_standard_character_gives_back_the_input():
+    b = body()
+    motion = smooth_random(b, states=40, seed=2, amplitude=0.3)
+    evaluator = Evaluator(b, FLOOR)
+    adapted = adapt(evaluator, Evaluator(b.with_preset(b.preset), FLOOR), motion)
+    np.testing.assert_allclose(adapted.motion.rotation, motion.rotation, atol=1e-12)
+    np.testing.assert_allclose(adapted.motion.root_position, motion.root_position, atol=1e-12)
+    np.testing.assert_allclose(adapted.amplitude, 1.0)
+
+
+def test_goal_offset_is_relative_to_where_the_start_faces():
+    b = body()
+    start = still(b, 1)  # the standard body faces -Y
+    assert heading(b, start)[0] == pytest.approx(-np.pi / 2)
+    goal = goal_from_offset(b, start, (0.0, 3.0, 0.0))
+    np.testing.assert_allclose(goal.root_position[0] - start.root_position[0], [0.0, -3.0, 0.0], atol=1e-12)
+    turned = turn_and_move(b, start, np.pi / 2, start.root_position[0], np.zeros(3))  # now faces +X
+    assert heading(b, turned)[0] == pytest.approx(0.0, abs=1e-12)
+    right = goal_from_offset(b, turned, (1.0, 0.0, 0.5))
+    np.testing.assert_allclose(right.root_position[0] - turned.root_position[0], [0.0, -1.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(offset_in_world(0.0, (0, 1, 0)), [1, 0, 0], atol=1e-12)
