@@ -20,9 +20,15 @@ Choices (docs/MODEL.md):
   dimensionless and a hand counts as much as a thigh), and the absolute values are smoothed
   (``sqrt(x^2 + d^2) - d``, d = 0.5). Sole points are kept from sinking deeper into the floor
   than in M_T.
-- Optimiser: diagonal Newton steps within bounds (amplitudes 0.25-3): a parabola per part from
-  one batch of nudged motions, then a batch of steps (all parts at three lengths, and each part
-  alone); a step is kept only if it helps.
+- Optimiser: Gauss-Newton steps within bounds (amplitudes 0.25-3, at most 0.3 per step). Each
+  iteration linearises every term of the objective (each muscle's and segment's normalised load
+  in every transition, each sole point's depth in every state) in the 16 amplitudes from one
+  batch of forward-nudged motions (one part each), minimises the objective on that linear model
+  (it is convex there: a few projected Newton steps, no motion evaluated), then evaluates the
+  model's step at full, half and quarter length in one batch; the best is kept only if it lowers
+  the objective, and the iterations stop when it gains less than 0.1 %. The model sees how the
+  parts interact (a leg's amplitude changes the hip's load), which a per-part parabola does not,
+  so fewer iterations are needed.
 """
 from __future__ import annotations
 
@@ -44,6 +50,10 @@ SMOOTHING = 0.5        # of the normalised residual (a load over its mean): smoo
 FLOOR_WEIGHT = 1e3     # per m^2 of sole point below the floor (mean over states)
 BOUNDS = (0.25, 3.0)
 RAMP_SECONDS = 0.3     # amplitudes ease in after I and out before G
+NUDGE = 0.05           # amplitude change of the forward differences that linearise the terms
+LARGEST_STEP = 0.3     # largest change of one amplitude in one iteration
+TOLERANCE = 1e-3       # stop when an iteration lowers the objective by less than this fraction
+TRIAL_LENGTHS = (1.0, 0.5, 0.25)
 
 
 @dataclass(frozen=True)
@@ -84,12 +94,46 @@ def ramp(T: int, dt: float, seconds: float = RAMP_SECONDS) -> np.ndarray:
     return np.where(edge >= 1.0, 1.0, 0.5 - 0.5 * np.cos(np.pi * np.clip(edge, 0.0, 1.0)))
 
 
-def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion) -> tuple:
-    """``(objective, rotations)``: the batched objective of amplitudes ``(N, 16) -> (N,)`` and the
-    rotations ``(N, T, B, 4)`` they give."""
+def _sole_parts(body: Body, part_of: np.ndarray) -> np.ndarray:
+    """``(16,)`` bool: the parts on the way from the root to a sole point (only they move the soles)."""
+    on_path = np.zeros(body.segment_count, bool)
+    for seg in np.unique(body.sole_segment):
+        while seg >= 0:
+            on_path[seg] = True
+            seg = body.parents[seg]
+    parts = np.zeros(len(PART_NAMES), bool)
+    parts[part_of[on_path & (part_of >= 0)]] = True
+    return parts
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The adaptation objective in pieces (see :func:`adaptation_problem`).
+
+    ``terms(amplitude (N, 16)) -> (N, R)``: every term before it is summed: the normalised load
+    mismatch of each muscle and segment in each transition (the first ``smooth_count``, smoothed
+    absolute values) and each sole point's depth below the floor beyond M_T's in each state (the
+    rest, squared where positive). ``value(terms (N, R)) -> (N,)`` sums them into the objective.
+    """
+
+    candidates: object
+    terms: object
+    smooth_count: int
+    norm: float        # the smoothed terms' sum is divided by this
+    floor_scale: float  # the squared depths' sum is multiplied by this
+
+    def value(self, terms: np.ndarray) -> np.ndarray:
+        x, depth = terms[..., :self.smooth_count], terms[..., self.smooth_count:]
+        smooth = np.sqrt(x ** 2 + SMOOTHING ** 2).sum(-1) - self.smooth_count * SMOOTHING
+        return smooth / self.norm + self.floor_scale * np.sum(np.clip(depth, 0.0, None) ** 2, axis=-1)
+
+    def objective(self, amplitude: np.ndarray) -> np.ndarray:
+        return self.value(self.terms(amplitude))
+
+
+def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Problem:
     body_std, body = standard.body, character.body
     T, dt = motion.state_count, motion.dt
-    parts = len(PART_NAMES)
     part_of = _part_index(body)
     mean = _mean_pose(motion.rotation)
     deviation = quat_to_rotvec(quat_multiply(quat_conjugate(mean), motion.rotation))  # (T, B, 3)
@@ -110,6 +154,8 @@ def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion
     planted = standard.dynamics(motion).planted  # (T, 2, 3)
     times = np.arange(T)
     has_contact = planted.any(axis=(-1, -2))
+    sole_parts = _sole_parts(body, part_of)
+    lifts = {}  # the root's lift depends only on the amplitudes of the parts that move the soles
 
     def candidates(amplitude: np.ndarray) -> Motion:
         """The motions ``(N, T)`` for N amplitude vectors ``(N, 16)``, ramped to 1 at I and G.
@@ -117,68 +163,123 @@ def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion
         The root keeps its ground path; its height follows the planted sole points back to where
         they are in M_T (interpolated through flight), so scaled legs still stand on the floor.
         """
+        amplitude = np.asarray(amplitude, float)
         n = len(amplitude)
         per_state = 1.0 + (amplitude[:, None, :] - 1.0) * weight[None, :, None]  # (N, T, 16)
         rotation = _apply(mean, deviation[None], part_of, per_state, motion.rotation[None])
-        moved = Motion(dt, np.broadcast_to(root, (n,) + root.shape), rotation)
-        _, frames, position = forward_kinematics(body, moved)
-        rise = (std_soles[..., 2] - sole_positions(body, position, frames)[..., 2])  # (N, T, 2, 3)
-        lift = np.where(planted, rise, 0.0).sum((-1, -2)) / np.maximum(planted.sum((-1, -2)), 1)
-        if has_contact.any() and not has_contact.all():
-            lift = np.stack([np.interp(times, times[has_contact], row[has_contact]) for row in lift])
-        lift = lift * weight[None]
+        keys = [row[sole_parts].tobytes() for row in amplitude]
+        new = [c for c, key in enumerate(keys) if key not in lifts]
+        new = [c for i, c in enumerate(new) if keys[c] not in [keys[d] for d in new[:i]]]
+        if new:
+            moved = Motion(dt, np.broadcast_to(root, (len(new),) + root.shape), rotation[new])
+            _, frames, position = forward_kinematics(body, moved)
+            rise = (std_soles[..., 2] - sole_positions(body, position, frames)[..., 2])  # (n, T, 2, 3)
+            lift = np.where(planted, rise, 0.0).sum((-1, -2)) / np.maximum(planted.sum((-1, -2)), 1)
+            if has_contact.any() and not has_contact.all():
+                lift = np.stack([np.interp(times, times[has_contact], row[has_contact]) for row in lift])
+            for c, row in zip(new, lift * weight[None]):
+                lifts[keys[c]] = row
         new_root = np.broadcast_to(root, (n,) + root.shape).copy()
-        new_root[..., 2] += lift
+        new_root[..., 2] += np.stack([lifts[key] for key in keys])
         return Motion(dt, new_root, rotation)
 
-    def objective(amplitude: np.ndarray) -> np.ndarray:
-        """``(N,)`` the paper's normalised mismatch summed over transitions, plus the floor term."""
+    def all_terms(amplitude: np.ndarray) -> np.ndarray:
         candidate = candidates(amplitude)
         dyn = character.dynamics(candidate)
         costs = transition_costs(dyn)
-        r_tau = (costs.g_tau / body.C_m - target_tau) / scale_tau
-        r_phi = (costs.g_phi / body.C_b - target_phi) / scale_phi
-        r_tau, r_phi = r_tau[..., 1:], r_phi[..., 1:]  # muscles and segments; the root's residual is no muscle
-        mismatch = (np.sqrt(r_tau ** 2 + SMOOTHING ** 2).sum((-1, -2))
-                    + np.sqrt(r_phi ** 2 + SMOOTHING ** 2).sum((-1, -2)) - 2 * terms * SMOOTHING) / terms
+        n = len(candidate.root_position)
+        # muscles and segments; the root's residual is no muscle
+        r_tau = ((costs.g_tau / body.C_m - target_tau) / scale_tau)[..., 1:].reshape(n, -1)
+        r_phi = ((costs.g_phi / body.C_b - target_phi) / scale_phi)[..., 1:].reshape(n, -1)
         kin = dyn.kinematics
         soles = sole_positions(body, kin.position, kin.rotation)
-        depth = floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth
-        return mismatch + FLOOR_WEIGHT * np.sum(np.clip(depth, 0.0, None) ** 2, axis=(-1, -2, -3)) / T
+        depth = (floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth).reshape(n, -1)
+        return np.concatenate((r_tau, r_phi, depth), axis=1)
 
-    return objective, candidates
+    return _Problem(candidates, all_terms, 2 * terms, float(terms), FLOOR_WEIGHT / T)
 
 
-def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iterations: int = 6) -> Adaptation:
+def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion) -> tuple:
+    """``(objective, candidates)``: the batched objective of amplitudes ``(N, 16) -> (N,)`` (the
+    paper's normalised mismatch summed over transitions, plus the floor term) and the motions
+    ``(N, T)`` they give."""
+    problem = _problem(standard, character, motion)
+    return problem.objective, problem.candidates
+
+
+def _model_step(problem: _Problem, terms: np.ndarray, jacobian: np.ndarray, low: np.ndarray,
+                high: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """The step ``d`` within ``[low, high]`` minimising the objective of the linear model
+    ``terms + jacobian @ d`` (convex: projected Newton steps with a backtracking search)."""
+    k = problem.smooth_count
+    d = np.zeros(jacobian.shape[1])
+    model = lambda step: float(problem.value(terms + jacobian @ step))  # noqa: E731
+    current = model(d)
+    smooth_j, floor_j = jacobian[:k], jacobian[k:]
+    for _ in range(iterations):
+        y = terms + jacobian @ d
+        x, depth = y[:k], y[k:]
+        s = np.sqrt(x ** 2 + SMOOTHING ** 2)
+        below = depth > 0
+        gradient = smooth_j.T @ (x / s) / problem.norm + 2 * problem.floor_scale * floor_j[below].T @ depth[below]
+        hessian = (smooth_j.T * (SMOOTHING ** 2 / s ** 3)) @ smooth_j / problem.norm \
+            + 2 * problem.floor_scale * floor_j[below].T @ floor_j[below]
+        free = ~(((d <= low + 1e-12) & (gradient > 0)) | ((d >= high - 1e-12) & (gradient < 0)))
+        if not free.any():
+            break
+        step = np.zeros_like(d)
+        h = hessian[np.ix_(free, free)]
+        step[free] = -np.linalg.solve(h + 1e-9 * max(np.trace(h), 1e-30) * np.eye(len(h)), gradient[free])
+        for length in (1.0, 0.5, 0.25, 0.125, 0.0625):
+            trial = np.clip(d + length * step, low, high)
+            value = model(trial)
+            if value < current:
+                break
+        else:
+            break
+        gain = current - value
+        d, current = trial, value
+        if gain <= 1e-9 * max(current, 1e-30):
+            break
+    return d
+
+
+def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iterations: int = 6,
+          tolerance: float = TOLERANCE) -> Adaptation:
     """Adapt ``motion`` (made for ``standard.body``) to ``character.body``.
 
-    Each iteration is a diagonal Newton step: one batch evaluates the objective with every part's
-    amplitude nudged down and up (a parabola per part), a second batch the combined step at full,
-    half and quarter length and each part's step alone; the best is taken when it lowers the
-    objective.
+    Each iteration is a Gauss-Newton step (see the module docstring): one batch of 16 motions,
+    each part's amplitude nudged up, linearises the objective's terms; the model's best step is
+    evaluated at full, half and quarter length in a second batch, and the best is taken when it
+    lowers the objective. Stops after ``iterations``, or when an iteration gains less than the
+    fraction ``tolerance`` of the objective.
     """
-    objective, candidates = adaptation_problem(standard, character, motion)
+    problem = _problem(standard, character, motion)
     T, dt, parts = motion.state_count, motion.dt, len(PART_NAMES)
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
-    nudge, largest = 0.05, 0.3
-    first = last = float(objective(amplitude[None])[0])
+    terms = problem.terms(amplitude[None])[0]
+    first = last = float(problem.value(terms))
     for _ in range(iterations):
-        probes = np.vstack((amplitude - nudge * np.eye(parts), amplitude + nudge * np.eye(parts)))
-        values = objective(np.clip(probes, *BOUNDS))
-        down, up = values[:parts], values[parts:]
-        slope = (up - down) / (2 * nudge)
-        curvature = (up - 2 * last + down) / nudge ** 2
-        newton = np.where(curvature > 0, -slope / np.maximum(curvature, 1e-12), -np.sign(slope) * largest)
-        step = np.clip(newton, -largest, largest)
-        combined = np.array([1.0, 0.5, 0.25])[:, None] * step[None]
-        alone = np.diag(step)  # when the parts interact, one part's step on its own may still help
-        trial = np.clip(amplitude[None] + np.vstack((combined, alone)), *BOUNDS)
-        trial_values = objective(trial)
-        best = int(np.argmin(trial_values))
-        if trial_values[best] >= last:
+        up = amplitude + NUDGE <= BOUNDS[1]
+        nudge = np.where(up, NUDGE, -NUDGE)
+        nudged = problem.terms(amplitude[None] + np.diag(nudge))  # (16, R)
+        jacobian = ((nudged - terms[None]) / nudge[:, None]).T     # (R, 16)
+        low = np.maximum(BOUNDS[0] - amplitude, -LARGEST_STEP)
+        high = np.minimum(BOUNDS[1] - amplitude, LARGEST_STEP)
+        step = _model_step(problem, terms, jacobian, low, high)
+        if not np.any(step):
             break
-        amplitude, last = trial[best], float(trial_values[best])
-    adapted = candidates(amplitude[None])
+        trial = np.clip(amplitude[None] + np.array(TRIAL_LENGTHS)[:, None] * step[None], *BOUNDS)
+        trial_terms = problem.terms(trial)
+        values = problem.value(trial_terms)
+        best = int(np.argmin(values))
+        if values[best] >= last:
+            break
+        gain = last - float(values[best])
+        amplitude, last, terms = trial[best], float(values[best]), trial_terms[best]
+        if gain < tolerance * abs(last):
+            break
+    adapted = problem.candidates(amplitude[None])
     per_state = 1.0 + (amplitude[None, :] - 1.0) * weight[:, None]
     return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state, first, last)

@@ -7,8 +7,9 @@ The search (the paper's A*-style procedure, made exact):
   threshold*, is the 95th percentile of the source clip's own transition costs g. Below it a
   transition is as natural as the capture, and every state spent costs at least that much, so
   the search trades smoothness against length instead of inserting states forever.
-- Nodes are expanded in order of cost so far + estimate to go. The estimate uses the paper's cheap
-  cost h: ``n * max(tau, h(one natural step from x_k towards s1))``, n being the fewest natural
+- Nodes are expanded in order of cost so far + estimate to go (weighted A*, weight 3: the chain
+  found costs at most three times the optimum, and the search stays fast). The estimate uses the
+  paper's cheap cost h: ``n * max(tau, h(one natural step from x_k towards s1))``, n being the fewest natural
   steps still needed (the root and every joint moving no faster than the source's 95th percentile).
 - A node is a goal when its direct transition to s1 is natural (``g(x_k, s1) <= tau``).
 - Successors of x_k (the paper's "change the angles of the joints adjacent to the joint with the
@@ -39,6 +40,7 @@ DEFAULT_BUDGET = 400
 TOP_JOINTS = 2
 MAX_INSERTED = 90
 BEAM = 256
+SEARCH_WEIGHT = 3.0  # weighted A*: within 3x of the optimal path cost, and fast on running starts
 PROBE_STEPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 90)
 
 
@@ -106,6 +108,7 @@ class Pace:
 
 def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
            pace: Pace, *, budget: int = DEFAULT_BUDGET, use_h: bool = True, steps_scale: float = 1.0,
+           weight: float = 1.0,
            top_joints: int = TOP_JOINTS, max_inserted: int = MAX_INSERTED, beam: int = BEAM) -> tuple:
     """A* over inserted states between ``s0`` and ``s1``: ``(inserted states, expanded, path cost)``.
 
@@ -114,7 +117,8 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
     threshold). The estimate to go from x is ``k n (1 + h / tau)``: n natural steps still needed,
     ``k = steps_scale`` the gap's measured ratio of steps needed to that count, and h the cheap cost
     of one natural step from x towards s1 taken at an even pace (no acceleration at its ends).
-    With k = 1 it does not overestimate when h <= g. ``use_h=False`` makes the estimate 0
+    With k = 1 it does not overestimate when h <= g. ``weight`` > 1 makes it weighted A* (a path at
+    most that many times the optimum's cost, found much faster). ``use_h=False`` makes the estimate 0
     (uniform-cost search), for checks. The frontier keeps the ``beam`` best nodes; a state reached
     again (same root, predecessor's root and joint angles, rounded) at no lower cost is dropped.
     """
@@ -167,7 +171,7 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
                                        np.concatenate([w.rotation for w in windows])))
         step_g, final_g = costs.g[:n, 1], costs.g[n:2 * n, 1]
         final_segments = costs.g_tau[n:2 * n, 1] + costs.g_phi[n:2 * n, 1]
-        estimate = steps_scale * remaining * (1.0 + costs.h[2 * n:, 1] / tau) if use_h else np.zeros(n)
+        estimate = weight * steps_scale * remaining * (1.0 + costs.h[2 * n:, 1] / tau) if use_h else np.zeros(n)
         keys = _state_keys(children, here, target)
         for c in range(n):
             cost = node.cost + 1.0 + float(step_g[c]) / tau
@@ -300,7 +304,7 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
     uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold)
     scale = max(1.0, uniform / float(pace.steps(_batched(s0, 1), s1)[0]))
     states, expanded, path_cost = search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
-                                         steps_scale=scale, max_inserted=max(8, 2 * uniform))
+                                         steps_scale=scale, weight=SEARCH_WEIGHT, max_inserted=max(8, 2 * uniform))
     refined = refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps)
     if chain_cost(evaluator, before, s0, refined, s1, after) <= chain_cost(evaluator, before, s0, states, s1, after):
         states = refined

@@ -58,6 +58,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     """Run the four stages; ``characters`` maps names to bodies (same geometry, other presets)."""
     seconds = {}
     clock = time.perf_counter()
+    if source.state_count < 4:
+        raise StageError(f"the source has {source.state_count} states; at least 4 are needed (1 < i < j < f)")
     placed, contact = level_and_place(standard, source, source_contact, start)
     path = np.linalg.norm(placed.root_position[:, :2] - start.root_position[0, :2], axis=-1)
     nearest = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()

@@ -1,0 +1,177 @@
+"""The paper's experiment and other real clips through all four stages (Blender's importer)."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from conftest import REPO, require_clip  # noqa: E402
+
+from assimilate.blender.bvh import new_empty_scene  # noqa: E402
+from assimilate.blender.clips import analyse_bvh  # noqa: E402
+from assimilate.engine.parts import load_preset  # noqa: E402
+from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
+from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
+from assimilate.engine.stages.states import take  # noqa: E402
+
+WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
+ARMS = ("upperarm_l", "upperarm_r", "forearm_l", "forearm_r")
+LEGS = ("thigh_l", "thigh_r", "calf_l", "calf_r")
+HIPS_AND_LEGS = LEGS + ("pelvis",)
+_cache = {}
+
+
+def experiment(path=WALK, offset=(0.0, 3.0, 0.0)):
+    key = (str(path), offset)
+    if key not in _cache:
+        new_empty_scene()
+        _, analysis = analyse_bvh(path, load_preset("standard"))
+        body = analysis.body
+        start = take(analysis.motion, 0)
+        goal = goal_from_offset(body, start, offset)
+        characters = {"standard": body}
+        for name in ("strong-muscles", "weak-segments"):
+            characters[name] = body.with_preset(load_preset(name))
+        generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, characters,
+                              source_frames=analysis.info.source_frames)
+        _cache[key] = analysis, start, goal, generation
+    return _cache[key]
+
+
+def test_the_papers_experiment_ends_at_the_goal_with_a_contiguous_reused_part():
+    analysis, start, goal, generation = experiment()
+    report = generation.report
+    for name, motion in generation.adapted.items():
+        assert np.linalg.norm(motion.root_position[-1] - goal.root_position[0]) < 0.01, name
+        angle = np.linalg.norm(quat_to_rotvec(quat_multiply(quat_conjugate(goal.rotation[0]), motion.rotation[-1])),
+                               axis=-1)
+        assert np.degrees(angle).max() < 1.0, name
+        np.testing.assert_allclose(motion.root_position[0], start.root_position[0], atol=1e-9)
+    composition = generation.composition
+    reused = composition.source_index[composition.reused[0]:composition.reused[1]]
+    ident = generation.identification
+    np.testing.assert_array_equal(reused, np.arange(ident.s_star, ident.s_star_star + 1))
+    assert 0 < ident.s_star < ident.s_star_star < analysis.motion.state_count - 1
+    assert report["lengths"]["M_T"] == composition.motion.state_count
+    assert report["lengths"]["M_R"] >= 0.5 * report["lengths"]["M_S"]  # most of the walk is reused
+
+
+def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_source():
+    _, _, _, generation = experiment()
+    for gap in generation.complements:
+        assert gap.gap_cost_after <= gap.gap_cost_before
+        if gap.states.state_count:
+            assert gap.gap_cost_after < 0.01 * gap.gap_cost_before
+    assert any(gap.states.state_count for gap in generation.complements)  # the 3 m goal needs M_C1
+    for name, quality in generation.report["quality"].items():
+        assert quality["junction_jump_ratio"] <= 1.0, name
+        assert np.isfinite(list(quality.values())).all()
+
+
+def test_strong_muscles_widen_the_arm_swing():
+    _, _, _, generation = experiment()
+    rom = generation.report["range_of_motion"]
+    assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: with the root's ground path kept, the legs' segment power "
+                   "is set by the walk's travel, so a per-part amplitude cannot lower it (see docs/MODEL.md)")
+def test_strong_muscles_widen_the_leg_swing():
+    _, _, _, generation = experiment()
+    rom = generation.report["range_of_motion"]
+    assert sum(rom["strong-muscles"][p] for p in LEGS) > 1.01 * sum(rom["standard"][p] for p in LEGS)
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: weak segments change the arms here, the legs stay "
+                   "(see docs/MODEL.md)")
+def test_weak_segments_change_the_legs_and_hips_more_than_the_arms():
+    _, _, _, generation = experiment()
+    rom = generation.report["range_of_motion"]
+
+    def change(parts):
+        return sum(abs(rom["weak-segments"][p] - rom["standard"][p]) / rom["standard"][p] for p in parts) / len(parts)
+
+    assert change(HIPS_AND_LEGS) > change(ARMS)
+
+
+@pytest.mark.parametrize("name", ["Male1_C20_Run2Jump2Walk.bvh", "Female1_B09_WalkTurnLeft90.bvh",
+                                  "Male1_B25_CrouchToWalk.bvh"])
+def test_other_real_clips_run_through_all_stages(name):
+    path = require_clip("accad", name)
+    analysis, start, goal, generation = experiment(path, offset=(0.0, 2.0, 0.0))
+    for character, motion in generation.adapted.items():
+        assert np.isfinite(motion.root_position).all() and np.isfinite(motion.rotation).all()
+        assert np.linalg.norm(motion.root_position[-1] - goal.root_position[0]) < 0.01, character
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "assimilate", "run", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
+    out, report_path, bvh = tmp_path / "walk.blend", tmp_path / "walk.json", tmp_path / "walk.bvh"
+    result = run("--out", out, "--report", report_path, "--bvh", bvh)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(report_path.read_text())
+    for key in ("s_star", "s_star_star"):
+        assert key in report["identify"]
+    for key in ("M_R", "M_C0", "M_C1", "M_T"):
+        assert isinstance(report["lengths"][key], int)
+    for key in ("identify", "complement", "compose"):
+        assert report["seconds"][key] >= 0
+    assert set(report["seconds"]["adapt"]) == {"standard", "strong-muscles", "weak-segments"}
+    for key in ("g", "h", "h_over_g"):
+        assert report["costs"][key] >= 0
+    assert len(report["search"]["expanded"]) == len(report["search"]["gap_cost_before"]) == 2
+    for name in ("standard", "strong-muscles", "weak-segments"):
+        assert set(report["quality"][name]) >= {"goal_root_error_cm", "goal_joint_error_deg", "junction_jump_ratio",
+                                                "foot_skate_cm_per_frame", "penetration_cm", "residual_force_peak_N",
+                                                "residual_force_rms_N"}
+        assert set(report["range_of_motion"][name]) >= set(ARMS + LEGS)
+    for name in ("standard", "strong-muscles", "weak-segments"):
+        assert (tmp_path / f"walk-{name}.bvh").stat().st_size > 10000
+    # the .blend: the source action untouched, one new action per stage result and character
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    names = {a.name for a in bpy.data.actions}
+    stem = WALK.stem
+    expected = {f"{stem} | identify | M_R", f"{stem} | complement | M_C0", f"{stem} | complement | M_C1",
+                f"{stem} | compose | standard", f"{stem} | adapt | strong-muscles", f"{stem} | adapt | weak-segments"}
+    assert expected <= names
+    markers = {m.name: m.frame for m in bpy.context.scene.timeline_markers}
+    assert set(markers) == {"I", "S*", "S**", "G"} and markers["I"] < markers["S*"] <= markers["S**"] < markers["G"]
+    armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    assert len(armatures) == 1
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--goal-offset", "0,100,0"], "the goal is"),
+    (["--start-frame", "5000"], "outside the clip"),
+    (["--preset", "no-such-preset"], "unknown preset"),
+    (["--cm", "wing_l=2"], "unknown part 'wing_l'"),
+    (["--cb", "thigh_l=0"], "must be a finite number > 0"),
+    (["--cm", "thigh_l=nan"], "must be a finite number > 0"),
+    (["--goal-offset", "3"], "three"),
+])
+def test_bad_input_to_run_gets_one_line_exit_2_and_writes_nothing(tmp_path, args, words):
+    out = tmp_path / "x.blend"
+    result = run("--out", out, *args)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    assert words in result.stderr and "Traceback" not in result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_source_shorter_than_four_states_is_refused(tmp_path):
+    text = WALK.read_text().replace("\r\n", "\n")
+    head, motion = text.split("MOTION\n", 1)
+    rows = motion.splitlines()[2:12]  # 10 frames at 120 Hz: 3 states at 30 per second
+    short = tmp_path / "short.bvh"
+    short.write_text(head + f"MOTION\nFrames: {len(rows)}\nFrame Time: 0.008333\n" + "\n".join(rows) + "\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    result = run("--source", short, "--out", out / "x.blend")
+    assert result.returncode == 2 and "at least 4" in result.stderr, result.stderr
+    assert list(out.iterdir()) == []
