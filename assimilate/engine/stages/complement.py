@@ -2,15 +2,16 @@
 
 The search (the paper's A*-style procedure, made exact):
 
-- A node is a chain s0, x_1, ..., x_k of inserted states. Its cost so far is the sum of the step
-  costs of its transitions, where a transition costs ``max(g, tau)``: ``tau``, the *natural
-  threshold*, is the 95th percentile of the source clip's own transition costs g. Below it a
-  transition is as natural as the capture, and every state spent costs at least that much, so
-  the search trades smoothness against length instead of inserting states forever.
+- A node is a chain s0, x_1, ..., x_k of inserted states. A transition costs ``1 + g / tau``:
+  one state of time plus its effort measured against ``tau``, the *natural threshold* (the 95th
+  percentile of the source clip's own transition costs g). The time term makes the search trade
+  smoothness against length instead of inserting states forever.
 - Nodes are expanded in order of cost so far + estimate to go (weighted A*, weight 3: the chain
   found costs at most three times the optimum, and the search stays fast). The estimate uses the
-  paper's cheap cost h: ``n * max(tau, h(one natural step from x_k towards s1))``, n being the fewest natural
-  steps still needed (the root and every joint moving no faster than the source's 95th percentile).
+  paper's cheap cost h: ``k n (1 + h / tau)`` with h the cost of one natural step from x_k towards
+  s1 at an even pace, n the fewest natural steps still needed (the root and every joint moving no
+  faster than the source's 95th percentile) and k the gap's ratio of the steps an evenly spaced
+  chain needs to n (measured once per gap, all probes in one batch).
 - A node is a goal when its direct transition to s1 is natural (``g(x_k, s1) <= tau``).
 - Successors of x_k (the paper's "change the angles of the joints adjacent to the joint with the
   largest transition cost"): the root and every joint move 1/m of the way to s1, m = n, n+1, n+2;
@@ -18,6 +19,8 @@ The search (the paper's A*-style procedure, made exact):
   (itself, its parent and its children) move at half or twice that pace instead.
 - A transition inside the chain is costed in the window (x_k-1, x_k, x_k+1, extrapolated next),
   the last one in (x_k, s1 and the state after s1).
+- A state reached again (same root, predecessor's root and joint angles, rounded) at no lower
+  cost is dropped; the frontier keeps the best 256 nodes.
 - The budget bounds the number of expanded nodes; running out raises :class:`SearchBudgetError`.
 
 Steepest descent then refines the states found (:func:`refine`), each in turn, with batched
