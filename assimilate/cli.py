@@ -228,6 +228,7 @@ def command_run(args) -> int:
     new_empty_scene()
     source_path = Path(args.source)
     obj, analysis = analyse_bvh(source_path, standard_preset, options)
+    print_summary(source_path.name, analysis)
     source_action = obj.animation_data.action
     body = analysis.body
     source = analysis.motion

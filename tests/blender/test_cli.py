@@ -54,10 +54,13 @@ def test_preset_and_rate_options_change_the_body_and_states(tmp_path):
     assert len(data["root_position"]) == 497 and data["dt"] == pytest.approx(1 / 60)
 
 
-def test_run_prints_the_dynamics_summary_of_the_bundled_walk():
-    result = run("run")
+def test_run_prints_the_dynamics_summary_of_the_bundled_walk_and_its_stages(tmp_path):
+    result = run("run", "--out", tmp_path / "demo.blend")
     assert result.returncode == 0, result.stderr
     assert "131_01_start_walk_stop_metres.bvh" in result.stdout and "x body weight" in result.stdout
+    for stage in ("identify", "complement", "compose", "quality"):
+        assert any(line.startswith(stage) for line in result.stdout.splitlines()), stage
+    assert (tmp_path / "demo.blend").is_file() and (tmp_path / "demo.json").is_file()
 
 
 def _bvh(path, hierarchy, frames):
