@@ -182,15 +182,6 @@ def _characters(args) -> dict:
     return presets
 
 
-def _state_at_frame(analysis, frame, what: str) -> int:
-    frames = analysis.info.source_frames
-    if frame is None:
-        return 0
-    if not (frames[0] - 1e-6 <= frame <= frames[-1] + 1e-6):
-        raise UsageError(f"{what} {frame:g} is outside the clip (frames {frames[0]:g} to {frames[-1]:g})")
-    return int(np.argmin(np.abs(frames - frame)))
-
-
 def _output_path(path: str, suffix: str, what: str) -> Path:
     path = Path(path)
     if path.suffix.lower() != suffix:
@@ -201,11 +192,6 @@ def _output_path(path: str, suffix: str, what: str) -> Path:
 
 
 def command_run(args) -> int:
-    import json
-
-    from .engine.stages.experiment import generate, goal_from_offset, rest_state
-    from .engine.stages.states import take
-
     # Everything the user gave is checked before anything is imported or written.
     offset = _parse_vector(args.goal_offset, "--goal-offset")
     characters = _characters(args)
@@ -219,87 +205,45 @@ def command_run(args) -> int:
     _require_bpy()
     import bpy
 
-    from .blender import stage_actions
-    from .blender.bvh import export_bvh, new_empty_scene
-    from .blender.clips import analyse_action, analyse_bvh, import_clip
+    from .blender import pipeline
+    from .blender.bvh import new_empty_scene
+    from .blender.clips import import_clip
 
     options = _options(args)
-    standard_preset = characters.get("standard") or load_preset("standard")
     new_empty_scene()
     source_path = Path(args.source)
-    obj, analysis = analyse_bvh(source_path, standard_preset, options)
-    print_summary(source_path.name, analysis)
+    obj = import_clip(source_path)
     source_action = obj.animation_data.action
-    body = analysis.body
-    source = analysis.motion
+    helpers = []  # armatures imported only to lend an action to the start or goal
 
-    def other_clip(path, frame, what):
+    def action_of(path):
         other = import_clip(path)
-        try:
-            if [b.name for b in other.data.bones] != [b.name for b in obj.data.bones]:
-                raise UsageError(f"{path} has another skeleton than the source (the bone names differ)")
-            clip = analyse_action(other, other.animation_data.action, standard_preset, options)
-            return take(clip.motion, _state_at_frame(clip, frame, what))
-        finally:
-            data, action = other.data, other.animation_data.action
-            bpy.data.objects.remove(other)
-            bpy.data.armatures.remove(data)
-            bpy.data.actions.remove(action)
+        if [b.name for b in other.data.bones] != [b.name for b in obj.data.bones]:
+            raise UsageError(f"{path} has another skeleton than the source (the bone names differ)")
+        helpers.append(other)
+        return other.animation_data.action
 
-    if args.start == "rest":
-        start = rest_state(body, analysis.dynamics.contact_model, source.root_position[0])
-        start = type(start)(source.dt, start.root_position, start.rotation)
-    elif args.start_clip:
-        start = other_clip(args.start_clip, args.start_frame, "--start-frame")
-    else:
-        start = take(source, _state_at_frame(analysis, args.start_frame, "--start-frame"))
-    pose = other_clip(args.goal_clip, args.goal_frame, "--goal-frame") if args.goal_clip else None
-    goal = goal_from_offset(body, start, offset, pose)
-    bodies = {name: (body if name == "standard" and preset == standard_preset else body.with_preset(preset))
-              for name, preset in characters.items()}
-    if "standard" in bodies:
-        bodies["standard"] = body
-    generation = generate(body, source, analysis.dynamics.contact_model, start, goal, bodies,
-                          source_frames=analysis.info.source_frames, budget=args.search_budget)
+    start = pipeline.StateChoice(rest=True) if args.start == "rest" else pipeline.StateChoice(
+        action_of(args.start_clip) if args.start_clip else None, args.start_frame)
+    goal_pose = pipeline.StateChoice(action_of(args.goal_clip), args.goal_frame) if args.goal_clip else None
+    request = pipeline.StageRequest(start, tuple(offset), goal_pose, characters, args.search_budget, options)
+    pipeline.assign(obj, source_action)
+    from .blender.clips import analyse_action
 
-    # Blender: one new Action per stage result and character; the source action is left as it is.
-    scene = bpy.context.scene
-    frame_start = float(scene.frame_start)
-    composition = generation.composition
-    stem = source_path.stem
-    ident = generation.identification
-    reused = take(generation.placed_source, np.arange(ident.s_star, ident.s_star_star + 1))
-    stage_actions.write_motion(obj, analysis, reused, f"{stem} | identify | M_R",
-                               frame_start=stage_actions.state_frame(composition.reused[0], source.rate, frame_start))
-    for label, (lo, hi) in (("M_C0", (0, composition.reused[0] + 1)),
-                            ("M_C1", (composition.reused[1] - 1, composition.motion.state_count))):
-        piece = take(composition.motion, np.arange(lo, hi))
-        stage_actions.write_motion(obj, analysis, piece, f"{stem} | complement | {label}",
-                                   frame_start=stage_actions.state_frame(lo, source.rate, frame_start))
-    written = {}
-    for name, motion in generation.adapted.items():
-        stage = "compose" if name == "standard" else "adapt"
-        written[name] = stage_actions.write_motion(obj, analysis, motion, f"{stem} | {stage} | {name}",
-                                                   frame_start=frame_start)
-    last = scene.frame_start + int(round((composition.motion.state_count - 1) * stage_actions.scene_fps(scene)
-                                         / source.rate))
-    scene.frame_end = max(scene.frame_end, last)
-    stage_actions.add_markers({"I": 0, "S*": composition.reused[0], "S**": composition.reused[1] - 1,
-                               "G": composition.motion.state_count - 1}, source.rate, frame_start)
-    source_action.use_fake_user = True
+    print_summary(source_path.name, analyse_action(obj, source_action, characters.get("standard")
+                                                    or load_preset("standard"), options))
+    run = pipeline.run_stages(obj, source_action, request)
+    for other in helpers:  # not part of the result
+        data, action = other.data, other.animation_data.action
+        bpy.data.objects.remove(other)
+        bpy.data.armatures.remove(data)
+        bpy.data.actions.remove(action)
+    written = {label.split(" ", 1)[1]: action for label, action in run.actions.items() if label.startswith("adapt")}
     final = written.get("standard") or next(iter(written.values()))
-    obj.animation_data.action = final
-    if hasattr(obj.animation_data, "action_slot") and len(final.slots):
-        obj.animation_data.action_slot = final.slots[0]
-
-    report = generation.report
-    report["source"] = {"clip": source_path.name, "frames": len(analysis.info.source_frames),
-                        "rate_hz": analysis.info.source_rate, "states": source.state_count,
-                        "state_rate_hz": source.rate}
-    report["characters"] = {name: preset.to_json() for name, preset in characters.items()}
-    report["actions"] = [a.name for a in bpy.data.actions if a != source_action]
-    _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last)
-    _print_run(report, out, report_path)
+    pipeline.assign(obj, final)
+    run.report["source"]["clip"] = source_path.name
+    _save_outputs(out, report_path, run.report, bvh_path, obj, written, bpy.context.scene, pipeline.last_frame(run))
+    _print_run(run.report, out, report_path)
     return 0
 
 
@@ -309,6 +253,7 @@ def _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last)
 
     import bpy
 
+    from .blender import pipeline
     from .blender.bvh import export_bvh
 
     temporary = []
@@ -316,9 +261,7 @@ def _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last)
         if bvh_path is not None:
             for name, action in written.items():
                 path = bvh_path if len(written) == 1 else bvh_path.with_name(f"{bvh_path.stem}-{name}.bvh")
-                obj.animation_data.action = action
-                if hasattr(obj.animation_data, "action_slot") and len(action.slots):
-                    obj.animation_data.action_slot = action.slots[0]
+                pipeline.assign(obj, action)
                 part = path.with_name(path.name + ".part")
                 export_bvh(obj, part, scene.frame_start, last)
                 temporary.append((part, path))

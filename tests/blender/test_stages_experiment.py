@@ -139,8 +139,13 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
     names = {a.name for a in bpy.data.actions}
     stem = WALK.stem
     expected = {f"{stem} | identify | M_R", f"{stem} | complement | M_C0", f"{stem} | complement | M_C1",
-                f"{stem} | compose | standard", f"{stem} | adapt | strong-muscles", f"{stem} | adapt | weak-segments"}
-    assert expected <= names
+                f"{stem} | compose | M_T", f"{stem} | adapt | strong-muscles", f"{stem} | adapt | weak-segments"}
+    assert expected <= names and stem in names  # the source action is still there
+    cost = bpy.data.actions[f"{stem} | compose | M_T"]
+    from assimilate.blender.armature_data import action_fcurves
+    curves = [fc for fc in action_fcurves(cost, cost.slots[0] if hasattr(cost, "slots") else None)
+              if fc.data_path == '["assimilate_cost_g"]']
+    assert len(curves) == 1 and len(curves[0].keyframe_points) > 100
     markers = {m.name: m.frame for m in bpy.context.scene.timeline_markers}
     assert set(markers) == {"I", "S*", "S**", "G"} and markers["I"] < markers["S*"] <= markers["S**"] < markers["G"]
     armatures = [o for o in bpy.data.objects if o.type == "ARMATURE"]

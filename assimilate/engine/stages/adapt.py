@@ -39,7 +39,7 @@ import numpy as np
 from ..body import Body
 from ..contact import sole_positions
 from ..costs import transition_costs
-from ..kinematics import forward_kinematics, kinematics
+from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import PART_NAMES
 from ..rotations import quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, quat_to_rotvec, \
@@ -52,7 +52,7 @@ BOUNDS = (0.25, 3.0)
 RAMP_SECONDS = 0.3     # amplitudes ease in after I and out before G
 NUDGE = 0.05           # amplitude change of the forward differences that linearise the terms
 LARGEST_STEP = 0.3     # largest change of one amplitude in one iteration
-TOLERANCE = 1e-3       # stop when an iteration lowers the objective by less than this fraction
+TOLERANCE = 5e-3       # stop when an iteration lowers the objective by less than this fraction
 TRIAL_LENGTHS = (1.0, 0.5, 0.25)
 
 
@@ -139,23 +139,41 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     deviation = quat_to_rotvec(quat_multiply(quat_conjugate(mean), motion.rotation))  # (T, B, 3)
     weight = ramp(T, dt)
     root = motion.root_position
-    std = standard.costs(motion)
-    target_tau = std.g_tau[0] / body_std.C_m   # (T-1, B)
-    target_phi = std.g_phi[0] / body_std.C_b
+    std_dyn = standard.dynamics(motion)
+    std = transition_costs(std_dyn)
+    target_tau = std.g_tau / body_std.C_m   # (T-1, B)
+    target_phi = std.g_phi / body_std.C_b
     # each muscle and segment measured against its own mean load in M_T, so small parts count too
     scale_tau = np.maximum(target_tau.mean(axis=0), 1e-9 * max(float(target_tau.mean()), 1e-30) + 1e-30)
     scale_phi = np.maximum(target_phi.mean(axis=0), 1e-9 * max(float(target_phi.mean()), 1e-30) + 1e-30)
     terms = (T - 1) * (len(scale_tau) - 1)
     floor = character.contact
-    std_kin = kinematics(body_std, motion)
+    std_kin = std_dyn.kinematics
     std_soles = sole_positions(body_std, std_kin.position, std_kin.rotation)
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
 
-    planted = standard.dynamics(motion).planted  # (T, 2, 3)
+    planted = std_dyn.planted  # (T, 2, 3)
     times = np.arange(T)
     has_contact = planted.any(axis=(-1, -2))
     sole_parts = _sole_parts(body, part_of)
     lifts = {}  # the root's lift depends only on the amplitudes of the parts that move the soles
+    part_segments = [np.flatnonzero(part_of == p) for p in range(len(PART_NAMES))]
+    blocks = {}  # (part, amplitude) -> the part's segment rotations (T, n, 4): nudges change one part
+
+    def rotations(amplitude: np.ndarray) -> np.ndarray:
+        """:func:`_apply` per part, each (part, amplitude) computed once."""
+        rotation = np.repeat(motion.rotation[None], len(amplitude), axis=0)
+        for p, segments in enumerate(part_segments):
+            if not segments.size:
+                continue
+            for row, value in enumerate(amplitude[:, p]):
+                key = (p, float(value))
+                if key not in blocks:
+                    per_state = 1.0 + (value - 1.0) * weight  # (T,)
+                    blocks[key] = quat_multiply(mean[segments], rotvec_to_quat(
+                        deviation[:, segments] * per_state[:, None, None]))
+                rotation[row][:, segments] = blocks[key]
+        return rotation
 
     def candidates(amplitude: np.ndarray) -> Motion:
         """The motions ``(N, T)`` for N amplitude vectors ``(N, 16)``, ramped to 1 at I and G.
@@ -165,8 +183,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         """
         amplitude = np.asarray(amplitude, float)
         n = len(amplitude)
-        per_state = 1.0 + (amplitude[:, None, :] - 1.0) * weight[None, :, None]  # (N, T, 16)
-        rotation = _apply(mean, deviation[None], part_of, per_state, motion.rotation[None])
+        rotation = rotations(amplitude)
         keys = [row[sole_parts].tobytes() for row in amplitude]
         new = [c for c, key in enumerate(keys) if key not in lifts]
         new = [c for i, c in enumerate(new) if keys[c] not in [keys[d] for d in new[:i]]]
@@ -208,7 +225,7 @@ def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion
 
 
 def _model_step(problem: _Problem, terms: np.ndarray, jacobian: np.ndarray, low: np.ndarray,
-                high: np.ndarray, iterations: int = 30) -> np.ndarray:
+                high: np.ndarray, iterations: int = 12) -> np.ndarray:
     """The step ``d`` within ``[low, high]`` minimising the objective of the linear model
     ``terms + jacobian @ d`` (convex: projected Newton steps with a backtracking search)."""
     k = problem.smooth_count
@@ -230,7 +247,7 @@ def _model_step(problem: _Problem, terms: np.ndarray, jacobian: np.ndarray, low:
         step = np.zeros_like(d)
         h = hessian[np.ix_(free, free)]
         step[free] = -np.linalg.solve(h + 1e-9 * max(np.trace(h), 1e-30) * np.eye(len(h)), gradient[free])
-        for length in (1.0, 0.5, 0.25, 0.125, 0.0625):
+        for length in (1.0, 0.5, 0.25, 0.125):
             trial = np.clip(d + length * step, low, high)
             value = model(trial)
             if value < current:
@@ -239,40 +256,85 @@ def _model_step(problem: _Problem, terms: np.ndarray, jacobian: np.ndarray, low:
             break
         gain = current - value
         d, current = trial, value
-        if gain <= 1e-9 * max(current, 1e-30):
+        if gain <= 1e-6 * max(current, 1e-30):
             break
     return d
+
+
+def _model_steps_alone(problem: _Problem, terms: np.ndarray, jacobian: np.ndarray, low: np.ndarray,
+                       high: np.ndarray, iterations: int = 8) -> np.ndarray:
+    """``(K,)`` for each column of ``jacobian (R, K)`` on its own, the step within its bounds that
+    minimises the linear model ``terms + column * step`` (1-D Newton steps, all columns at once)."""
+    k = problem.smooth_count
+    values = lambda steps: problem.value((terms[:, None] + jacobian * steps[None]).T)  # noqa: E731
+    step = np.zeros(jacobian.shape[1])
+    current = values(step)
+    for _ in range(iterations):
+        y = terms[:, None] + jacobian * step[None]
+        x, depth = y[:k], y[k:]
+        s = np.sqrt(x ** 2 + SMOOTHING ** 2)
+        below = depth > 0
+        slope = np.einsum("rk,rk->k", jacobian[:k], x / s) / problem.norm \
+            + 2 * problem.floor_scale * np.einsum("rk,rk->k", jacobian[k:], np.where(below, depth, 0.0))
+        curvature = np.einsum("rk,rk->k", jacobian[:k] ** 2, SMOOTHING ** 2 / s ** 3) / problem.norm \
+            + 2 * problem.floor_scale * np.einsum("rk,rk->k", jacobian[k:] ** 2, below)
+        newton = -slope / np.maximum(curvature, 1e-30)
+        moved = np.zeros(len(step), bool)
+        for length in (1.0, 0.5, 0.25):
+            trial = np.where(moved, step, np.clip(step + length * newton, low, high))
+            value = values(trial)
+            better = ~moved & (value < current)
+            step, current = np.where(better, trial, step), np.where(better, value, current)
+            moved |= better
+        if not moved.any():
+            break
+    return step
 
 
 def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iterations: int = 6,
           tolerance: float = TOLERANCE) -> Adaptation:
     """Adapt ``motion`` (made for ``standard.body``) to ``character.body``.
 
-    Each iteration is a Gauss-Newton step (see the module docstring): one batch of 16 motions,
-    each part's amplitude nudged up, linearises the objective's terms; the model's best step is
+    Each iteration is a Gauss-Newton step (see the module docstring): one batch of motions, each
+    free part's amplitude nudged up, linearises the objective's terms; the model's best step is
     evaluated at full, half and quarter length in a second batch, and the best is taken when it
-    lowers the objective. Stops after ``iterations``, or when an iteration gains less than the
+    lowers the objective. When none does, the model's best step of each free part alone is tried
+    instead (one batch); the best is taken if it helps, and the parts whose own step does not help
+    are held from then on (the objective is not smooth in them there: feet touch down or lift off).
+    Stops after ``iterations``, when nothing helps, or when an iteration gains less than the
     fraction ``tolerance`` of the objective.
     """
     problem = _problem(standard, character, motion)
     T, dt, parts = motion.state_count, motion.dt, len(PART_NAMES)
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
+    free = np.ones(parts, bool)
     terms = problem.terms(amplitude[None])[0]
     first = last = float(problem.value(terms))
     for _ in range(iterations):
-        up = amplitude + NUDGE <= BOUNDS[1]
-        nudge = np.where(up, NUDGE, -NUDGE)
-        nudged = problem.terms(amplitude[None] + np.diag(nudge))  # (16, R)
-        jacobian = ((nudged - terms[None]) / nudge[:, None]).T     # (R, 16)
-        low = np.maximum(BOUNDS[0] - amplitude, -LARGEST_STEP)
-        high = np.minimum(BOUNDS[1] - amplitude, LARGEST_STEP)
-        step = _model_step(problem, terms, jacobian, low, high)
+        if not free.any():
+            break
+        index = np.flatnonzero(free)
+        nudge = np.where(amplitude[index] + NUDGE <= BOUNDS[1], NUDGE, -NUDGE)
+        probes = np.repeat(amplitude[None], len(index), axis=0)
+        probes[np.arange(len(index)), index] += nudge
+        jacobian = ((problem.terms(probes) - terms[None]) / nudge[:, None]).T  # (R, free parts)
+        low = np.maximum(BOUNDS[0] - amplitude[index], -LARGEST_STEP)
+        high = np.minimum(BOUNDS[1] - amplitude[index], LARGEST_STEP)
+        step = np.zeros(parts)
+        step[index] = _model_step(problem, terms, jacobian, low, high)
         if not np.any(step):
             break
         trial = np.clip(amplitude[None] + np.array(TRIAL_LENGTHS)[:, None] * step[None], *BOUNDS)
         trial_terms = problem.terms(trial)
         values = problem.value(trial_terms)
+        if values.min() >= last:  # the parts interact through a kink: each part's own step instead
+            alone = np.zeros((len(index), parts))
+            alone[np.arange(len(index)), index] = _model_steps_alone(problem, terms, jacobian, low, high)
+            trial = np.clip(amplitude[None] + alone, *BOUNDS)
+            trial_terms = problem.terms(trial)
+            values = problem.value(trial_terms)
+            free[index[values >= last]] = False
         best = int(np.argmin(values))
         if values[best] >= last:
             break

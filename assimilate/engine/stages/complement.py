@@ -23,8 +23,9 @@ The search (the paper's A*-style procedure, made exact):
   cost is dropped; the frontier keeps the best 256 nodes.
 - The budget bounds the number of expanded nodes; running out raises :class:`SearchBudgetError`.
 
-Steepest descent then refines the states found (:func:`refine`), each in turn, with batched
-finite-difference gradients of the chain's total g.
+Steepest descent then refines the states found (:func:`refine`): block coordinates (one state
+at a time), batched forward-difference gradients of the chain's total g over the parameters that
+carry its gradient (the root's, and the few segments a screening picks), a batched line search.
 """
 from __future__ import annotations
 
@@ -45,6 +46,10 @@ MAX_INSERTED = 90
 BEAM = 256
 SEARCH_WEIGHT = 3.0  # weighted A*: within 3x of the optimal path cost, and fast on running starts
 PROBE_STEPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 90)
+PROBE_BATCHES = (6, 4, 3)  # PROBE_STEPS in batches of similar lengths, shortest first
+REFINE_SCREEN = 0.99       # refine the segments carrying this share of the gradient's squared norm
+REFINE_STEPS = tuple(np.geomspace(3e-4, 0.1, 8))  # line search, m / rad along the unit direction
+REFINE_MIN_GAIN = 0.01     # stop sweeping when a sweep lowers the chain's g by less than this fraction
 
 
 class SearchBudgetError(StageError):
@@ -221,19 +226,30 @@ def interpolate_batch(a: Motion, b: Motion, fraction: np.ndarray) -> Motion:
 def steps_by_uniform_probe(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion,
                            threshold: float) -> int:
     """The fewest evenly spaced inserted states (of :data:`PROBE_STEPS`) that make every transition
-    of the gap natural, all probes in one batch; the largest probe when none does."""
-    chains = []
+    of the gap natural; the largest probe when none does.
+
+    The probes go in a few batches of similar lengths (:data:`PROBE_BATCHES`), shortest first,
+    and stop at the first batch with an answer. A shorter probe is padded with s1 held still
+    (at least one state, so s1 always ends at rest in it), as if every probe were as long as
+    the longest: its transitions up to s1 are costed the same in any batch.
+    """
     longest = PROBE_STEPS[-1]
-    for k in PROBE_STEPS:
-        fraction = np.arange(1, k + 1) / (k + 1)
-        inner = interpolate(s0, s1, fraction, np.tile(fraction[:, None], (1, s0.rotation.shape[-2])))
-        inner = Motion(s0.dt, inner.root_position[:, 0], inner.rotation[:, 0])
-        pad = take(s1, np.zeros(longest - k, dtype=int))  # equal lengths: s1 held still after the gap
-        chains.append(join(before, s0, inner, s1, *( [pad] if longest > k else []), after))
-    g = evaluator.costs(batch(chains)).g
-    for row, k in enumerate(PROBE_STEPS):
-        if g[row, 1:k + 2].max() <= threshold:
-            return k
+    start = 0
+    for size in PROBE_BATCHES:
+        group = PROBE_STEPS[start:start + size]
+        start += size
+        length = max(k + (k < longest) for k in group)  # inserted states plus padding
+        chains = []
+        for k in group:
+            fraction = np.arange(1, k + 1) / (k + 1)
+            inner = interpolate(s0, s1, fraction, np.tile(fraction[:, None], (1, s0.rotation.shape[-2])))
+            inner = Motion(s0.dt, inner.root_position[:, 0], inner.rotation[:, 0])
+            pad = take(s1, np.zeros(length - k, dtype=int))
+            chains.append(join(before, s0, inner, s1, *([pad] if length > k else []), after))
+        g = evaluator.costs(batch(chains)).g
+        for row, k in enumerate(group):
+            if g[row, 1:k + 2].max() <= threshold:
+                return k
     return longest
 
 
@@ -257,58 +273,137 @@ def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s
            sweeps: int = 2, epsilon: float = 1e-3) -> Motion:
     """Steepest descent on the inserted states, one state at a time (block coordinates).
 
-    Each state's root position (m) and segment rotations (rad, as small rotation vectors) move
-    along the negative gradient of the chain's total g, with a backtracking line search over a
-    few step lengths evaluated in one batch. A step is only taken when it lowers the cost.
+    A state's parameters are its root position (m) and its segment rotations (rad, as small
+    rotation vectors); a sweep visits every inserted state and moves it along the negative
+    forward-difference gradient of the chain's total g, with a line search over
+    :data:`REFINE_STEPS` evaluated in one batch. A step is only taken when it lowers the cost.
+
+    - Only the parameters that carry the gradient are refined: a screening computes the full
+      gradient at the state whose transitions cost most and keeps the root (position and
+      rotation) and the segments that make up :data:`REFINE_SCREEN` of its squared norm with the
+      root's position (on the bundled walk the root position alone carries 98 %).
+    - A state's cost is that of the transitions it changes, computed in its window of 7 states
+      (3 on either side). States four apart share none of them, so the sweep visits every fourth
+      state in one batch: states 0, 4, 8, ..., then 1, 5, 9, ... and so on.
+    - Sweeps stop early when one lowers the chain's g by less than :data:`REFINE_MIN_GAIN`.
     """
+    return _refine(evaluator, before, s0, inserted, s1, after, sweeps=sweeps, epsilon=epsilon)[0]
+
+
+def _refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
+            sweeps: int = 2, epsilon: float = 1e-3) -> tuple:
+    """:func:`refine`, returning ``(refined states, chain cost before, chain cost after)``."""
     k = inserted.state_count
+    cost = chain_cost(evaluator, before, s0, inserted, s1, after)
     if k == 0:
-        return inserted
+        return inserted, cost, cost
     chain = join(before, s0, inserted, s1, after)
     root, rotation = chain.root_position.copy(), chain.rotation.copy()
-    B = rotation.shape[1]
-    params = 3 + 3 * B
+    T, B = rotation.shape[:2]
+    first = cost
+
+    def window(m: int) -> slice:
+        return slice(max(0, m - 3), min(T, m + 4))
+
+    def costs_of(moves: list) -> list:
+        """``[(m, root deltas (N, 3), rotation vectors (N, B, 3))]`` -> each move's window costs ``(N,)``,
+        windows of equal length in one batch."""
+        out = [None] * len(moves)
+        by_length = {}
+        for i, (m, _, _) in enumerate(moves):
+            by_length.setdefault(window(m).stop - window(m).start, []).append(i)
+        for rows in by_length.values():
+            r, q = [], []
+            for i in rows:
+                m, d_root, d_rot = moves[i]
+                w, n = window(m), len(d_root)
+                local_r = np.repeat(root[None, w], n, axis=0)
+                local_q = np.repeat(rotation[None, w], n, axis=0)
+                centre = m - w.start
+                local_r[:, centre] += d_root
+                local_q[:, centre] = quat_multiply(local_q[:, centre], rotvec_to_quat(d_rot))
+                r.append(local_r)
+                q.append(local_q)
+            g = evaluator.costs(Motion(chain.dt, np.concatenate(r), np.concatenate(q))).g[:, 1:-1].sum(axis=1)
+            at = 0
+            for i in rows:
+                n = len(moves[i][1])
+                out[i] = g[at:at + n]
+                at += n
+        return out
+
+    def probes(segments: np.ndarray) -> tuple:
+        count = 3 + 3 * len(segments)
+        delta = np.vstack((np.zeros(count), epsilon * np.eye(count)))
+        d_rot = np.zeros((count + 1, B, 3))
+        d_rot[:, segments] = delta[:, 3:].reshape(count + 1, len(segments), 3)
+        return delta[:, :3], d_rot
+
+    # screening: the full gradient where the chain costs most
+    g = evaluator.costs(Motion(chain.dt, root, rotation)).g[0]
+    worst = 2 + int(np.argmax([g[max(m - 2, 1):m + 2].sum() for m in range(2, 2 + k)]))
+    values = costs_of([(worst, *probes(np.arange(B)))])[0]
+    gradient = (values[1:] - values[0]) / epsilon
+    total = float(np.sum(gradient ** 2))
+    segments = np.array([0])
+    if np.isfinite(total) and total > 0:
+        share = np.sum(gradient[3:].reshape(B, 3) ** 2, axis=1) / total
+        order = np.argsort(share)[::-1]
+        carried = np.sum(gradient[:3] ** 2) / total + np.cumsum(share[order])
+        segments = np.union1d([0], order[:int(np.searchsorted(carried, REFINE_SCREEN)) + 1])
+    d_root, d_rot = probes(segments)
+    steps = np.asarray(REFINE_STEPS)
+
     for _ in range(sweeps):
-        for m in range(2, 2 + k):  # chain index of inserted state m-2
-            lo, hi = max(0, m - 3), min(chain.state_count, m + 4)
-            local_root, local_rot = root[lo:hi], rotation[lo:hi]
-            centre = m - lo
-
-            def cost_of(deltas):  # deltas (N, params) -> local chain costs (N,)
-                n = len(deltas)
-                r = np.broadcast_to(local_root, (n,) + local_root.shape).copy()
-                q = np.broadcast_to(local_rot, (n,) + local_rot.shape).copy()
-                r[:, centre] += deltas[:, :3]
-                q[:, centre] = quat_multiply(q[:, centre], rotvec_to_quat(deltas[:, 3:].reshape(n, B, 3)))
-                g = evaluator.costs(Motion(chain.dt, r, q)).g
-                return g[:, 1:-1].sum(axis=1)
-
-            probes = np.vstack((np.zeros(params), epsilon * np.eye(params)))
-            values = cost_of(probes)
-            gradient = (values[1:] - values[0]) / epsilon
-            norm = np.linalg.norm(gradient)
-            if not np.isfinite(norm) or norm == 0.0:
+        for colour in range(4):
+            states = list(range(2 + colour, 2 + k, 4))  # chain indices, four apart
+            if not states:
                 continue
-            direction = -gradient / norm
-            steps = np.array([0.001, 0.003, 0.01, 0.03, 0.1])  # m / rad along the unit direction
-            trial = cost_of(steps[:, None] * direction[None, :])
-            best = int(np.argmin(trial))
-            if trial[best] < values[0]:
-                delta = steps[best] * direction
-                root[m] += delta[:3]
-                rotation[m] = quat_multiply(rotation[m], rotvec_to_quat(delta[3:].reshape(B, 3)))
-    return Motion(chain.dt, root[2:2 + k], rotation[2:2 + k])
+            values = costs_of([(m, d_root, d_rot) for m in states])
+            directions = []
+            for v in values:
+                gradient = (v[1:] - v[0]) / epsilon
+                norm = np.linalg.norm(gradient)
+                directions.append(-gradient / norm if np.isfinite(norm) and norm > 0 else None)
+            moving = [(m, v, u) for m, v, u in zip(states, values, directions) if u is not None]
+            trials = costs_of([(m, steps[:, None] * u[None, :3], _rotvecs(B, segments, steps[:, None] * u[None, 3:]))
+                               for m, _, u in moving])
+            for (m, v, u), trial in zip(moving, trials):
+                best = int(np.argmin(trial))
+                if trial[best] < v[0]:
+                    delta = steps[best] * u
+                    root[m] += delta[:3]
+                    rotation[m] = quat_multiply(rotation[m], rotvec_to_quat(_rotvecs(B, segments, delta[None, 3:])[0]))
+        refined = Motion(chain.dt, root[2:2 + k], rotation[2:2 + k])
+        previous, cost = cost, chain_cost(evaluator, before, s0, refined, s1, after)
+        if previous - cost < REFINE_MIN_GAIN * previous:
+            break
+    return Motion(chain.dt, root[2:2 + k].copy(), rotation[2:2 + k].copy()), first, cost
+
+
+def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(N, B, 3)``: ``values (N, 3 len(segments))`` on ``segments``, 0 elsewhere."""
+    out = np.zeros((len(values), B, 3))
+    out[:, segments] = values.reshape(len(values), len(segments), 3)
+    return out
 
 
 def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
                pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2) -> Complement:
-    """Search, then refine: the inserted states of the gap (s0, s1)."""
+    """Search, then refine: the inserted states of the gap (s0, s1).
+
+    A gap whose direct transition is natural already gets no states (what the search would
+    return), without probing or searching. The refined states replace the searched ones only if
+    the chain's g is not higher with them.
+    """
     cost_before = chain_cost(evaluator, before, s0, take(s0, []), s1, after)
+    if cost_before <= threshold:
+        return Complement(take(s0, []), 0, 1.0 + cost_before / float(threshold), cost_before, cost_before)
     uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold)
     scale = max(1.0, uniform / float(pace.steps(_batched(s0, 1), s1)[0]))
     states, expanded, path_cost = search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
                                          steps_scale=scale, weight=SEARCH_WEIGHT, max_inserted=max(8, 2 * uniform))
-    refined = refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps)
-    if chain_cost(evaluator, before, s0, refined, s1, after) <= chain_cost(evaluator, before, s0, states, s1, after):
-        states = refined
-    return Complement(states, expanded, path_cost, cost_before, chain_cost(evaluator, before, s0, states, s1, after))
+    refined, searched_cost, refined_cost = _refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps)
+    if refined_cost <= searched_cost:
+        states, searched_cost = refined, refined_cost
+    return Complement(states, expanded, path_cost, cost_before, searched_cost)

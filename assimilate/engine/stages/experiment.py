@@ -26,16 +26,25 @@ from .transitions import Evaluator, hold_ends, natural_threshold
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
 
 
+STAGES = ("identify", "complement", "compose", "adapt")
+
+
 @dataclass
 class Generation:
-    """Everything the stages made, for the Blender layer and the report."""
+    """Everything the stages made, for the Blender layer and the report (later stages' fields stay
+    None when the run stopped early).
+
+    Attributes:
+        state_cost: ``(T,)`` g of the transition into each state of M_T (0 for I), W^2.
+    """
 
     placed_source: Motion
     contact: ContactModel
     threshold: float
     identification: Identification
-    complements: tuple
-    composition: Composition
+    complements: tuple | None = None
+    composition: Composition | None = None
+    state_cost: np.ndarray | None = None
     adapted: dict = field(default_factory=dict)   # character -> Motion
     report: dict = field(default_factory=dict)
 
@@ -54,8 +63,17 @@ def level_and_place(body: Body, source: Motion, source_contact: ContactModel, st
 
 
 def generate(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
-             characters: dict, *, source_frames: np.ndarray | None = None, budget: int = DEFAULT_BUDGET) -> Generation:
-    """Run the four stages; ``characters`` maps names to bodies (same geometry, other presets)."""
+             characters: dict, *, source_frames: np.ndarray | None = None, budget: int = DEFAULT_BUDGET,
+             stop_after: str = "adapt", progress=None) -> Generation:
+    """Run the stages up to ``stop_after`` (one of :data:`STAGES`).
+
+    ``characters`` maps names to bodies (same geometry, other presets); ``progress(fraction,
+    label)`` is called between stages.
+    """
+    if stop_after not in STAGES:
+        raise ValueError(f"unknown stage '{stop_after}' (stages: {', '.join(STAGES)})")
+    last = STAGES.index(stop_after)
+    tick = progress or (lambda fraction, label: None)
     seconds = {}
     clock = time.perf_counter()
     if source.state_count < 4:
@@ -71,6 +89,19 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     threshold = natural_threshold(source_costs.g[0])
     ident = identify(evaluator, placed, start, goal)
     seconds["identify"] = time.perf_counter() - clock
+    frames = source_frames if source_frames is not None else np.arange(source.state_count)
+    i, j = ident.s_star, ident.s_star_star
+    report = {
+        "identify": {"s_star": float(frames[i]), "s_star_star": float(frames[j]),
+                     "s_star_state": i, "s_star_star_state": j,
+                     "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},
+        "lengths": {"M_S": source.state_count, "M_R": j - i + 1},
+        "seconds": seconds,
+    }
+    generation = Generation(placed, contact, threshold, ident, report=report)
+    tick(0.1, "identify")
+    if last == 0:
+        return generation
 
     clock = time.perf_counter()
     i, j = ident.s_star, ident.s_star_star
@@ -78,42 +109,44 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget)
     c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget)
     seconds["complement"] = time.perf_counter() - clock
+    generation.complements = (c0, c1)
+    report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})
+    report["search"] = {"expanded": [c0.expanded, c1.expanded],
+                        "gap_cost_before": [c0.gap_cost_before, c1.gap_cost_before],
+                        "gap_cost_after": [c0.gap_cost_after, c1.gap_cost_after], "budget": budget}
+    tick(0.5, "complement")
+    if last == 1:
+        return generation
 
     clock = time.perf_counter()
     composition = compose(start, c0.states, placed, i, j, c1.states, goal)
     seconds["compose"] = time.perf_counter() - clock
-    generation = Generation(placed, contact, threshold, ident, (c0, c1), composition)
-
-    frames = source_frames if source_frames is not None else np.arange(source.state_count)
-    jumps_p95 = float(np.percentile(velocity_jumps(evaluator.dynamics(placed))[1:-1], 95))
+    generation.composition = composition
     motion = composition.motion
     costs = evaluator.costs(hold_ends(motion))
-    report = {
-        "identify": {"s_star": float(frames[i]), "s_star_star": float(frames[j]),
-                     "s_star_state": i, "s_star_star_state": j,
-                     "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},
-        "lengths": {"M_S": source.state_count, "M_R": j - i + 1, "M_C0": c0.states.state_count,
-                    "M_C1": c1.states.state_count, "M_T": motion.state_count},
-        "seconds": {**seconds, "adapt": {}},
-        "costs": {"g": float(costs.g.sum()), "h": float(costs.h.sum()),
-                  "h_over_g": float(costs.h.sum() / max(costs.g.sum(), 1e-30)),
-                  "natural_threshold": threshold},
-        "search": {"expanded": [c0.expanded, c1.expanded], "gap_cost_before": [c0.gap_cost_before, c1.gap_cost_before],
-                   "gap_cost_after": [c0.gap_cost_after, c1.gap_cost_after], "budget": budget},
-        "quality": {}, "range_of_motion": {},
-    }
-    for name, body in characters.items():
+    generation.state_cost = np.concatenate(([0.0], costs.g[0, 1:-1]))
+    report["lengths"]["M_T"] = motion.state_count
+    report["costs"] = {"g": float(costs.g.sum()), "h": float(costs.h.sum()),
+                       "h_over_g": float(costs.h.sum() / max(costs.g.sum(), 1e-30)), "natural_threshold": threshold}
+    tick(0.6, "compose")
+    if last == 2:
+        return generation
+
+    jumps_p95 = float(np.percentile(velocity_jumps(evaluator.dynamics(placed))[1:-1], 95))
+    seconds["adapt"] = {}
+    report["quality"], report["range_of_motion"] = {}, {}
+    for done, (name, body) in enumerate(characters.items()):
         clock = time.perf_counter()
         if name == "standard" and body is standard:
             adapted = motion
         else:
             adapted = adapt(evaluator, Evaluator(body, contact), motion).motion
-        report["seconds"]["adapt"][name] = time.perf_counter() - clock
+        seconds["adapt"][name] = time.perf_counter() - clock
         generation.adapted[name] = adapted
         dyn = Evaluator(body, contact).dynamics(hold_ends(adapted))
         report["quality"][name] = quality(body, dyn, adapted, goal, composition.junctions, jumps_p95)
         report["range_of_motion"][name] = range_of_motion(body, adapted)
-    generation.report = report
+        tick(0.6 + 0.4 * (done + 1) / max(len(characters), 1), f"adapt {name}")
     return generation
 
 

@@ -1,0 +1,168 @@
+"""The stages on an armature: what the operators, the command line and batch jobs all call.
+
+``run_stages`` reads the source action (never changing it), runs the engine's stages and writes
+each stage's result as a new Action with a readable name (source | stage | detail), timeline
+markers at I, S*, S** and G, and the per-state cost g as an animated custom property of the
+composed motion, so the Graph Editor plots it next to the motion.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import bpy
+
+from ..engine.clip import ClipAnalysis
+from ..engine.parts import Preset, standard_preset
+from ..engine.stages.experiment import STAGES, Generation, generate, goal_from_offset, rest_state
+from ..engine.stages.states import take
+from . import stage_actions
+from .armature_data import write_custom_property_curve
+from .clips import AnalysisOptions, analyse_action
+
+COST_PROPERTY = "assimilate_cost_g"
+
+
+@dataclass(frozen=True)
+class StateChoice:
+    """A state: a frame of an action played on the armature (None = the source action), or the rest pose."""
+
+    action: object = None
+    frame: float | None = None  # scene frame; None = the action's first
+    rest: bool = False
+
+
+@dataclass(frozen=True)
+class StageRequest:
+    """What to generate: start, goal, characters, search budget and how to read the clips."""
+
+    start: StateChoice = StateChoice()
+    goal_offset: tuple = (0.0, 3.0, 0.0)  # m: sideways to the right, forward, up, relative to I's facing
+    goal_pose: StateChoice | None = None
+    characters: dict = field(default_factory=lambda: {"standard": standard_preset()})  # name -> Preset
+    budget: int = 400
+    options: AnalysisOptions = AnalysisOptions()
+
+
+@dataclass
+class StageRun:
+    """The result of :func:`run_stages`."""
+
+    analysis: ClipAnalysis
+    generation: Generation
+    actions: dict  # label -> Action written
+    report: dict
+
+
+def state_index(analysis: ClipAnalysis, frame: float | None, what: str = "frame") -> int:
+    """The state nearest a scene frame; a frame outside the clip is refused."""
+    frames = analysis.info.source_frames
+    if frame is None:
+        return 0
+    if not (frames[0] - 1e-6 <= frame <= frames[-1] + 1e-6):
+        raise ValueError(f"{what} {frame:g} is outside the clip (frames {frames[0]:g} to {frames[-1]:g})")
+    return int(np.argmin(np.abs(frames - frame)))
+
+
+def _state(obj, choice: StateChoice, source: ClipAnalysis, preset: Preset, options, what: str):
+    if choice.rest:
+        state = rest_state(source.body, source.dynamics.contact_model, source.motion.root_position[0])
+        return type(state)(source.motion.dt, state.root_position, state.rotation)
+    if choice.action is None:
+        return take(source.motion, state_index(source, choice.frame, what))
+    other = analyse_action(obj, choice.action, preset, options)
+    return take(other.motion, state_index(other, choice.frame, what))
+
+
+def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "adapt", write=STAGES,
+               progress=None) -> StageRun:
+    """Run the stages up to ``stop_after`` and write the results of the stages named in ``write``.
+
+    Raises ``ValueError`` (with a one-line message) on bad input, before anything is written.
+    """
+    if stop_after not in STAGES:
+        raise ValueError(f"unknown stage '{stop_after}'")
+    standard = request.characters.get("standard") or standard_preset()
+    analysis = analyse_action(obj, source_action, standard, request.options)
+    start = _state(obj, request.start, analysis, standard, request.options, "the start frame")
+    pose = (_state(obj, request.goal_pose, analysis, standard, request.options, "the goal frame")
+            if request.goal_pose is not None else None)
+    body = analysis.body
+    goal = goal_from_offset(body, start, request.goal_offset, pose)
+    bodies = {name: (body if name == "standard" else body.with_preset(preset))
+              for name, preset in request.characters.items()}
+    generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, bodies,
+                          source_frames=analysis.info.source_frames, budget=request.budget, stop_after=stop_after,
+                          progress=progress)
+    actions = write_results(obj, source_action, analysis, generation, [s for s in write if s in
+                                                                        STAGES[:STAGES.index(stop_after) + 1]])
+    report = generation.report
+    report["source"] = {"action": source_action.name, "frames": len(analysis.info.source_frames),
+                        "rate_hz": analysis.info.source_rate, "states": analysis.motion.state_count,
+                        "state_rate_hz": analysis.motion.rate}
+    report["characters"] = {name: preset.to_json() for name, preset in request.characters.items()}
+    report["actions"] = {label: action.name for label, action in actions.items()}
+    return StageRun(analysis, generation, actions, report)
+
+
+def write_results(obj, source_action, analysis: ClipAnalysis, generation: Generation, stages) -> dict:
+    """New Actions for the results of ``stages``; the last one written stays assigned to ``obj``."""
+    scene = bpy.context.scene
+    frame_start = float(scene.frame_start)
+    rate = analysis.motion.rate
+    stem = source_action.name
+    actions = {}
+    ident = generation.identification
+    composition = generation.composition
+    reused_at = composition.reused[0] if composition is not None else 0
+    if "identify" in stages:
+        reused = take(generation.placed_source, np.arange(ident.s_star, ident.s_star_star + 1))
+        actions["identify"] = stage_actions.write_motion(
+            obj, analysis, reused, f"{stem} | identify | M_R",
+            frame_start=stage_actions.state_frame(reused_at, rate, frame_start))
+    if "complement" in stages and composition is not None:
+        for label, (lo, hi) in (("M_C0", (0, composition.reused[0] + 1)),
+                                ("M_C1", (composition.reused[1] - 1, composition.motion.state_count))):
+            piece = take(composition.motion, np.arange(lo, hi))
+            actions[f"complement {label}"] = stage_actions.write_motion(
+                obj, analysis, piece, f"{stem} | complement | {label}",
+                frame_start=stage_actions.state_frame(lo, rate, frame_start))
+    if "compose" in stages and composition is not None:
+        action = stage_actions.write_motion(obj, analysis, composition.motion, f"{stem} | compose | M_T",
+                                            frame_start=frame_start)
+        fps = stage_actions.scene_fps(scene)
+        frames = np.arange(int(round((composition.motion.state_count - 1) * fps / rate)) + 1)
+        cost = np.interp(frames * rate / fps, np.arange(composition.motion.state_count), generation.state_cost)
+        write_custom_property_curve(obj, action, COST_PROPERTY, cost, frame_start)
+        actions["compose"] = action
+    if "adapt" in stages:
+        for name, motion in generation.adapted.items():
+            if motion is composition.motion and "compose" in actions:  # the standard character: M_T itself
+                actions[f"adapt {name}"] = actions["compose"]
+                continue
+            actions[f"adapt {name}"] = stage_actions.write_motion(obj, analysis, motion, f"{stem} | adapt | {name}",
+                                                                  frame_start=frame_start)
+    if composition is not None:
+        last = scene.frame_start + int(round((composition.motion.state_count - 1) * stage_actions.scene_fps(scene)
+                                             / rate))
+        scene.frame_end = max(scene.frame_end, last)
+        stage_actions.add_markers({"I": 0, "S*": composition.reused[0], "S**": composition.reused[1] - 1,
+                                   "G": composition.motion.state_count - 1}, rate, frame_start)
+    source_action.use_fake_user = True
+    return actions
+
+
+def assign(obj, action) -> None:
+    """Make ``action`` the armature's (through its slot on Blender 4.4+)."""
+    obj.animation_data.action = action
+    if hasattr(obj.animation_data, "action_slot") and len(getattr(action, "slots", ())):
+        obj.animation_data.action_slot = action.slots[0]
+
+
+def last_frame(run: StageRun) -> int:
+    """The scene frame of G."""
+    scene = bpy.context.scene
+    motion = run.generation.composition.motion
+    return scene.frame_start + int(round((motion.state_count - 1) * stage_actions.scene_fps(scene)
+                                         / run.analysis.motion.rate))
