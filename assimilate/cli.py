@@ -228,11 +228,8 @@ def command_run(args) -> int:
     goal_pose = pipeline.StateChoice(action_of(args.goal_clip), args.goal_frame) if args.goal_clip else None
     request = pipeline.StageRequest(start, tuple(offset), goal_pose, characters, args.search_budget, options)
     pipeline.assign(obj, source_action)
-    from .blender.clips import analyse_action
-
-    print_summary(source_path.name, analyse_action(obj, source_action, characters.get("standard")
-                                                    or load_preset("standard"), options))
     run = pipeline.run_stages(obj, source_action, request)
+    print_summary(source_path.name, run.analysis)
     for other in helpers:  # not part of the result
         data, action = other.data, other.animation_data.action
         bpy.data.objects.remove(other)
