@@ -3,6 +3,7 @@
 
     make bench                      # or: "$(python3 tools/testenv.py python engine)" tools/bench.py
     tools/bench.py --quick          # fewer repeats, no 100k-frame timing (a smoke run)
+    tools/bench.py --only stages    # one section (repeatable)
 
 Prints readable lines, then ends with exactly one JSON line of figures:
 
@@ -16,6 +17,14 @@ Prints readable lines, then ends with exactly one JSON line of figures:
     peak_mb_100k        peak memory (MB) of the 100k-frame pipeline: ru_maxrss of a child process
                         that runs it minus that of a child that only imports the engine and builds
                         the motion.
+    stages_s            the paper's experiment on the bundled walk (CMU 131_01, I = its first state,
+                        G = 3 m ahead; inputs in tools/bench_data/experiment_131_01.npz, made by
+                        tools/make_bench_data.py): median seconds of identify + complement + compose
+                        as generate() reports them.
+    adapt_s_per_character  median seconds of adapt, over the non-standard characters
+                        (strong-muscles, weak-segments) and the repeats.
+    stages_s_by_source_states  {"100": s, "1000": s, "10000": s}: identify + complement + compose
+                        (median) with the walk tiled to that many source states (identify scales).
 
 Sections are functions ``section_<name>(body, args) -> dict`` listed in SECTIONS; each prints its
 own lines and returns the figures it adds to the JSON line. Only numpy/scipy and the engine are
@@ -49,6 +58,13 @@ TARGET_US_PER_FRAME_10K = 10.0  # on a 2-core machine; Pinocchio from Python: ~6
 PINOCCHIO_US_PER_FRAME = 6.5
 TARGET_PEAK_MB_100K = 2048.0
 FRAME_COUNTS = (100, 1000, 10000, 100000)
+BENCH_DATA = os.path.join(REPO, "tools", "bench_data", "experiment_131_01.npz")
+PAPER_STAGES_S = 10.0          # the paper: identify + complement + compose, 82-state walk
+PAPER_ADAPT_S = 30.0           # the paper: adapt, per character
+TARGET_STAGES_S = 0.5          # on a 2-core machine
+TARGET_ADAPT_S = 0.5
+CHARACTERS = ("standard", "strong-muscles", "weak-segments")
+SOURCE_STATES = (100, 1000, 10000)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -200,7 +216,97 @@ def child(frames: int, run: bool) -> None:
         assert np.isfinite(costs.g).all()
 
 
-SECTIONS = (section_environment, section_inverse_dynamics, section_transitions, section_peak_memory)
+def experiment_inputs() -> dict:
+    """The paper's experiment from :data:`BENCH_DATA`: bodies per character, source, contact, I, G."""
+    from assimilate.engine.body import assemble_body
+    from assimilate.engine.contact import ContactModel as Contact
+    from assimilate.engine.parts import load_preset
+    from assimilate.engine.stages.experiment import goal_from_offset
+    from assimilate.engine.stages.states import take
+
+    data = np.load(BENCH_DATA)
+    body = assemble_body(data["names"].tolist(), data["classes"].tolist(), data["parents"], data["heads"],
+                         data["distals"], data["rest_world"], load_preset(str(data["preset"])), data["soles"])
+    contact = Contact(**{name[len("contact_"):]: (data[name] if data[name].ndim else float(data[name]))
+                         for name in data.files if name.startswith("contact_")})
+    source = Motion(float(data["dt"]), data["root_position"], data["rotation"])
+    start = take(source, 0)
+    goal = goal_from_offset(body, start, data["goal_offset"])
+    characters = {name: body if name == "standard" else body.with_preset(load_preset(name)) for name in CHARACTERS}
+    return dict(body=body, source=source, contact=contact, start=start, goal=goal, characters=characters,
+                source_frames=data["source_frames"], goal_offset=data["goal_offset"])
+
+
+def tiled(source: Motion, states: int) -> Motion:
+    """The walk repeated (each copy moved on by the walk's own ground travel) or cut to ``states`` states."""
+    copies = -(-states // source.state_count)
+    travel = source.root_position[-1] - source.root_position[0]
+    travel[2] = 0.0
+    root = np.concatenate([source.root_position + c * travel for c in range(copies)])[:states]
+    rotation = np.concatenate([source.rotation] * copies)[:states]
+    return Motion(source.dt, root, rotation)
+
+
+def _reach(body, source: Motion, start: Motion) -> float:
+    """How far (m) ahead of I, along the way I faces, the source's root gets."""
+    from assimilate.engine.stages.states import heading, offset_in_world
+
+    forward = offset_in_world(float(heading(body, start)[0]), (0.0, 1.0, 0.0))
+    return float(np.max((source.root_position - start.root_position[0]) @ forward))
+
+
+def section_stages(body, args) -> dict:
+    """The four stages on the paper's experiment (bundled inputs, no bpy)."""
+    from assimilate.engine.stages.experiment import generate, goal_from_offset
+
+    if not os.path.exists(BENCH_DATA):
+        print(f"\nstages: {BENCH_DATA} is missing (make it with tools/make_bench_data.py in a Blender env)")
+        return {}
+    inputs = experiment_inputs()
+    source, standard = inputs["source"], inputs["body"]
+    print(f"\nstages on the paper's experiment (CMU 131_01, {source.state_count} source states, G = I + 3 m; "
+          f"{args.stage_repeats} runs after one warm-up):")
+    first, adapt_times, lengths = [], [], None
+    for run in range(args.stage_repeats + 1):
+        generation = generate(standard, source, inputs["contact"], inputs["start"], inputs["goal"],
+                              inputs["characters"], source_frames=inputs["source_frames"])
+        seconds, lengths = generation.report["seconds"], generation.report["lengths"]
+        if run == 0:
+            continue  # warm-up
+        first.append(seconds["identify"] + seconds["complement"] + seconds["compose"])
+        adapt_times += [t for name, t in seconds["adapt"].items() if name != "standard"]
+    stages_s, adapt_s = float(np.median(first)), float(np.median(adapt_times))
+    print(f"  M_R {lengths['M_R']}, M_C0 {lengths['M_C0']}, M_C1 {lengths['M_C1']}, M_T {lengths['M_T']} states")
+    print(f"  identify + complement + compose: median {stages_s:.3f} s (min {min(first):.3f}, max {max(first):.3f}); "
+          f"paper ~{PAPER_STAGES_S:g} s on an 82-state walk; target <= {TARGET_STAGES_S:g} s "
+          f"({'met' if stages_s <= TARGET_STAGES_S else 'NOT met'})")
+    print(f"  adapt per character: median {adapt_s:.3f} s (min {min(adapt_times):.3f}, max {max(adapt_times):.3f}); "
+          f"paper ~{PAPER_ADAPT_S:g} s; target <= {TARGET_ADAPT_S:g} s "
+          f"({'met' if adapt_s <= TARGET_ADAPT_S else 'NOT met'})")
+
+    print("  identify + complement + compose by source length (the walk tiled or cut; standard character "
+          "only; G = 3 m ahead, or as far as a short source goes):")
+    print(f"    {'states':>7} {'G (m)':>6} {'identify':>9} {'complement':>11} {'total':>7}")
+    by_states = {}
+    for states in args.source_states:
+        longer = tiled(source, states)
+        ahead = min(float(inputs["goal_offset"][1]), _reach(standard, longer, inputs["start"]))
+        goal = goal_from_offset(standard, inputs["start"], (0.0, ahead, 0.0))
+        repeats = args.stage_repeats if states <= 1000 else max(1, args.repeats_long)
+        rows = []
+        for _ in range(repeats):
+            report = generate(standard, longer, inputs["contact"], inputs["start"], goal,
+                              {"standard": standard}).report["seconds"]
+            rows.append((report["identify"], report["complement"] + report["compose"]))
+        identify_s, rest_s = np.median(rows, axis=0)
+        total = float(np.median([a + b for a, b in rows]))
+        by_states[str(states)] = round(total, 4)
+        print(f"    {states:>7} {ahead:>6.2f} {identify_s:>9.3f} {rest_s:>11.3f} {total:>7.3f}")
+    return {"stages_s": round(stages_s, 4), "adapt_s_per_character": round(adapt_s, 4),
+            "stages_s_by_source_states": by_states}
+
+
+SECTIONS = (section_environment, section_inverse_dynamics, section_transitions, section_peak_memory, section_stages)
 
 
 def main() -> None:
@@ -210,6 +316,10 @@ def main() -> None:
     parser.add_argument("--repeats-long", type=int, default=3, help="timed runs at 100k frames")
     parser.add_argument("--batch", type=int, default=4096, help="candidate motions per batch")
     parser.add_argument("--batch-states", type=int, default=4, help="states per candidate motion")
+    parser.add_argument("--stage-repeats", type=int, default=5, help="timed runs of the paper's experiment")
+    parser.add_argument("--only", action="append", default=[], metavar="SECTION",
+                        help="run only this section (repeatable): " + ", ".join(
+                            f.__name__[len("section_"):] for f in SECTIONS))
     parser.add_argument("--child-frames", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--no-run", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -218,9 +328,12 @@ def main() -> None:
         return
     args.frames = FRAME_COUNTS
     sections = SECTIONS
+    args.source_states = SOURCE_STATES
     if args.quick:
-        args.repeats, args.frames = 3, FRAME_COUNTS[:-1]
+        args.repeats, args.frames, args.stage_repeats, args.repeats_long = 3, FRAME_COUNTS[:-1], 2, 1
         sections = tuple(s for s in SECTIONS if s is not section_peak_memory)
+    if args.only:
+        sections = tuple(s for s in sections if s.__name__[len("section_"):] in args.only)
     body = standard_body(standard_preset())
     figures = {}
     for section in sections:

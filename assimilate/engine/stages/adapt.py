@@ -19,16 +19,20 @@ Choices (docs/MODEL.md):
 - Each muscle's and segment's term is divided by its own mean load in M_T (the objective is
   dimensionless and a hand counts as much as a thigh), and the absolute values are smoothed
   (``sqrt(x^2 + d^2) - d``, d = 0.5). Sole points are kept from sinking deeper into the floor
-  than in M_T.
+  than in M_T: a soft term in the objective, and no step may push one more than 1.5 mm deeper.
 - Optimiser: Gauss-Newton steps within bounds (amplitudes 0.25-3, at most 0.3 per step). Each
   iteration linearises every term of the objective (each muscle's and segment's normalised load
-  in every transition, each sole point's depth in every state) in the 16 amplitudes from one
-  batch of forward-nudged motions (one part each), minimises the objective on that linear model
+  in every transition, each sole point's depth in every state) in the amplitudes from one batch
+  of forward-nudged motions (one part each, 0.05), minimises the objective on that linear model
   (it is convex there: a few projected Newton steps, no motion evaluated), then evaluates the
   model's step at full, half and quarter length in one batch; the best is kept only if it lowers
-  the objective, and the iterations stop when it gains less than 0.1 %. The model sees how the
-  parts interact (a leg's amplitude changes the hip's load), which a per-part parabola does not,
-  so fewer iterations are needed.
+  the objective. The model sees how the parts interact (a leg's amplitude changes the hip's
+  load), which a per-part parabola does not, so few iterations are needed: at most 6, stopping
+  when one gains less than 1 %. The objective is not smooth everywhere (a foot touching down or
+  lifting off switches the ground reaction): when the combined step fails, each part's own best
+  step on the model is tried instead, and a part whose own step fails is held from then on.
+  The motions of a batch share what they can: a part's rotations at an amplitude and the root's
+  height for the legs' amplitudes are computed once.
 """
 from __future__ import annotations
 
@@ -52,8 +56,9 @@ BOUNDS = (0.25, 3.0)
 RAMP_SECONDS = 0.3     # amplitudes ease in after I and out before G
 NUDGE = 0.05           # amplitude change of the forward differences that linearise the terms
 LARGEST_STEP = 0.3     # largest change of one amplitude in one iteration
-TOLERANCE = 5e-3       # stop when an iteration lowers the objective by less than this fraction
+TOLERANCE = 1e-2       # stop when an iteration lowers the objective by less than this fraction
 TRIAL_LENGTHS = (1.0, 0.5, 0.25)
+SINK_TOLERANCE = 1.5e-3  # m: no step may push a sole point deeper below the floor than M_T has it, beyond this
 
 
 @dataclass(frozen=True)
@@ -129,6 +134,10 @@ class _Problem:
 
     def objective(self, amplitude: np.ndarray) -> np.ndarray:
         return self.value(self.terms(amplitude))
+
+    def sinking(self, terms: np.ndarray) -> np.ndarray:
+        """``(N,)`` m, how much deeper than in M_T the deepest sole point goes (0 if none does)."""
+        return np.maximum(terms[..., self.smooth_count:].max(axis=-1), 0.0)
 
 
 def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Problem:
@@ -298,7 +307,8 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     Each iteration is a Gauss-Newton step (see the module docstring): one batch of motions, each
     free part's amplitude nudged up, linearises the objective's terms; the model's best step is
     evaluated at full, half and quarter length in a second batch, and the best is taken when it
-    lowers the objective. When none does, the model's best step of each free part alone is tried
+    lowers the objective without pushing a sole point more than :data:`SINK_TOLERANCE` deeper
+    below the floor than M_T has it (or than it already is). When none does, the model's best step of each free part alone is tried
     instead (one batch); the best is taken if it helps, and the parts whose own step does not help
     are held from then on (the objective is not smooth in them there: feet touch down or lift off).
     Stops after ``iterations``, when nothing helps, or when an iteration gains less than the
@@ -326,14 +336,19 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         if not np.any(step):
             break
         trial = np.clip(amplitude[None] + np.array(TRIAL_LENGTHS)[:, None] * step[None], *BOUNDS)
+        allowed = max(float(problem.sinking(terms)), SINK_TOLERANCE)
+
+        def admissible(trial_terms):  # the objective, or inf where a sole point sinks deeper
+            return np.where(problem.sinking(trial_terms) <= allowed, problem.value(trial_terms), np.inf)
+
         trial_terms = problem.terms(trial)
-        values = problem.value(trial_terms)
+        values = admissible(trial_terms)
         if values.min() >= last:  # the parts interact through a kink: each part's own step instead
             alone = np.zeros((len(index), parts))
             alone[np.arange(len(index)), index] = _model_steps_alone(problem, terms, jacobian, low, high)
             trial = np.clip(amplitude[None] + alone, *BOUNDS)
             trial_terms = problem.terms(trial)
-            values = problem.value(trial_terms)
+            values = admissible(trial_terms)
             free[index[values >= last]] = False
         best = int(np.argmin(values))
         if values[best] >= last:
