@@ -1,0 +1,455 @@
+"""The motion library: per-clip features, their on-disk cache, and ranking clips as sources.
+
+The paper's future work: "pick the source motion automatically from a database, fast". Given a
+start state I and a goal G, every clip S of a library is scored by the identification cost
+
+    score(S) = h(I, S*) + h(S**, G),   S* = argmin_i h(I, S_i),   S** = argmin_{j > i*} h(S_j, G)
+
+exactly as :func:`stages.identify.identify` chooses S* and S** (same windows (I, I, S_i, S_i+1)
+and (S_j-1, S_j, G, G), same index ranges), on the source levelled and placed at I as
+:func:`stages.experiment.level_and_place` does. h needs no contact and no propagation, so a
+window's h follows from per-segment world quantities of its four states (joint origins, COM
+positions, world rotations) and the body's masses and inertias: those are computed once per clip
+(:func:`features_from_analysis`) and cached; ranking then runs no inverse dynamics at all.
+
+Placement without recomputing kinematics: h is unchanged when all four states of a window are
+turned about the vertical and moved together (gravity is vertical). So instead of placing each
+clip at I, I and G are moved into each clip's own (levelled) frame: two states per clip instead of
+all of its states. The levelling (each state's root height corrected by the capture floor's rise
+under it) is a per-state vertical shift, applied once when the features are made.
+
+Cache files (``.npz``, uncompressed so loading is a copy) hold :data:`FORMAT_VERSION` and a key:
+the SHA-256 of the clip file's bytes plus the analysis settings (rate, cut-off, units, bone map,
+preset mass). A file whose version, key or arrays do not match is rebuilt, never trusted.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .body import GRAVITY
+from .kinematics import forward_kinematics
+from .motion import Motion
+from .rotations import quat_conjugate, quat_multiply, quat_to_rotvec
+
+FORMAT_VERSION = 1
+CACHE_DIR = ".assimilate-cache"
+GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed source's path is refused by run
+
+
+# ------------------------------------------------------------------------------------------------
+# Features of one clip
+
+
+@dataclass(frozen=True, eq=False)
+class LibraryBody:
+    """The body fields forward kinematics and h need (duck-types :class:`body.Body` for those)."""
+
+    segment_names: tuple
+    segment_class: tuple
+    parents: np.ndarray
+    joint_offset: np.ndarray
+    rest_rotation: np.ndarray
+    com: np.ndarray
+    mass: np.ndarray
+    inertia: np.ndarray
+
+    @property
+    def segment_count(self) -> int:
+        return len(self.segment_names)
+
+    @cached_property
+    def depth(self) -> np.ndarray:
+        depth = np.zeros(self.segment_count, dtype=int)
+        for b in range(1, self.segment_count):
+            depth[b] = depth[self.parents[b]] + 1
+        return depth
+
+
+_BODY_ARRAYS = ("parents", "joint_offset", "rest_rotation", "com", "mass", "inertia")
+_STATE_ARRAYS = ("source_frames", "root_position", "rotation", "quaternion", "position", "com_position")
+
+
+@dataclass(frozen=True, eq=False)
+class ClipFeatures:
+    """What ranking needs of one clip (T states, B segments; world frame, SI).
+
+    Attributes:
+        name: the clip's name in the library (file name or action name).
+        key: the cache key (content hash + settings) these features were made with.
+        skeleton: the armature's bone names (clips are ranked against a reference of the same skeleton).
+        dt: seconds between states. source_frames: ``(T,)`` scene frame of every state.
+        root_position, rotation: the states (``Motion``): ``(T, 3)`` and ``(T, B, 4)`` local rotations.
+        quaternion, position, com_position: ``(T, B, 4|3)`` world rotations, joint origins and
+            COM positions of the *levelled* states (z minus the capture floor under the root).
+        floor, slope: the capture floor plane (``ContactModel.floor`` and ``.slope``).
+    """
+
+    name: str
+    key: str
+    skeleton: tuple
+    dt: float
+    body: LibraryBody
+    source_frames: np.ndarray
+    root_position: np.ndarray
+    rotation: np.ndarray
+    quaternion: np.ndarray
+    position: np.ndarray
+    com_position: np.ndarray
+    floor: float
+    slope: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def state_count(self) -> int:
+        return len(self.root_position)
+
+    @property
+    def motion(self) -> Motion:
+        return Motion(self.dt, self.root_position, self.rotation)
+
+    def floor_height(self, xy: np.ndarray) -> np.ndarray:
+        return self.floor + np.asarray(xy) @ self.slope
+
+    def state(self, index: int) -> Motion:
+        """State ``index`` as a one-state Motion (root position and local rotations)."""
+        return Motion(self.dt, self.root_position[index:index + 1].copy(), self.rotation[index:index + 1].copy())
+
+    def state_index(self, frame: float | None) -> int:
+        """The state nearest a scene frame (None: the first); a frame outside the clip is refused."""
+        frames = self.source_frames
+        if frame is None:
+            return 0
+        if not (frames[0] - 1e-6 <= frame <= frames[-1] + 1e-6):
+            raise ValueError(f"frame {frame:g} is outside {self.name} (frames {frames[0]:g} to {frames[-1]:g})")
+        return int(np.argmin(np.abs(frames - frame)))
+
+
+def features_from_analysis(analysis, name: str, key: str, skeleton) -> ClipFeatures:
+    """Features of an analysed clip (:class:`clip.ClipAnalysis`)."""
+    body, kin, contact = analysis.body, analysis.dynamics.kinematics, analysis.dynamics.contact_model
+    lbody = LibraryBody(tuple(body.segment_names), tuple(body.segment_class), np.asarray(body.parents),
+                        body.joint_offset, body.rest_rotation, body.com, body.mass, body.inertia)
+    rise = contact.floor_height(kin.position[:, 0, :2])  # (T,) the levelling of level_and_place
+    position, com = kin.position.copy(), kin.com_position.copy()
+    position[..., 2] -= rise[:, None]
+    com[..., 2] -= rise[:, None]
+    return ClipFeatures(name, key, tuple(skeleton), float(analysis.motion.dt), lbody,
+                        np.asarray(analysis.info.source_frames, float), analysis.motion.root_position,
+                        analysis.motion.rotation, kin.quaternion, position, com, float(contact.floor),
+                        np.asarray(contact.slope, float),
+                        {"source_rate": float(analysis.info.source_rate), "scheme": analysis.binding.scheme})
+
+
+# ------------------------------------------------------------------------------------------------
+# Cache
+
+
+def file_digest(path) -> str:
+    """SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def settings_digest(settings: dict) -> str:
+    """A short stable hash of the analysis settings (JSON with sorted keys)."""
+    return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def cache_key(content_digest: str, settings: dict) -> str:
+    return f"v{FORMAT_VERSION}:{content_digest}:{settings_digest(settings)}"
+
+
+def cache_path(cache_dir, name: str, settings: dict) -> Path:
+    """Where a clip's features live: ``CACHE_DIR/<name>.<settings hash>.npz``."""
+    return Path(cache_dir) / f"{name}.{settings_digest(settings)}.npz"
+
+
+def save_features(path, features: ClipFeatures) -> None:
+    """Write the features atomically (temporary file in the same folder, renamed)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = features.body
+    arrays = {f"body_{name}": np.asarray(getattr(body, name)) for name in _BODY_ARRAYS}
+    arrays.update({name: np.asarray(getattr(features, name)) for name in _STATE_ARRAYS})
+    header = {"version": FORMAT_VERSION, "key": features.key, "name": features.name, "dt": features.dt,
+              "skeleton": list(features.skeleton), "segment_names": list(body.segment_names),
+              "segment_class": list(body.segment_class), "floor": features.floor,
+              "slope": [float(s) for s in features.slope], "meta": features.meta}
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    handle, temporary = tempfile.mkstemp(suffix=".npz.part", dir=path.parent)
+    os.close(handle)
+    try:
+        with open(temporary, "wb") as file:
+            np.savez(file, **arrays)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
+def load_features(path, key: str) -> ClipFeatures | None:
+    """The cached features at ``path`` if they are complete, of this version and made with ``key``;
+    None otherwise (missing, corrupt, older version, other content or settings)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(bytes(data["header"]).decode())
+            if header.get("version") != FORMAT_VERSION or header.get("key") != key:
+                return None
+            arrays = {name: data[name] for name in _STATE_ARRAYS}
+            body_arrays = {name: data[f"body_{name}"] for name in _BODY_ARRAYS}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    try:
+        body = LibraryBody(tuple(header["segment_names"]), tuple(header["segment_class"]), **body_arrays)
+        features = ClipFeatures(header["name"], header["key"], tuple(header["skeleton"]), float(header["dt"]), body,
+                                floor=float(header["floor"]), slope=np.asarray(header["slope"], float),
+                                meta=dict(header.get("meta", {})), **arrays)
+    except (KeyError, TypeError, ValueError):
+        return None
+    T, B = features.state_count, body.segment_count
+    shapes = {"source_frames": (T,), "root_position": (T, 3), "rotation": (T, B, 4), "quaternion": (T, B, 4),
+              "position": (T, B, 3), "com_position": (T, B, 3)}
+    if any(getattr(features, name).shape != shape for name, shape in shapes.items()) or T < 4 \
+            or body.parents.shape != (B,) or body.inertia.shape != (B, 3, 3) \
+            or not all(np.isfinite(getattr(features, name)).all() for name in shapes):
+        return None
+    return features
+
+
+# ------------------------------------------------------------------------------------------------
+# h of many windows from world quantities
+
+
+@dataclass(frozen=True)
+class WorldStates:
+    """World quantities of N states: ``quaternion (N, B, 4)``, ``position``/``com`` ``(N, B, 3)``."""
+
+    quaternion: np.ndarray
+    position: np.ndarray
+    com: np.ndarray
+
+    def take(self, index) -> "WorldStates":
+        return WorldStates(self.quaternion[index], self.position[index], self.com[index])
+
+
+def world_states(body, motion: Motion) -> WorldStates:
+    """Forward kinematics of ``motion`` (T states) as :class:`WorldStates` ``(T, ...)``."""
+    quat, matrix, position = forward_kinematics(body, motion)
+    com = position + np.einsum("...ij,...j->...i", matrix, body.com)
+    return WorldStates(quat, position, com)
+
+
+def _half_omega(a: np.ndarray, b: np.ndarray, dt: float) -> tuple:
+    """``(step quaternion b a^-1, world angular velocity of the half step)``."""
+    step = quat_multiply(b, quat_conjugate(a))
+    return step, quat_to_rotvec(step) / dt
+
+
+def _rotate(q: np.ndarray, v: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)`` (or by their inverse)."""
+    w, u = q[..., :1], q[..., 1:]
+    if inverse:
+        u = -u
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _segment_torque(mass, inertia, com_local_unused, quat, position, com, omega, alpha, com_acc):
+    """``(F, N about the joint origin)`` of each segment on its own (gravity and inertia)."""
+    force = mass[..., None] * (com_acc - GRAVITY)
+    omega_l = _rotate(quat, omega, inverse=True)
+    alpha_l = _rotate(quat, alpha, inverse=True)
+    spin = np.einsum("...ij,...j->...i", inertia, omega_l)
+    local = np.einsum("...ij,...j->...i", inertia, alpha_l) + np.cross(omega_l, spin)
+    torque = _rotate(quat, local) + np.cross(com - position, force)
+    return force, torque
+
+
+def window_h(body_mass, body_inertia, parents, dt: float, a: WorldStates, b: WorldStates, c: WorldStates,
+             d: WorldStates) -> np.ndarray:
+    """h of the middle transition b -> c of windows (a, b, c, d), ``(N,)`` W^2.
+
+    The same numbers as ``transition_costs(inverse_dynamics(body, window_motion)).h[:, 1]``: central
+    differences at b and c, the squared segment powers at both states averaged. ``body_mass (N|1, B)``
+    and ``body_inertia (N|1, B, 3, 3)`` allow a different body per window.
+    """
+    parents = np.asarray(parents)
+    _, w_ab = _half_omega(a.quaternion, b.quaternion, dt)
+    step_bc, w_bc = _half_omega(b.quaternion, c.quaternion, dt)
+    _, w_cd = _half_omega(c.quaternion, d.quaternion, dt)
+    acc_b = (c.com - 2.0 * b.com + a.com) / dt ** 2
+    acc_c = (d.com - 2.0 * c.com + b.com) / dt ** 2
+    f_b, n_b = _segment_torque(body_mass, body_inertia, None, b.quaternion, b.position, b.com,
+                               0.5 * (w_ab + w_bc), (w_bc - w_ab) / dt, acc_b)
+    f_c, n_c = _segment_torque(body_mass, body_inertia, None, c.quaternion, c.position, c.com,
+                               0.5 * (w_bc + w_cd), (w_cd - w_bc) / dt, acc_c)
+    joint_step = np.empty_like(w_bc)
+    joint_step[..., 0, :] = w_bc[..., 0, :] * dt
+    joint_step[..., 1:, :] = quat_to_rotvec(quat_multiply(quat_conjugate(step_bc[..., parents[1:], :]),
+                                                          step_bc[..., 1:, :]))
+    position_step = c.position - b.position
+    h_n = np.sum(n_b * joint_step, -1) ** 2 + np.sum(n_c * joint_step, -1) ** 2
+    h_f = np.sum(f_b * position_step, -1) ** 2 + np.sum(f_c * position_step, -1) ** 2
+    return (h_n + h_f).sum(-1) * (0.5 / dt ** 2)
+
+
+# ------------------------------------------------------------------------------------------------
+# Ranking
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One clip's rank and why: S*, S** (states and scene frames), the two terms, the distance from
+    G to the placed clip's path, and the reusable length."""
+
+    name: str
+    score: float
+    h_start: float
+    h_goal: float
+    s_star: int
+    s_star_star: int
+    s_star_frame: float
+    s_star_star_frame: float
+    reusable_states: int
+    states: int
+    goal_distance: float
+    reachable: bool
+    rank: int = 0
+
+    def explain(self) -> str:
+        reach = "" if self.reachable else f"; run would refuse it (G is more than {GOAL_REACH:g} m from its path)"
+        return (f"h(I, S*) {self.h_start:.3g} at frame {self.s_star_frame:g} + h(S**, G) {self.h_goal:.3g} at frame "
+                f"{self.s_star_star_frame:g}; reuses {self.reusable_states} of {self.states} states; "
+                f"G {self.goal_distance:.2f} m from its path{reach}")
+
+    def to_json(self) -> dict:
+        out = {k: getattr(self, k) for k in ("rank", "name", "score", "h_start", "h_goal", "s_star", "s_star_star",
+                                             "s_star_frame", "s_star_star_frame", "reusable_states", "states",
+                                             "goal_distance", "reachable")}
+        out["why"] = self.explain()
+        return out
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def _heading(body: LibraryBody, position: np.ndarray) -> float:
+    left = position[body.segment_class.index("thigh_l")] - position[body.segment_class.index("thigh_r")]
+    forward = np.cross(left, [0.0, 0.0, 1.0])
+    return float(np.arctan2(forward[1], forward[0]))
+
+
+def into_clip_frame(features: ClipFeatures, start: Motion, goal: Motion) -> tuple:
+    """I and G (one state each, on this clip's body) as :class:`WorldStates` in the clip's levelled
+    frame: the inverse of the placement ``level_and_place`` applies to the clip."""
+    body = features.body
+    i_world, g_world = world_states(body, start), world_states(body, goal)
+    yaw = _heading(body, i_world.position[0]) - _heading(body, features.position[0])
+    back = _yaw_quat(-yaw)
+    c, s = np.cos(-yaw), np.sin(-yaw)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    origin = np.array([*start.root_position[0, :2], features.floor_height(start.root_position[0, :2])])
+    target = np.array([*features.root_position[0, :2], 0.0])
+
+    def move(states: WorldStates) -> WorldStates:
+        return WorldStates(quat_multiply(back, states.quaternion), (states.position - origin) @ turn.T + target,
+                           (states.com - origin) @ turn.T + target)
+
+    return move(i_world), move(g_world)
+
+
+def identify_costs(features: ClipFeatures, start: Motion, goal: Motion) -> tuple:
+    """``(h_start (T,), h_goal (T,), goal distance m)`` of one clip, NaN outside the candidates
+    ``0 < i < T-1`` (as ``identify``)."""
+    return _identify_many([features], [start], [goal])[0]
+
+
+def _identify_many(library, starts, goals) -> list:
+    """:func:`identify_costs` of many clips in one vectorised evaluation (clips of one skeleton)."""
+    parents = library[0].body.parents
+    pieces = {k: [] for k in ("a", "b", "c", "d", "mass", "inertia")}
+    spans, distances = [], []
+    dt = library[0].dt
+    for features, start, goal in zip(library, starts, goals):
+        if abs(features.dt - dt) > 1e-12 or features.body.segment_count != len(parents):
+            raise ValueError(f"{features.name}: its states are not comparable with {library[0].name}'s")
+        i_state, g_state = into_clip_frame(features, start, goal)
+        T = features.state_count
+        n = T - 2
+        here = WorldStates(features.quaternion, features.position, features.com_position)
+        mid = here.take(slice(1, T - 1))
+        after, before = here.take(slice(2, T)), here.take(slice(0, T - 2))
+        rep = lambda s: WorldStates(*(np.broadcast_to(x, (n,) + x.shape[1:]) for x in (s.quaternion, s.position, s.com)))
+        i_rep, g_rep = rep(i_state), rep(g_state)
+        pieces["a"] += [i_rep, before]
+        pieces["b"] += [i_rep, mid]
+        pieces["c"] += [mid, g_rep]
+        pieces["d"] += [after, g_rep]
+        pieces["mass"].append(np.broadcast_to(features.body.mass, (2 * n,) + features.body.mass.shape))
+        pieces["inertia"].append(np.broadcast_to(features.body.inertia, (2 * n,) + features.body.inertia.shape))
+        spans.append(n)
+        distances.append(float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min()))
+
+    def cat(states) -> WorldStates:
+        return WorldStates(*(np.concatenate([getattr(s, k) for s in states]) for k in ("quaternion", "position", "com")))
+
+    h = window_h(np.concatenate(pieces["mass"]), np.concatenate(pieces["inertia"]), parents, dt,
+                 *(cat(pieces[k]) for k in "abcd"))
+    out, at = [], 0
+    for features, n, distance in zip(library, spans, distances):
+        T = features.state_count
+        h_start, h_goal = np.full(T, np.nan), np.full(T, np.nan)
+        h_start[1:T - 1] = h[at:at + n]
+        h_goal[1:T - 1] = h[at + n:at + 2 * n]
+        at += 2 * n
+        out.append((h_start, h_goal, distance))
+    return out
+
+
+def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion | None = None,
+         batch_states: int = 20000) -> list:
+    """Rank ``library`` (ClipFeatures of one skeleton) as sources for I = ``start`` and G = I moved by
+    ``goal_offset`` (or ``goal_pose`` there), best first.
+
+    ``start`` (and ``goal_pose``) are states of a reference clip: root position and local rotations,
+    played on each clip's own body (as ``run --start-clip`` does). Clips whose path passes within
+    :data:`GOAL_REACH` of G come first (``run`` refuses the others), each group by score.
+    """
+    from .stages.experiment import goal_from_offset
+
+    library = [f for f in library if f.state_count >= 4]
+    if not library:
+        return []
+    goals = [goal_from_offset(f.body, start, goal_offset, goal_pose) for f in library]
+    results = []
+    group, states = [], 0
+    for index, features in enumerate(library):  # bounded memory: about batch_states states per evaluation
+        group.append(index)
+        states += features.state_count
+        if states >= batch_states or index == len(library) - 1:
+            results += _identify_many([library[i] for i in group], [start] * len(group), [goals[i] for i in group])
+            group, states = [], 0
+    candidates = []
+    for features, (h_start, h_goal, distance) in zip(library, results):
+        i = int(np.nanargmin(h_start[:-2]))
+        later = np.where(np.arange(features.state_count) > i, h_goal, np.nan)
+        j = int(np.nanargmin(later))
+        frames = features.source_frames
+        candidates.append(Candidate(features.name, float(h_start[i] + h_goal[j]), float(h_start[i]), float(h_goal[j]),
+                                    i, j, float(frames[i]), float(frames[j]), j - i + 1, features.state_count,
+                                    distance, distance <= GOAL_REACH))
+    candidates.sort(key=lambda c: (not c.reachable, c.score, c.name))
+    return [Candidate(**{**c.__dict__, "rank": n + 1}) for n, c in enumerate(candidates)]
