@@ -18,7 +18,9 @@ from ..engine.parts import Preset, standard_preset
 from ..engine.stages.experiment import STAGES, Generation, generate, goal_from_offset, rest_state
 from ..engine.stages.states import take
 from . import stage_actions
-from .armature_data import write_custom_property_curve
+from ..engine.motion import motion_from_animation
+from ..engine.skeleton import SkeletonAnimation
+from .armature_data import skeleton_from_armature, write_custom_property_curve
 from .clips import AnalysisOptions, analyse_action
 
 COST_PROPERTY = "assimilate_cost_g"
@@ -26,11 +28,13 @@ COST_PROPERTY = "assimilate_cost_g"
 
 @dataclass(frozen=True)
 class StateChoice:
-    """A state: a frame of an action played on the armature (None = the source action), or the rest pose."""
+    """A state: a frame of an action played on the armature (None = the source action), the rest
+    pose, or (``pose``) the armature's current pose as it stands in the viewport."""
 
     action: object = None
     frame: float | None = None  # scene frame; None = the action's first
     rest: bool = False
+    pose: bool = False
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,7 @@ class StageRequest:
     characters: dict = field(default_factory=lambda: {"standard": standard_preset()})  # name -> Preset
     budget: int = 400
     options: AnalysisOptions = AnalysisOptions()
+    standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
 
 
 @dataclass
@@ -55,6 +60,11 @@ class StageRun:
     report: dict
 
 
+def animation_rate() -> float:
+    render = bpy.context.scene.render
+    return render.fps / render.fps_base
+
+
 def state_index(analysis: ClipAnalysis, frame: float | None, what: str = "frame") -> int:
     """The state nearest a scene frame; a frame outside the clip is refused."""
     frames = analysis.info.source_frames
@@ -65,7 +75,31 @@ def state_index(analysis: ClipAnalysis, frame: float | None, what: str = "frame"
     return int(np.argmin(np.abs(frames - frame)))
 
 
+def current_pose_animation(obj, count: int = 5) -> SkeletonAnimation:
+    """The armature's current pose (pose-basis channels as they are now), held for ``count`` frames."""
+    skeleton = skeleton_from_armature(obj)
+    k = len(skeleton.names)
+    location = np.zeros((k, 3))
+    rotation = np.zeros((k, 4))
+    for b, name in enumerate(skeleton.names):
+        bone = obj.pose.bones[name]
+        location[b] = bone.location
+        rotation[b] = bone.matrix_basis.to_quaternion()  # whatever the rotation mode
+    if not (np.isfinite(location).all() and np.isfinite(rotation).all()):
+        raise ValueError(f"the current pose of '{obj.name}' has NaN or infinite values")
+    render = bpy.context.scene.render
+    return SkeletonAnimation(frame_rate=render.fps / render.fps_base, start_frame=float(bpy.context.scene.frame_current),
+                             frame_step=1.0, location=np.repeat(location[None], count, axis=0),
+                             rotation=np.repeat(rotation[None], count, axis=0))
+
+
 def _state(obj, choice: StateChoice, source: ClipAnalysis, preset: Preset, options, what: str):
+    if choice.pose:
+        skeleton = skeleton_from_armature(obj)
+        animation = current_pose_animation(obj, max(3, int(np.ceil(2 * animation_rate() / source.motion.rate)) + 2))
+        motion, _ = motion_from_animation(source.body, source.binding, skeleton, animation,
+                                          rate=source.motion.rate, cutoff=None)
+        return take(motion, 0)
     if choice.rest:
         state = rest_state(source.body, source.dynamics.contact_model, source.motion.root_position[0])
         return type(state)(source.motion.dt, state.root_position, state.rotation)
@@ -83,7 +117,7 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
     """
     if stop_after not in STAGES:
         raise ValueError(f"unknown stage '{stop_after}'")
-    standard = request.characters.get("standard") or standard_preset()
+    standard = request.standard or request.characters.get("standard") or standard_preset()
     analysis = analyse_action(obj, source_action, standard, request.options)
     start = _state(obj, request.start, analysis, standard, request.options, "the start frame")
     pose = (_state(obj, request.goal_pose, analysis, standard, request.options, "the goal frame")

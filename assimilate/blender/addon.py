@@ -1,0 +1,41 @@
+"""Registration of the extension: an explicit class list, one PropertyGroup on ``Object``.
+
+Nothing is written into the extension's folder; user presets go to
+``bpy.utils.extension_path_user`` (see ``user_presets``). ``unregister`` removes every class and
+the ``Object.assimilate`` property, so enable / disable / enable leaves nothing behind.
+"""
+from __future__ import annotations
+
+import bpy
+
+from . import operators, panel, properties, user_presets
+
+CLASSES = properties.CLASSES + operators.CLASSES + panel.CLASSES
+_SUFFIX = ".assimilate.blender"
+
+
+def extension_package() -> str:
+    """The extension's top-level package (``bl_ext.<repo>.assimilate`` when installed)."""
+    package = __package__ or ""
+    return package[:-len(_SUFFIX)] if package.endswith(_SUFFIX) else package
+
+
+def _import_menu(self, context):
+    self.layout.operator("assimilate.import_bvh", text="Motion Capture for Assimilate (.bvh)")
+
+
+def register() -> None:
+    user_presets.PACKAGE[0] = extension_package()
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    properties.register_properties()
+    bpy.types.TOPBAR_MT_file_import.append(_import_menu)
+
+
+def unregister() -> None:
+    bpy.types.TOPBAR_MT_file_import.remove(_import_menu)
+    properties.unregister_properties()
+    for cls in reversed(CLASSES):
+        if getattr(cls, "is_registered", True):
+            bpy.utils.unregister_class(cls)
+    user_presets.PACKAGE[0] = None

@@ -1,0 +1,374 @@
+"""The panel's buttons: the stages on the active armature, BVH import, character presets.
+
+Each stage operator reads ``Object.assimilate`` (see ``properties.py``), runs
+``pipeline.run_stages`` (the engine's work happens before anything is written) and writes new
+Actions, markers and the cost curve. Any ``ValueError`` from the engine (bad preset, a skeleton
+that does not map, a frame outside the clip, NaN keys, a goal the source cannot reach) becomes
+one ``report({'ERROR'})`` line and ``CANCELLED``, with nothing in the file changed.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import bpy
+from bpy.props import StringProperty
+from bpy_extras.io_utils import ImportHelper
+
+from ..engine.parts import PresetError, load_preset
+from ..engine.stages.experiment import STAGES
+from . import pipeline, properties, user_presets
+
+
+# --- what the stage buttons need ---------------------------------------------------------------
+
+def source_action(obj):
+    """The source the stages read: ``obj.assimilate.source_action``, else the assigned action."""
+    settings = obj.assimilate
+    if settings.source_action is not None:
+        return settings.source_action
+    return obj.animation_data.action if obj.animation_data else None
+
+
+def _frame_problem(action, frame: float, what: str) -> str | None:
+    lo, hi = action.frame_range
+    if not (math.isfinite(frame) and lo - 1e-6 <= frame <= hi + 1e-6):
+        return f"The {what} {frame:g} is outside '{action.name}' (frames {lo:g} to {hi:g})"
+    return None
+
+
+def stage_problem(context) -> str | None:
+    """Why the stage buttons cannot run now (None = they can)."""
+    obj = context.active_object
+    if obj is None:
+        return "Select an armature (there is no active object)"
+    if obj.type != "ARMATURE":
+        return f"'{obj.name}' is not an armature: select the character's armature"
+    if obj.library is not None or obj.data.library is not None:
+        lib = obj.library or obj.data.library
+        return f"'{obj.name}' is linked from {lib.filepath}: make it local (or a library override) first"
+    if context.mode not in ("OBJECT", "POSE"):
+        return "Leave Edit Mode first (the stages read the armature in Object or Pose Mode)"
+    source = source_action(obj)
+    if source is None:
+        return f"'{obj.name}' has no animation: import a BVH or pick a source action"
+    if source.library is not None:
+        return f"The source action '{source.name}' is linked from a library: make it local first"
+    settings = obj.assimilate
+    if settings.start_mode == "ACTION":
+        problem = _frame_problem(settings.start_action or source, settings.start_frame, "start frame")
+        if problem:
+            return problem
+    if settings.goal_mode == "ACTION":
+        problem = _frame_problem(settings.goal_action or source, settings.goal_frame, "goal frame")
+        if problem:
+            return problem
+    if not all(math.isfinite(v) for v in settings.goal_offset):
+        return "The goal offset is not a number"
+    return None
+
+
+def request_for(obj, stage: str) -> pipeline.StageRequest:
+    """The :class:`pipeline.StageRequest` for ``obj``'s settings (ValueError when they cannot be used)."""
+    settings = obj.assimilate
+    source = source_action(obj)
+    standard = properties.standard_character(settings)
+    if len(settings.parts):
+        panel = properties.character(settings)
+    else:
+        panel = standard
+    characters = {panel.name: panel}
+    for name in [n.strip() for n in settings.also_adapt.split(",") if n.strip()]:
+        if name not in characters:
+            characters[name] = user_presets.load(name)
+    if settings.start_mode == "POSE":
+        start = pipeline.StateChoice(pose=True)
+    else:
+        start = pipeline.StateChoice(None if settings.start_action in (None, source) else settings.start_action,
+                                     settings.start_frame)
+    goal_pose = None
+    if settings.goal_mode == "ACTION":
+        goal_pose = pipeline.StateChoice(settings.goal_action or source, settings.goal_frame)
+    if stage != "adapt" and STAGES.index(stage) < STAGES.index("adapt"):
+        characters = {"standard": standard}
+    return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
+                                 goal_pose=goal_pose, characters=characters, budget=settings.budget,
+                                 standard=standard)
+
+
+def _snapshot(obj, scene) -> dict:
+    anim = obj.animation_data
+    return {"actions": {a.as_pointer() for a in bpy.data.actions},
+            "action": anim.action if anim else None,
+            "slot": getattr(anim, "action_slot", None) if anim else None,
+            "markers": [(m.name, m.frame) for m in scene.timeline_markers],
+            "frame_end": scene.frame_end,
+            "rotation_modes": {b.name: b.rotation_mode for b in obj.pose.bones},
+            "fake_users": {a.as_pointer(): a.use_fake_user for a in bpy.data.actions}}
+
+
+def _restore(obj, scene, before: dict) -> None:
+    """Undo whatever a failed write managed to do."""
+    for action in [a for a in bpy.data.actions if a.as_pointer() not in before["actions"]]:
+        bpy.data.actions.remove(action)
+    if obj.animation_data is not None:
+        obj.animation_data.action = before["action"]
+        if before["slot"] is not None and hasattr(obj.animation_data, "action_slot"):
+            obj.animation_data.action_slot = before["slot"]
+    scene.timeline_markers.clear()
+    for name, frame in before["markers"]:
+        scene.timeline_markers.new(name, frame=frame)
+    scene.frame_end = before["frame_end"]
+    for name, mode in before["rotation_modes"].items():
+        obj.pose.bones[name].rotation_mode = mode
+    for action in bpy.data.actions:
+        if action.as_pointer() in before["fake_users"]:
+            action.use_fake_user = before["fake_users"][action.as_pointer()]
+
+
+def figures(run, stage: str, seconds: float, character: str) -> dict:
+    """The last run's figures for the panel's box (plain JSON)."""
+    report = run.report
+    out = {"stage": stage, "character": character, "seconds_total": seconds,
+           "s_star": report["identify"]["s_star"], "s_star_star": report["identify"]["s_star_star"],
+           "lengths": {k: int(v) for k, v in report["lengths"].items()},
+           "seconds": {k: (float(v) if not isinstance(v, dict) else {n: float(t) for n, t in v.items()})
+                       for k, v in report["seconds"].items()},
+           "actions": dict(report["actions"])}
+    if "costs" in report:
+        out["h_over_g"] = float(report["costs"]["h_over_g"])
+    if report.get("quality"):
+        out["goal_error"] = {name: [float(q["goal_root_error_cm"]), float(q["goal_joint_error_deg"])]
+                             for name, q in report["quality"].items()}
+    return out
+
+
+def summary(fig: dict) -> str:
+    parts = [f"{fig['stage'].capitalize()}: S* {fig['s_star']:g}, S** {fig['s_star_star']:g}"]
+    lengths = fig["lengths"]
+    parts.append(", ".join(f"{k} {lengths[k]}" for k in ("M_R", "M_C0", "M_C1", "M_T") if k in lengths))
+    if "h_over_g" in fig:
+        parts.append(f"h/g {fig['h_over_g']:.3f}")
+    if fig.get("goal_error") and fig["character"] in fig["goal_error"]:
+        cm, deg = fig["goal_error"][fig["character"]]
+        parts.append(f"goal error {cm:.2f} cm / {deg:.2f} deg")
+    parts.append(f"{len(set(fig['actions'].values()))} action(s) in {fig['seconds_total']:.2f} s")
+    return "; ".join(parts)
+
+
+class _StageOperator:
+    bl_options = {"REGISTER", "UNDO"}
+    stage = "adapt"
+    write = ()
+
+    @classmethod
+    def poll(cls, context):
+        problem = stage_problem(context)
+        if problem:
+            cls.poll_message_set(problem)
+            return False
+        return True
+
+    def execute(self, context):
+        clock = time.perf_counter()
+        obj = context.active_object
+        problem = stage_problem(context)  # also when called from a script with another context
+        if problem:
+            self.report({"ERROR"}, problem)
+            return {"CANCELLED"}
+        settings = obj.assimilate
+        source = source_action(obj)
+        scene = context.scene
+        wm = context.window_manager
+        before = _snapshot(obj, scene)
+        wm.progress_begin(0.0, 1.0)
+        try:
+            request = request_for(obj, self.stage)
+            run = pipeline.run_stages(obj, source, request, stop_after=self.stage, write=self.write,
+                                      progress=lambda fraction, label: wm.progress_update(fraction))
+        except ValueError as error:  # PresetError, MappingError, MotionError, StageError, bad frames
+            _restore(obj, scene, before)
+            self.report({"ERROR"}, str(error).splitlines()[0] if str(error) else type(error).__name__)
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        character = next(iter(request.characters))
+        final = run.actions.get(f"adapt {character}") or (list(run.actions.values())[-1] if run.actions else None)
+        if final is not None:
+            pipeline.assign(obj, final)
+        if settings.source_action is None:
+            settings.source_action = source
+        fig = figures(run, self.stage, time.perf_counter() - clock, character)
+        settings.last_report = json.dumps(fig)
+        self.report({"INFO"}, summary(fig))
+        return {"FINISHED"}
+
+
+class ASSIMILATE_OT_identify(_StageOperator, bpy.types.Operator):
+    """Find S* and S**, the source's states nearest the start and the goal, and write the reused part M_R"""
+    bl_idname = "assimilate.identify"
+    bl_label = "Identify"
+    stage, write = "identify", ("identify",)
+
+
+class ASSIMILATE_OT_complement(_StageOperator, bpy.types.Operator):
+    """Search the gaps I -> S* and S** -> G (A* over inserted states) and write M_C0 and M_C1"""
+    bl_idname = "assimilate.complement"
+    bl_label = "Complement"
+    stage, write = "complement", ("complement",)
+
+
+class ASSIMILATE_OT_compose(_StageOperator, bpy.types.Operator):
+    """Join M_C0, M_R and M_C1 into the standard character's motion M_T, with markers and the cost curve g"""
+    bl_idname = "assimilate.compose"
+    bl_label = "Compose"
+    stage, write = "compose", ("compose",)
+
+
+class ASSIMILATE_OT_adapt(_StageOperator, bpy.types.Operator):
+    """Adapt the composed motion to the panel's character (per-part C_m / C_b) and write its Action"""
+    bl_idname = "assimilate.adapt"
+    bl_label = "Adapt"
+    stage, write = "adapt", ("adapt",)
+
+
+class ASSIMILATE_OT_generate(_StageOperator, bpy.types.Operator):
+    """All four stages: identify, complement, compose and adapt to the panel's character"""
+    bl_idname = "assimilate.generate"
+    bl_label = "Generate"
+    stage, write = "adapt", STAGES
+
+
+# --- BVH -------------------------------------------------------------------------------------
+
+class ASSIMILATE_OT_import_bvh(bpy.types.Operator, ImportHelper):
+    """Import a BVH clip with Blender's importer and make it the source of the stages"""
+    bl_idname = "assimilate.import_bvh"
+    bl_label = "Import BVH"
+    bl_options = {"REGISTER", "UNDO"}
+    filename_ext = ".bvh"
+    filter_glob: StringProperty(default="*.bvh", options={"HIDDEN"})
+
+    @classmethod
+    def poll(cls, context):
+        if context.mode != "OBJECT":
+            cls.poll_message_set("Switch to Object Mode to import")
+            return False
+        return True
+
+    def execute(self, context):
+        from .bvh import import_bvh
+
+        try:
+            obj = import_bvh(self.filepath, update_scene_fps=True)
+        except ValueError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        for other in context.view_layer.objects:
+            other.select_set(other == obj)
+        context.view_layer.objects.active = obj
+        action = obj.animation_data.action
+        settings = obj.assimilate
+        settings.source_action = action
+        settings.start_frame = settings.goal_frame = action.frame_range[0]
+        properties.ensure_parts(settings)
+        self.report({"INFO"}, f"Imported '{obj.name}' ({int(action.frame_range[1] - action.frame_range[0]) + 1} "
+                              f"frames) as the source")
+        return {"FINISHED"}
+
+
+# --- presets ---------------------------------------------------------------------------------
+
+def _armature(context):
+    obj = context.active_object
+    return obj if obj is not None and obj.type == "ARMATURE" and obj.library is None else None
+
+
+class ASSIMILATE_OT_preset_load(bpy.types.Operator):
+    """Load a character preset into the panel (mass, height, every part's C_m, C_b and mass share)"""
+    bl_idname = "assimilate.preset_load"
+    bl_label = "Load Preset"
+    bl_options = {"REGISTER", "UNDO"}
+    name: StringProperty(name="Preset", description="Preset name (empty = the one picked in the menu)")
+
+    @classmethod
+    def poll(cls, context):
+        if _armature(context) is None:
+            cls.poll_message_set("Select a local armature to load a character into")
+            return False
+        return True
+
+    def execute(self, context):
+        settings = _armature(context).assimilate
+        name = self.name or settings.preset
+        try:
+            preset = user_presets.load(name)
+        except PresetError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        properties.set_character(settings, preset)
+        self.report({"INFO"}, f"Character '{preset.name}': {preset.mass:g} kg")
+        return {"FINISHED"}
+
+
+class ASSIMILATE_OT_preset_save(bpy.types.Operator):
+    """Save the panel's character as a preset of yours (in Blender's user folder for this extension)"""
+    bl_idname = "assimilate.preset_save"
+    bl_label = "Save Preset As"
+    bl_options = {"REGISTER"}
+    name: StringProperty(name="Name", default="my-character")
+
+    @classmethod
+    def poll(cls, context):
+        if _armature(context) is None:
+            cls.poll_message_set("Select a local armature whose character to save")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        settings = _armature(context).assimilate
+        try:
+            path = user_presets.save(self.name, properties.character(settings))
+        except ValueError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        settings.character_name = path.stem
+        self.report({"INFO"}, f"Saved preset '{path.stem}' to {path}")
+        return {"FINISHED"}
+
+
+class ASSIMILATE_OT_preset_delete(bpy.types.Operator):
+    """Delete one of your presets (shipped presets cannot be deleted)"""
+    bl_idname = "assimilate.preset_delete"
+    bl_label = "Delete Preset"
+    bl_options = {"REGISTER"}
+    name: StringProperty(name="Preset", description="Preset name (empty = the one picked in the menu)")
+
+    @classmethod
+    def poll(cls, context):
+        obj = _armature(context)
+        if obj is None:
+            cls.poll_message_set("Select a local armature")
+            return False
+        return True
+
+    def execute(self, context):
+        name = self.name or _armature(context).assimilate.preset
+        try:
+            path = user_presets.delete(name)
+        except PresetError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Deleted preset '{name}' ({path})")
+        return {"FINISHED"}
+
+
+CLASSES = (ASSIMILATE_OT_identify, ASSIMILATE_OT_complement, ASSIMILATE_OT_compose, ASSIMILATE_OT_adapt,
+           ASSIMILATE_OT_generate, ASSIMILATE_OT_import_bvh, ASSIMILATE_OT_preset_load, ASSIMILATE_OT_preset_save,
+           ASSIMILATE_OT_preset_delete)
+
+__all__ = ["CLASSES", "request_for", "source_action", "stage_problem", "load_preset"]

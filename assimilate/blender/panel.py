@@ -1,0 +1,97 @@
+"""The 3D Viewport sidebar panel (tab "Assimilate"): source, start, goal, character, stages, last run."""
+from __future__ import annotations
+
+import bpy
+
+from . import properties, user_presets
+
+
+class ASSIMILATE_UL_parts(bpy.types.UIList):
+    """The character's parts: mass share, C_m and C_b per part."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_property, index=0, flt_flag=0):
+        row = layout.row(align=True)
+        row.label(text=item.name)
+        row.prop(item, "mass_share", text="")
+        row.prop(item, "C_m", text="")
+        row.prop(item, "C_b", text="")
+
+
+class VIEW3D_PT_assimilate(bpy.types.Panel):
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Assimilate"
+    bl_label = "Assimilate"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        layout.operator("assimilate.import_bvh", icon="IMPORT")
+        if obj is None or obj.type != "ARMATURE":
+            layout.label(text="Select an armature", icon="INFO")
+            return
+        s = obj.assimilate
+
+        box = layout.box()
+        box.label(text="Motion", icon="ACTION")
+        box.prop(s, "source_action")
+        box.prop(s, "start_mode", expand=True)
+        if s.start_mode == "ACTION":
+            col = box.column(align=True)
+            col.prop(s, "start_action", text="Start Action")
+            col.prop(s, "start_frame")
+        box.prop(s, "goal_mode", expand=True)
+        if s.goal_mode == "ACTION":
+            col = box.column(align=True)
+            col.prop(s, "goal_action", text="Goal Action")
+            col.prop(s, "goal_frame")
+        box.prop(s, "goal_offset", text="Offset (side, fwd, up)")
+
+        box = layout.box()
+        box.label(text=f"Character: {s.character_name}", icon="ARMATURE_DATA")
+        row = box.row(align=True)
+        row.prop(s, "preset", text="")
+        row.operator("assimilate.preset_load", text="", icon="IMPORT")
+        row.operator("assimilate.preset_save", text="", icon="ADD")
+        delete = row.row(align=True)
+        delete.enabled = s.preset in user_presets.user() and s.preset not in user_presets.shipped()
+        delete.operator("assimilate.preset_delete", text="", icon="REMOVE")
+        col = box.column(align=True)
+        col.prop(s, "mass")
+        col.prop(s, "height")
+        if len(s.parts):
+            box.prop(s, "mirror_sides")
+            head = box.row()
+            for text in ("Part", "Mass", "C_m", "C_b"):
+                head.label(text=text)
+            box.template_list("ASSIMILATE_UL_parts", "", s, "parts", s, "active_part", rows=4)
+        else:
+            box.label(text="Standard character (load a preset to edit parts)")
+        box.prop(s, "also_adapt")
+
+        col = layout.column(align=True)
+        row = col.row(align=True)
+        for stage in ("identify", "complement", "compose", "adapt"):
+            row.operator(f"assimilate.{stage}")
+        col.operator("assimilate.generate", icon="PLAY")
+
+        fig = properties.last_report(s)
+        if fig:
+            box = layout.box()
+            box.label(text=f"Last run: {fig['stage']} ({fig['seconds_total']:.2f} s)", icon="INFO")
+            box.label(text=f"S* frame {fig['s_star']:g}, S** frame {fig['s_star_star']:g}")
+            lengths = fig["lengths"]
+            box.label(text="States: " + ", ".join(f"{k} {lengths[k]}" for k in ("M_S", "M_R", "M_C0", "M_C1", "M_T")
+                                                  if k in lengths))
+            seconds = fig["seconds"]
+            text = ", ".join(f"{k} {v:.2f}" for k, v in seconds.items() if not isinstance(v, dict))
+            if isinstance(seconds.get("adapt"), dict):
+                text += ", adapt " + ", ".join(f"{v:.2f}" for v in seconds["adapt"].values())
+            box.label(text=f"Seconds: {text}")
+            if "h_over_g" in fig:
+                box.label(text=f"h/g {fig['h_over_g']:.3f}")
+            for name, (cm, deg) in fig.get("goal_error", {}).items():
+                box.label(text=f"Goal error {name}: {cm:.2f} cm / {deg:.2f} deg")
+
+
+CLASSES = (ASSIMILATE_UL_parts, VIEW3D_PT_assimilate)

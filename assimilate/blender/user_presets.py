@@ -1,0 +1,96 @@
+"""Character presets for the panel: the shipped ones (``presets/`` in the extension, read only) and
+the user's own, saved to ``bpy.utils.extension_path_user(<extension>, path="presets")`` (never
+into the extension's folder). Presets are JSON, parsed and validated by the engine, never run.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+import bpy
+
+from ..engine.parts import PRESET_DIR, Preset, PresetError, list_presets, load_preset
+
+PACKAGE = [None]  # the extension's package (bl_ext.<repo>.assimilate), set by addon.register()
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
+
+
+def user_dir(create: bool = False) -> Path:
+    """Where the user's presets live (outside the extension's folder)."""
+    package = PACKAGE[0]
+    if package and package.startswith("bl_ext."):
+        return Path(bpy.utils.extension_path_user(package, path="presets", create=create))
+    # Loaded as a plain module (development, tests): Blender's user config folder.
+    path = Path(bpy.utils.user_resource("CONFIG", path=os.path.join("assimilate", "presets"), create=create))
+    return path
+
+
+def shipped() -> list:
+    return list_presets(PRESET_DIR)
+
+
+def user() -> list:
+    folder = user_dir()
+    return sorted(p.stem for p in folder.glob("*.json")) if folder.is_dir() else []
+
+
+def available() -> list:
+    """``[(name, 'shipped' | 'user')]``: the shipped presets, then the user's."""
+    names = [(n, "shipped") for n in shipped()]
+    return names + [(n, "user") for n in user() if n not in dict(names)]
+
+
+def path_of(name: str) -> Path:
+    candidate = user_dir() / f"{name}.json"
+    if name not in shipped() and candidate.is_file():
+        return candidate
+    shipped_path = PRESET_DIR / f"{name}.json"
+    if shipped_path.is_file():
+        return shipped_path
+    known = ", ".join(n for n, _ in available()) or "none"
+    raise PresetError(f"unknown preset '{name}' (known: {known})")
+
+
+def load(name: str) -> Preset:
+    """A preset by name (the user's first when it is not a shipped name); PresetError when refused."""
+    return load_preset(path_of(name))
+
+
+def check_name(name: str) -> str:
+    name = name.strip()
+    if not _NAME.match(name) or name.endswith(".json"):
+        raise PresetError(f"'{name}' is not a usable preset name (letters, digits, space, '-', '_', '.'; "
+                          "at most 63 characters)")
+    if name in shipped():
+        raise PresetError(f"'{name}' is a shipped preset; save yours under another name")
+    return name
+
+
+def save(name: str, preset: Preset) -> Path:
+    """Write ``preset`` as the user's preset ``name`` (validated, through a temporary file)."""
+    from dataclasses import replace
+
+    from ..engine.parts import preset_from_json
+
+    name = check_name(name)
+    data = replace(preset, name=name).to_json()
+    preset_from_json(json.loads(json.dumps(data)), origin=f"{name}.json")  # what is written must load back
+    folder = user_dir(create=True)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.json"
+    part = path.with_name(path.name + ".part")
+    part.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    os.replace(part, path)
+    return path
+
+
+def delete(name: str) -> Path:
+    if name in shipped():
+        raise PresetError(f"'{name}' is a shipped preset and cannot be deleted")
+    path = user_dir() / f"{name}.json"
+    if not path.is_file():
+        raise PresetError(f"no preset of yours is named '{name}'")
+    path.unlink()
+    return path
