@@ -38,7 +38,8 @@ import numpy as np
 from .body import GRAVITY
 from .kinematics import forward_kinematics
 from .motion import Motion
-from .rotations import quat_conjugate, quat_multiply, quat_to_rotvec
+from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, quat_conjugate, \
+    quat_multiply, quat_to_rotvec
 
 FORMAT_VERSION = 1
 CACHE_DIR = ".assimilate-cache"
@@ -75,7 +76,8 @@ class LibraryBody:
 
 
 _BODY_ARRAYS = ("parents", "joint_offset", "rest_rotation", "com", "mass", "inertia")
-_STATE_ARRAYS = ("source_frames", "root_position", "rotation", "quaternion", "position", "com_position")
+_STATE_ARRAYS = ("source_frames", "root_position", "rotation")
+_PLANES = ("q", "p", "c", "lever", "iw", "forward")  # saved in their computed layout: loading is a copy
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,6 +124,16 @@ class ClipFeatures:
     def state(self, index: int) -> Motion:
         """State ``index`` as a one-state Motion (root position and local rotations)."""
         return Motion(self.dt, self.root_position[index:index + 1].copy(), self.rotation[index:index + 1].copy())
+
+    @cached_property
+    def planes(self) -> dict:
+        """Query-independent per-state quantities in component-first layout ``(k, T, B)``, for :func:`_clip_h`."""
+        q = np.ascontiguousarray(np.moveaxis(self.quaternion, -1, 0))
+        p = np.ascontiguousarray(np.moveaxis(self.position, -1, 0))
+        c = np.ascontiguousarray(np.moveaxis(self.com_position, -1, 0))
+        forward = _qrotvec_planes(_qmul_planes(q[:, 1:], q[:, :-1], conj_b=True), 1.0 / self.dt)  # (3, T-1, B)
+        return {"q": q, "p": p, "c": c, "lever": c - p, "iw": _world_inertia_planes(self.body, q),
+                "mass": self.body.mass, "forward": forward}
 
     def state_index(self, frame: float | None) -> int:
         """The state nearest a scene frame (None: the first); a frame outside the clip is refused."""
@@ -183,6 +195,7 @@ def save_features(path, features: ClipFeatures) -> None:
     body = features.body
     arrays = {f"body_{name}": np.asarray(getattr(body, name)) for name in _BODY_ARRAYS}
     arrays.update({name: np.asarray(getattr(features, name)) for name in _STATE_ARRAYS})
+    arrays.update({f"planes_{name}": features.planes[name] for name in _PLANES})
     header = {"version": FORMAT_VERSION, "key": features.key, "name": features.name, "dt": features.dt,
               "skeleton": list(features.skeleton), "segment_names": list(body.segment_names),
               "segment_class": list(body.segment_class), "floor": features.floor,
@@ -208,6 +221,7 @@ def load_features(path, key: str) -> ClipFeatures | None:
             if header.get("version") != FORMAT_VERSION or header.get("key") != key:
                 return None
             arrays = {name: data[name] for name in _STATE_ARRAYS}
+            planes = {name: data[f"planes_{name}"] for name in _PLANES}
             body_arrays = {name: data[f"body_{name}"] for name in _BODY_ARRAYS}
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError):
         return None
@@ -215,10 +229,18 @@ def load_features(path, key: str) -> ClipFeatures | None:
         body = LibraryBody(tuple(header["segment_names"]), tuple(header["segment_class"]), **body_arrays)
         features = ClipFeatures(header["name"], header["key"], tuple(header["skeleton"]), float(header["dt"]), body,
                                 floor=float(header["floor"]), slope=np.asarray(header["slope"], float),
-                                meta=dict(header.get("meta", {})), **arrays)
+                                meta=dict(header.get("meta", {})), quaternion=np.moveaxis(planes["q"], 0, -1),
+                                position=np.moveaxis(planes["p"], 0, -1), com_position=np.moveaxis(planes["c"], 0, -1),
+                                **arrays)
     except (KeyError, TypeError, ValueError):
         return None
     T, B = features.state_count, body.segment_count
+    plane_shapes = {"q": (4, T, B), "p": (3, T, B), "c": (3, T, B), "lever": (3, T, B), "iw": (6, T, B),
+                    "forward": (3, T - 1, B)}
+    if any(planes[name].shape != shape for name, shape in plane_shapes.items()):
+        return None
+    planes["mass"] = body.mass
+    features.__dict__["planes"] = planes  # the cached_property, as loaded
     shapes = {"source_frames": (T,), "root_position": (T, 3), "rotation": (T, B, 4), "quaternion": (T, B, 4),
               "position": (T, B, 3), "com_position": (T, B, 3)}
     if any(getattr(features, name).shape != shape for name, shape in shapes.items()) or T < 4 \
@@ -266,7 +288,129 @@ def _rotate(q: np.ndarray, v: np.ndarray, inverse: bool = False) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def _segment_torque(mass, inertia, com_local_unused, quat, position, com, omega, alpha, com_acc):
+def _world_inertia_planes(body, q: np.ndarray) -> np.ndarray:
+    """``(6, ...)`` world inertia R I R^T (xx, yy, zz, xy, xz, yz) of quaternion planes ``(4, ..., B)``."""
+    m = _qmatrix_planes(q)  # (3, 3, ..., B)
+    inertia = np.moveaxis(body.inertia, 0, -1)  # (3, 3, B)
+    mi = np.einsum("ij...,jk...->ik...", m, inertia[(slice(None), slice(None)) + (None,) * (m.ndim - 3)])
+    out = np.empty((6,) + m.shape[2:])
+    for n, (i, k) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+        out[n] = mi[i, 0] * m[k, 0] + mi[i, 1] * m[k, 1] + mi[i, 2] * m[k, 2]
+    return out
+
+
+def _sym_times(iw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    xx, yy, zz, xy, xz, yz = iw
+    return np.stack((xx * v[0] + xy * v[1] + xz * v[2], xy * v[0] + yy * v[1] + yz * v[2],
+                     xz * v[0] + yz * v[1] + zz * v[2]))
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = a[0] * b[0]
+    out += a[1] * b[1]
+    out += a[2] * b[2]
+    return out
+
+
+def _force_planes(mass, acc) -> np.ndarray:
+    force = mass * acc
+    force[2] += mass * 9.81  # a - g with g = (0, 0, -9.81)
+    return force
+
+
+def _clip_h(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates, k_start=None, k_goal=None,
+            forces_only: bool = False) -> tuple:
+    """``(h_start, h_goal)`` of one clip for candidate states ``k_start``, ``k_goal`` (default: all of
+    1..T-2), I and G given in the clip's frame; ``forces_only``: only the h_F part (a lower bound of h)."""
+    pl, dt, parents, body = features.planes, features.dt, features.body.parents, features.body
+    q, p, c, lever, iw, forward, mass = (pl[k] for k in ("q", "p", "c", "lever", "iw", "forward", "mass"))
+    T = features.state_count
+    k_start = np.arange(1, T - 1) if k_start is None else np.asarray(k_start)
+    k_goal = np.arange(1, T - 1) if k_goal is None else np.asarray(k_goal)
+
+    def planes_of(state: WorldStates) -> tuple:
+        sq = np.moveaxis(state.quaternion[0], -1, 0)[:, None]  # (4, 1, B)
+        sp, sc = np.moveaxis(state.position[0], -1, 0)[:, None], np.moveaxis(state.com[0], -1, 0)[:, None]
+        return sq, sp, sc, sc - sp
+
+    def finish(total):
+        return total.sum(-1) * (0.5 / dt ** 2)
+
+    iq, ip, ic, il = planes_of(i_state)
+    gq, gp, gc, gl = planes_of(g_state)
+    # start windows (I, I, S_k, S_k+1)
+    ck = c[:, k_start]
+    acc_i, acc_s = (ck - ic) / dt ** 2, (c[:, k_start + 1] - 2.0 * ck + ic) / dt ** 2
+    dp = p[:, k_start] - ip
+    f_i, f_s = _force_planes(mass, acc_i), _force_planes(mass, acc_s)
+    h_start = np.square(_dot(f_i, dp)) + np.square(_dot(f_s, dp))
+    # goal windows (S_k-1, S_k, G, G)
+    ck = c[:, k_goal]
+    acc_s_goal, acc_g = (gc - 2.0 * ck + c[:, k_goal - 1]) / dt ** 2, (ck - gc) / dt ** 2
+    dp_goal = gp - p[:, k_goal]
+    f_s_goal, f_g = _force_planes(mass, acc_s_goal), _force_planes(mass, acc_g)
+    h_goal = np.square(_dot(f_s_goal, dp_goal)) + np.square(_dot(f_g, dp_goal))
+    if forces_only:
+        return finish(h_start), finish(h_goal)
+
+    def torques(step, w_before, w_after, other_iw, other_lever, other_omega, other_alpha, f_state, f_other, k):
+        """The h_N part: N at S_k (between half steps w_before, w_after) and at I or G, on the joint steps."""
+        joint = np.empty((3,) + step.shape[1:])
+        joint[..., 0] = _qrotvec_planes(step[..., 0])
+        joint[..., 1:] = _qrotvec_planes(_qmul_planes(step[..., parents[1:]], step[..., 1:], conj_a=True))
+        n_state = _sym_times(iw[:, k], (w_after - w_before) / dt)
+        omega = 0.5 * (w_before + w_after)
+        n_state += _cross_planes(omega, _sym_times(iw[:, k], omega))
+        n_state += _cross_planes(lever[:, k], f_state)
+        n_other = _sym_times(other_iw, other_alpha)
+        n_other += _cross_planes(other_omega, _sym_times(other_iw, other_omega))
+        n_other += _cross_planes(other_lever, f_other)
+        return np.square(_dot(n_state, joint)) + np.square(_dot(n_other, joint))
+
+    step = _qmul_planes(q[:, k_start], iq, conj_b=True)
+    w1 = _qrotvec_planes(step, 1.0 / dt)
+    h_start += torques(step, w1, forward[:, k_start], _world_inertia_planes(body, iq), il, 0.5 * w1, w1 / dt,
+                       f_s, f_i, k_start)
+    step = _qmul_planes(gq, q[:, k_goal], conj_b=True)
+    w1 = _qrotvec_planes(step, 1.0 / dt)
+    h_goal += torques(step, forward[:, k_goal - 1], w1, _world_inertia_planes(body, gq), gl, 0.5 * w1, -w1 / dt,
+                      f_s_goal, f_g, k_goal)
+    return finish(h_start), finish(h_goal)
+
+
+def _argmin_bounded(evaluate, candidates: np.ndarray, bound: np.ndarray, first: int = 16) -> tuple:
+    """``(candidate, value)`` minimising ``evaluate(candidates) (n,)``, the lowest candidate on a tie
+    (as ``np.nanargmin``), evaluating candidates in order of a lower bound and stopping once the
+    best value found is below every bound left."""
+    order = np.argsort(bound, kind="stable")
+    best, best_value, at, size = -1, np.inf, 0, first
+    while at < len(order):
+        chosen = candidates[order[at:at + size]]
+        values = evaluate(chosen)
+        for candidate, value in zip(chosen, values):
+            if value < best_value or (value == best_value and candidate < best):
+                best, best_value = int(candidate), float(value)
+        at += size
+        size *= 2
+        if at < len(order) and bound[order[at]] > best_value:
+            break
+    return best, best_value
+
+
+def choose(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates) -> tuple:
+    """``(S*, h(I, S*), S**, h(S**, G))`` as ``identify`` chooses them, evaluating h in full only
+    where its force part h_F (a lower bound: h = h_N + h_F, both >= 0) leaves a chance."""
+    T = features.state_count
+    bound_start, bound_goal = _clip_h(features, i_state, g_state, forces_only=True)  # states 1..T-2
+    none = np.arange(0)
+    i, h_i = _argmin_bounded(lambda k: _clip_h(features, i_state, g_state, k, none)[0],
+                             np.arange(1, T - 2), bound_start[:T - 3])
+    j, h_j = _argmin_bounded(lambda k: _clip_h(features, i_state, g_state, none, k)[1],
+                             np.arange(i + 1, T - 1), bound_goal[i:])
+    return i, h_i, j, h_j
+
+
+def _segment_torque(mass, inertia, quat, position, com, omega, alpha, com_acc):
     """``(F, N about the joint origin)`` of each segment on its own (gravity and inertia)."""
     force = mass[..., None] * (com_acc - GRAVITY)
     omega_l = _rotate(quat, omega, inverse=True)
@@ -291,9 +435,9 @@ def window_h(body_mass, body_inertia, parents, dt: float, a: WorldStates, b: Wor
     _, w_cd = _half_omega(c.quaternion, d.quaternion, dt)
     acc_b = (c.com - 2.0 * b.com + a.com) / dt ** 2
     acc_c = (d.com - 2.0 * c.com + b.com) / dt ** 2
-    f_b, n_b = _segment_torque(body_mass, body_inertia, None, b.quaternion, b.position, b.com,
+    f_b, n_b = _segment_torque(body_mass, body_inertia, b.quaternion, b.position, b.com,
                                0.5 * (w_ab + w_bc), (w_bc - w_ab) / dt, acc_b)
-    f_c, n_c = _segment_torque(body_mass, body_inertia, None, c.quaternion, c.position, c.com,
+    f_c, n_c = _segment_torque(body_mass, body_inertia, c.quaternion, c.position, c.com,
                                0.5 * (w_bc + w_cd), (w_cd - w_bc) / dt, acc_c)
     joint_step = np.empty_like(w_bc)
     joint_step[..., 0, :] = w_bc[..., 0, :] * dt
@@ -378,49 +522,19 @@ def identify_costs(features: ClipFeatures, start: Motion, goal: Motion) -> tuple
 
 
 def _identify_many(library, starts, goals) -> list:
-    """:func:`identify_costs` of many clips in one vectorised evaluation (clips of one skeleton)."""
-    parents = library[0].body.parents
-    pieces = {k: [] for k in ("a", "b", "c", "d", "mass", "inertia")}
-    spans, distances = [], []
-    dt = library[0].dt
+    """:func:`identify_costs` of many clips: ``[(h_start, h_goal, goal distance)]``."""
+    out = []
     for features, start, goal in zip(library, starts, goals):
-        if abs(features.dt - dt) > 1e-12 or features.body.segment_count != len(parents):
-            raise ValueError(f"{features.name}: its states are not comparable with {library[0].name}'s")
         i_state, g_state = into_clip_frame(features, start, goal)
         T = features.state_count
-        n = T - 2
-        here = WorldStates(features.quaternion, features.position, features.com_position)
-        mid = here.take(slice(1, T - 1))
-        after, before = here.take(slice(2, T)), here.take(slice(0, T - 2))
-        rep = lambda s: WorldStates(*(np.broadcast_to(x, (n,) + x.shape[1:]) for x in (s.quaternion, s.position, s.com)))
-        i_rep, g_rep = rep(i_state), rep(g_state)
-        pieces["a"] += [i_rep, before]
-        pieces["b"] += [i_rep, mid]
-        pieces["c"] += [mid, g_rep]
-        pieces["d"] += [after, g_rep]
-        pieces["mass"].append(np.broadcast_to(features.body.mass, (2 * n,) + features.body.mass.shape))
-        pieces["inertia"].append(np.broadcast_to(features.body.inertia, (2 * n,) + features.body.inertia.shape))
-        spans.append(n)
-        distances.append(float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min()))
-
-    def cat(states) -> WorldStates:
-        return WorldStates(*(np.concatenate([getattr(s, k) for s in states]) for k in ("quaternion", "position", "com")))
-
-    h = window_h(np.concatenate(pieces["mass"]), np.concatenate(pieces["inertia"]), parents, dt,
-                 *(cat(pieces[k]) for k in "abcd"))
-    out, at = [], 0
-    for features, n, distance in zip(library, spans, distances):
-        T = features.state_count
         h_start, h_goal = np.full(T, np.nan), np.full(T, np.nan)
-        h_start[1:T - 1] = h[at:at + n]
-        h_goal[1:T - 1] = h[at + n:at + 2 * n]
-        at += 2 * n
+        h_start[1:T - 1], h_goal[1:T - 1] = _clip_h(features, i_state, g_state)
+        distance = float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min())
         out.append((h_start, h_goal, distance))
     return out
 
 
-def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion | None = None,
-         batch_states: int = 20000) -> list:
+def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion | None = None) -> list:
     """Rank ``library`` (ClipFeatures of one skeleton) as sources for I = ``start`` and G = I moved by
     ``goal_offset`` (or ``goal_pose`` there), best first.
 
@@ -434,22 +548,13 @@ def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion 
     if not library:
         return []
     goals = [goal_from_offset(f.body, start, goal_offset, goal_pose) for f in library]
-    results = []
-    group, states = [], 0
-    for index, features in enumerate(library):  # bounded memory: about batch_states states per evaluation
-        group.append(index)
-        states += features.state_count
-        if states >= batch_states or index == len(library) - 1:
-            results += _identify_many([library[i] for i in group], [start] * len(group), [goals[i] for i in group])
-            group, states = [], 0
     candidates = []
-    for features, (h_start, h_goal, distance) in zip(library, results):
-        i = int(np.nanargmin(h_start[:-2]))
-        later = np.where(np.arange(features.state_count) > i, h_goal, np.nan)
-        j = int(np.nanargmin(later))
+    for features, goal in zip(library, goals):
+        i_state, g_state = into_clip_frame(features, start, goal)
+        i, h_i, j, h_j = choose(features, i_state, g_state)
+        distance = float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min())
         frames = features.source_frames
-        candidates.append(Candidate(features.name, float(h_start[i] + h_goal[j]), float(h_start[i]), float(h_goal[j]),
-                                    i, j, float(frames[i]), float(frames[j]), j - i + 1, features.state_count,
-                                    distance, distance <= GOAL_REACH))
+        candidates.append(Candidate(features.name, h_i + h_j, h_i, h_j, i, j, float(frames[i]), float(frames[j]),
+                                    j - i + 1, features.state_count, distance, distance <= GOAL_REACH))
     candidates.sort(key=lambda c: (not c.reachable, c.score, c.name))
     return [Candidate(**{**c.__dict__, "rank": n + 1}) for n, c in enumerate(candidates)]
