@@ -20,7 +20,9 @@ envs:
 demo:
 	PY=$$($(TESTENV) python blender-5.2 blender-5.0) && "$$PY" -m assimilate run $(ARGS)
 
+# The Generate button in Blender 5.2 (5.0 without Python 3.13) first, then the engine: its JSON line stays last.
 bench:
+	BPY=$$($(TESTENV) python blender-5.2 blender-5.0) && "$$BPY" tools/bench_blender.py
 	PY=$$($(TESTENV) python engine) && "$$PY" tools/bench.py $(ARGS)
 
 # Downloads the scipy wheels listed in blender_manifest.toml into wheels/ and runs

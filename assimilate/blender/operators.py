@@ -90,7 +90,7 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
     goal_pose = None
     if settings.goal_mode == "ACTION":
         goal_pose = pipeline.StateChoice(settings.goal_action or source, settings.goal_frame)
-    if stage != "adapt" and STAGES.index(stage) < STAGES.index("adapt"):
+    if STAGES.index(stage) < STAGES.index("adapt"):  # identify, complement, compose: the standard motion
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
@@ -161,6 +161,7 @@ class _StageOperator:
     bl_options = {"REGISTER", "UNDO"}
     stage = "adapt"
     write = ()
+    stop_after = None  # default: stage
 
     @classmethod
     def poll(cls, context):
@@ -185,7 +186,8 @@ class _StageOperator:
         wm.progress_begin(0.0, 1.0)
         try:
             request = request_for(obj, self.stage)
-            run = pipeline.run_stages(obj, source, request, stop_after=self.stage, write=self.write,
+            run = pipeline.run_stages(obj, source, request, stop_after=self.stop_after or self.stage,
+                                      write=self.write,
                                       progress=lambda fraction, label: wm.progress_update(fraction))
         except ValueError as error:  # PresetError, MappingError, MotionError, StageError, bad frames
             _restore(obj, scene, before)
@@ -217,6 +219,7 @@ class ASSIMILATE_OT_complement(_StageOperator, bpy.types.Operator):
     bl_idname = "assimilate.complement"
     bl_label = "Complement"
     stage, write = "complement", ("complement",)
+    stop_after = "compose"  # the pieces' frames are placed where M_T puts them (compose itself costs < 1 ms)
 
 
 class ASSIMILATE_OT_compose(_StageOperator, bpy.types.Operator):

@@ -1,0 +1,387 @@
+"""The extension's operators, settings and presets in real Blender (headless bpy), as a user drives them.
+
+The classes are registered from the working tree (``assimilate.blender.addon``, the code the zip
+ships; installing the zip itself is tested in test_addon_install.py). A clip is imported with
+the Import BVH operator (Blender's importer), properties are set on ``Object.assimilate`` as the
+panel sets them, and every operator runs through ``bpy.ops``. In background mode an operator
+that reports an ERROR raises RuntimeError carrying the message, after returning CANCELLED.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from conftest import REPO, require_clip  # noqa: E402
+
+from assimilate.blender import addon, operators, pipeline, properties, user_presets  # noqa: E402
+from assimilate.blender.armature_data import action_fcurves, is_slotted, object_slot  # noqa: E402
+from assimilate.engine.parts import PART_NAMES, load_preset  # noqa: E402
+
+WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
+STAGE_OPS = ("identify", "complement", "compose", "adapt", "generate")
+
+
+def curves(action, obj=None):
+    slot = object_slot(obj, action) if obj is not None else None
+    return {(fc.data_path, fc.array_index): fc for fc in action_fcurves(action, slot)}
+
+
+def keys_of(action):
+    """Every key's (co, handles, interpolation) of every F-Curve, as bytes."""
+    out = {}
+    for (path, index), fc in curves(action).items():
+        n = len(fc.keyframe_points)
+        arrays = []
+        for prop in ("co", "handle_left", "handle_right"):
+            a = np.empty(2 * n, dtype=np.float32)
+            fc.keyframe_points.foreach_get(prop, a)
+            arrays.append(a.tobytes())
+        out[(path, index)] = tuple(arrays)
+    return out
+
+
+def key_values(fc):
+    co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+    fc.keyframe_points.foreach_get("co", co)
+    return co.reshape(-1, 2)
+
+
+def state_of_file(scene):
+    return (sorted(a.name for a in bpy.data.actions), sorted((m.name, m.frame) for m in scene.timeline_markers))
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    """A fresh file with the bundled walk imported through the extension's Import BVH button."""
+    require_clip("cmu", WALK.name)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon.register()
+    user = tmp_path_factory.mktemp("user-presets")
+    original = user_presets.user_dir
+    user_presets.user_dir = lambda create=False: user  # never the real user's config in tests
+    assert bpy.ops.assimilate.import_bvh(filepath=str(WALK)) == {"FINISHED"}
+    obj = bpy.context.active_object
+    yield obj.name, user
+    user_presets.user_dir = original
+    addon.unregister()
+
+
+def armature(name):
+    obj = bpy.data.objects[name]
+    bpy.context.view_layer.objects.active = obj
+    return obj
+
+
+def test_registration_gives_the_operators_and_the_settings(walk):
+    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete"):
+        assert hasattr(bpy.types, f"ASSIMILATE_OT_{op}"), op
+    obj = armature(walk[0])
+    s = obj.assimilate
+    assert s.source_action == obj.animation_data.action
+    assert s.start_frame == 1.0 and tuple(s.goal_offset) == (0.0, 3.0, 0.0)
+    assert [p.name for p in s.parts] == list(PART_NAMES)
+    assert s.parts["thigh_l"].C_m == 1.0 and s.parts["thigh_l"].C_b == 1.0
+    std = load_preset("standard")
+    assert s.mass == std.mass and abs(s.parts["head"].mass_share - std.parts["head"].mass_share) < 1e-6
+    assert bpy.ops.assimilate.generate.poll()
+
+
+def test_left_and_right_together_and_the_panel_character(walk):
+    s = armature(walk[0]).assimilate
+    s.mirror_sides = True
+    s.parts["thigh_l"].C_m = 1.7
+    assert s.parts["thigh_r"].C_m == pytest.approx(1.7) and s.character_name == "custom"
+    s.parts["calf_r"].C_b = 0.4
+    assert s.parts["calf_l"].C_b == pytest.approx(0.4)
+    s.mirror_sides = False
+    s.parts["foot_l"].C_m = 3.0
+    assert s.parts["foot_r"].C_m == 1.0
+    s.parts["head"].mass_share *= 2  # shares are normalised into the character
+    character = properties.character(s)
+    assert character.name == "custom" and character.parts["thigh_r"].C_m == pytest.approx(1.7)
+    assert sum(p.mass_share for p in character.parts.values()) == pytest.approx(1.0)
+    assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+    assert s.character_name == "standard" and s.parts["thigh_r"].C_m == 1.0 and s.parts["foot_l"].C_m == 1.0
+    s.mirror_sides = True
+
+
+def test_generate_writes_the_stages_actions_markers_and_cost_without_touching_the_source(walk):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    scene = bpy.context.scene
+    source = s.source_action
+    before = keys_of(source)
+    old_actions = {a.name for a in bpy.data.actions}
+    assert bpy.ops.assimilate.preset_load(name="strong-muscles") == {"FINISHED"}
+    assert bpy.ops.assimilate.generate() == {"FINISHED"}
+    new = {a.name: a for a in bpy.data.actions if a.name not in old_actions}
+    stem = source.name
+    assert set(new) == {f"{stem} | identify | M_R", f"{stem} | complement | M_C0", f"{stem} | complement | M_C1",
+                        f"{stem} | compose | M_T", f"{stem} | adapt | strong-muscles"}
+    assert keys_of(source) == before, "the source action changed"
+    assert source.use_fake_user
+    final = new[f"{stem} | adapt | strong-muscles"]
+    assert obj.animation_data.action == final
+    if is_slotted(final):  # 4.4+: assigned through its slot
+        assert obj.animation_data.action_slot is not None and obj.animation_data.action_slot == final.slots[0]
+    else:
+        assert bpy.app.version < (4, 4, 0)
+    marks = {m.name: m.frame for m in scene.timeline_markers}
+    assert set(marks) >= {"I", "S*", "S**", "G"} and marks["I"] < marks["S*"] < marks["S**"] < marks["G"]
+    fig = json.loads(s.last_report)
+    assert marks["S*"] == round(fig["s_star"]) and marks["S**"] == round(fig["s_star_star"])
+    assert fig["goal_error"]["strong-muscles"][0] < 1.0 and 0 < fig["h_over_g"] < 1
+    for name in (f"{stem} | compose | M_T", f"{stem} | adapt | strong-muscles"):
+        fcs = curves(new[name], obj)
+        bones = {p.split('"')[1] for p, _ in fcs if p.startswith("pose.bones")}
+        assert len(bones) >= 16
+        for bone in bones:  # 3 location + 4 quaternion channels per written bone
+            path = f'pose.bones["{bone}"]'
+            assert {(f"{path}.location", i) for i in range(3)} <= set(fcs)
+            assert {(f"{path}.rotation_quaternion", i) for i in range(4)} <= set(fcs)
+        counts = {len(fc.keyframe_points) for (p, _), fc in fcs.items() if p.startswith("pose.bones")}
+        assert counts == {int(marks["G"] - marks["I"]) + 1}
+        assert tuple(new[name].frame_range) == (marks["I"], marks["G"])
+        for fc in fcs.values():
+            assert np.isfinite(key_values(fc)).all()
+    cost = curves(new[f"{stem} | compose | M_T"], obj)[('["assimilate_cost_g"]', 0)]
+    g = key_values(cost)
+    assert g[0, 0] == marks["I"] and g[-1, 0] == marks["G"]
+    assert g[0, 1] == 0.0 and (g[:, 1] >= 0).all() and g[:, 1].max() > 0
+
+
+def test_the_panel_character_gives_what_the_pipeline_gives_for_that_preset(walk):
+    """Generate with the strong-muscles preset loaded = run_stages with that preset (the CLI's path)."""
+    obj = armature(walk[0])
+    stem = obj.assimilate.source_action.name
+    panel = bpy.data.actions[f"{stem} | adapt | strong-muscles"]
+    request = pipeline.StageRequest(characters={"standard": load_preset("standard"),
+                                                "strong-muscles": load_preset("strong-muscles")})
+    run = pipeline.run_stages(obj, obj.assimilate.source_action, request, write=("adapt",))
+    direct = run.actions["adapt strong-muscles"]
+    a, b = curves(panel, obj), curves(direct, obj)
+    assert set(a) == set(b)
+    worst = max(np.abs(key_values(a[k]) - key_values(b[k])).max() for k in a if k[0].startswith("pose.bones"))
+    assert worst < 1e-5
+    for action in (direct, run.actions["adapt standard"]):
+        bpy.data.actions.remove(action)
+    pipeline.assign(obj, panel)
+
+
+@pytest.mark.parametrize("op, labels", [
+    ("identify", ["identify | M_R"]),
+    ("complement", ["complement | M_C0", "complement | M_C1"]),
+    ("compose", ["compose | M_T"]),
+    ("adapt", ["adapt | standard"]),
+])
+def test_each_stage_button_writes_its_own_actions(walk, op, labels):
+    obj = armature(walk[0])
+    assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+    stem = obj.assimilate.source_action.name
+    old = {a.as_pointer() for a in bpy.data.actions}
+    assert getattr(bpy.ops.assimilate, op)() == {"FINISHED"}
+    new = [a for a in bpy.data.actions if a.as_pointer() not in old]
+    assert sorted(a.name.split(".")[0] for a in new) == sorted(f"{stem} | {label}" for label in labels)
+    assert obj.animation_data.action in new
+    fig = json.loads(obj.assimilate.last_report)
+    assert fig["stage"] == op
+    if op == "identify":  # M_R spans S* .. S** of the source: one key per scene frame
+        (action,) = new
+        assert action.frame_range[1] - action.frame_range[0] == pytest.approx(
+            round(fig["s_star_star"]) - round(fig["s_star"]), abs=2)
+
+
+def test_current_pose_start_is_the_pose_at_that_frame(walk):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    source = s.source_action
+    pipeline.assign(obj, source)
+    bpy.context.scene.frame_set(121)
+    analysis = pipeline.analyse_action(obj, source, load_preset("standard"))
+    pose = pipeline._state(obj, pipeline.StateChoice(pose=True), analysis, None, None, "start")
+    frame = pipeline._state(obj, pipeline.StateChoice(frame=121), analysis, None, None, "start")
+    assert np.linalg.norm(pose.root_position - frame.root_position) < 0.03  # the source states are filtered
+    dots = np.abs(np.sum(pose.rotation * frame.rotation, axis=-1))
+    assert np.degrees(2 * np.arccos(np.clip(dots, 0, 1))).max() < 10
+    s.start_frame = 121
+    try:
+        assert bpy.ops.assimilate.identify() == {"FINISHED"}
+        by_frame = json.loads(s.last_report)
+        pipeline.assign(obj, source)
+        bpy.context.scene.frame_set(121)
+        s.start_mode = "POSE"
+        assert bpy.ops.assimilate.identify() == {"FINISHED"}
+        by_pose = json.loads(s.last_report)
+        assert abs(by_pose["s_star"] - by_frame["s_star"]) <= 8  # within two states (4 frames each)
+        assert by_pose["s_star_star"] == by_frame["s_star_star"]
+    finally:
+        s.start_mode, s.start_frame = "ACTION", 1
+        bpy.context.scene.frame_set(1)
+
+
+def test_presets_save_reload_delete_and_refuse_broken_files(walk):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    user = walk[1]
+    s.parts["upperarm_l"].C_m = 2.5
+    s.mass = 72.0
+    assert bpy.ops.assimilate.preset_save(name="my arms") == {"FINISHED"}
+    data = json.loads((user / "my arms.json").read_text())
+    assert data["mass_kg"] == 72.0 and data["parts"]["upperarm_r"]["C_m"] == 2.5
+    assert ("my arms", "user") in user_presets.available()
+    assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+    assert s.mass == 60.0 and s.parts["upperarm_r"].C_m == 1.0
+    assert bpy.ops.assimilate.preset_load(name="my arms") == {"FINISHED"}
+    assert s.mass == 72.0 and s.parts["upperarm_r"].C_m == 2.5 and s.character_name == "my arms"
+    with pytest.raises(RuntimeError, match="shipped preset"):
+        bpy.ops.assimilate.preset_save(name="standard")
+    with pytest.raises(RuntimeError, match="shipped preset"):
+        bpy.ops.assimilate.preset_delete(name="weak-segments")
+
+    marker = user / "executed"
+    (user / "code.json").write_text(f"__import__('pathlib').Path({str(marker)!r}).touch()")
+    (user / "unknown-part.json").write_text(json.dumps({"name": "unknown-part", "parts": {"tail": {"C_m": 2}}}))
+    for name, message in (("code", "not a valid JSON"), ("unknown-part", "unknown part 'tail'")):
+        with pytest.raises(RuntimeError, match=message):
+            bpy.ops.assimilate.preset_load(name=name)
+        assert s.mass == 72.0 and s.character_name == "my arms"  # unchanged
+    assert not marker.exists()
+    assert bpy.ops.assimilate.preset_delete(name="my arms") == {"FINISHED"}
+    assert not (user / "my arms.json").exists()
+    for f in ("code.json", "unknown-part.json"):
+        (user / f).unlink()
+    assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+
+
+def test_shipped_presets_are_valid_and_documented():
+    readme = (REPO / "README.md").read_text()
+    names = user_presets.shipped()
+    assert {"standard", "strong-muscles", "weak-segments", "heavy", "light-slender", "child", "elderly"} <= set(names)
+    for name in names:
+        preset = load_preset(name)
+        assert preset.name == name and f"`{name}`" in readme
+    assert all(p.C_m == 2.0 for p in load_preset("strong-muscles").parts.values())
+    assert all(p.C_b == 0.5 for p in load_preset("weak-segments").parts.values())
+
+
+# --- bad input: greyed out with a reason, or CANCELLED with a message and nothing changed ---------
+
+def _problem(obj):
+    bpy.context.view_layer.objects.active = obj
+    return operators.stage_problem(bpy.context)
+
+
+def test_buttons_are_greyed_out_with_a_reason(walk, tmp_path):
+    obj = armature(walk[0])
+    bpy.context.view_layer.objects.active = None
+    assert "no active object" in operators.stage_problem(bpy.context)
+    assert not bpy.ops.assimilate.generate.poll()
+    with pytest.raises(RuntimeError):
+        bpy.ops.assimilate.generate()
+
+    empty = bpy.data.objects.new("Empty", None)
+    bpy.context.scene.collection.objects.link(empty)
+    assert "not an armature" in _problem(empty)
+
+    arm = bpy.data.objects.new("Still", bpy.data.armatures.new("Still"))
+    bpy.context.scene.collection.objects.link(arm)
+    assert "has no animation" in _problem(arm)
+    assert not bpy.ops.assimilate.identify.poll()
+
+    obj.assimilate.start_frame = 5000
+    assert "outside" in _problem(obj)
+    obj.assimilate.start_frame = 1
+
+    # a linked (library) armature
+    lib_path = tmp_path / "lib.blend"
+    bpy.data.libraries.write(str(lib_path), {obj})
+    with bpy.data.libraries.load(str(lib_path), link=True) as (src, dst):
+        dst.objects = [obj.name]
+    linked = dst.objects[0]
+    bpy.context.scene.collection.objects.link(linked)
+    assert linked.library is not None and "linked from" in _problem(linked)
+    for op in STAGE_OPS:
+        assert not getattr(bpy.ops.assimilate, op).poll()
+
+    for other in (empty, arm, linked):
+        bpy.context.scene.collection.objects.unlink(other)
+    bpy.data.objects.remove(empty)
+    bpy.data.objects.remove(arm)
+    armature(walk[0])
+
+
+def _cancelled(op, match):
+    scene = bpy.context.scene
+    before = state_of_file(scene)
+    obj = bpy.context.active_object
+    assigned = obj.animation_data.action if obj.animation_data else None
+    with pytest.raises(RuntimeError, match=match):
+        getattr(bpy.ops.assimilate, op)()
+    assert state_of_file(scene) == before
+    assert (obj.animation_data.action if obj.animation_data else None) == assigned
+
+
+def test_bad_input_is_cancelled_with_a_message_and_nothing_changes(walk):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    source = s.source_action
+
+    s.goal_offset = (0.0, 25.0, 0.0)  # far beyond the walk
+    _cancelled("generate", "from anywhere the source goes")
+    s.goal_offset = (0.0, 3.0, 0.0)
+
+    broken = source.copy()  # an action with a NaN key
+    broken.name = "broken"
+    fc = next(fc for fc in curves(broken).values() if fc.data_path.endswith("location"))
+    fc.keyframe_points[3].co[1] = float("nan")
+    s.source_action = broken
+    _cancelled("identify", "NaN")
+    s.source_action = source
+    bpy.data.actions.remove(broken)
+
+    s.also_adapt = "no-such-preset"
+    _cancelled("adapt", "unknown preset 'no-such-preset'")
+    s.also_adapt = ""
+
+    # a skeleton that does not map: two bones, keyed
+    data = bpy.data.armatures.new("Stick")
+    stick = bpy.data.objects.new("Stick", data)
+    bpy.context.scene.collection.objects.link(stick)
+    bpy.context.view_layer.objects.active = stick
+    bpy.ops.object.mode_set(mode="EDIT")
+    for name, head, tail in (("a", (0, 0, 0), (0, 0, 1)), ("b", (0, 0, 1), (0, 0, 2))):
+        bone = data.edit_bones.new(name)
+        bone.head, bone.tail = head, tail
+    bpy.ops.object.mode_set(mode="OBJECT")
+    for frame in (1, 20):
+        stick.pose.bones["a"].location = (0, 0, frame / 10)
+        stick.pose.bones["a"].keyframe_insert("location", frame=frame)
+    assert operators.stage_problem(bpy.context) is None
+    _cancelled("generate", "(?i)map|bone|part")
+    action = stick.animation_data.action
+    bpy.data.objects.remove(stick)
+    bpy.data.armatures.remove(data)
+    bpy.data.actions.remove(action)
+    armature(walk[0])
+
+
+def test_undo_removes_what_a_stage_wrote(walk):
+    """Headless bpy has a window manager and one window, and memfile undo works there: undo_push
+    before, the operator (REGISTER | UNDO pushes its own step), then ed.undo() goes back."""
+    obj = armature(walk[0])
+    name = obj.name
+    scene = bpy.context.scene
+    before = state_of_file(scene)
+    source_keys = keys_of(obj.assimilate.source_action)
+    assert bpy.ops.ed.undo_push(message="before compose") == {"FINISHED"}
+    assert bpy.ops.assimilate.compose() == {"FINISHED"}
+    assert state_of_file(scene) != before
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    scene = bpy.context.scene  # undo reloads the data: fetch everything again
+    assert state_of_file(scene) == before
+    obj = bpy.data.objects[name]
+    assert keys_of(obj.assimilate.source_action) == source_keys
