@@ -319,8 +319,7 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
     free = np.ones(parts, bool)
-    terms = problem.terms(amplitude[None])[0]
-    first = last = float(problem.value(terms))
+    terms = first = last = None  # M_T's terms are evaluated with the first nudges, in one batch
     for _ in range(iterations):
         if not free.any():
             break
@@ -328,7 +327,13 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         nudge = np.where(amplitude[index] + NUDGE <= BOUNDS[1], NUDGE, -NUDGE)
         probes = np.repeat(amplitude[None], len(index), axis=0)
         probes[np.arange(len(index)), index] += nudge
-        jacobian = ((problem.terms(probes) - terms[None]) / nudge[:, None]).T  # (R, free parts)
+        if terms is None:
+            nudged = problem.terms(np.vstack((amplitude[None], probes)))
+            terms, nudged = nudged[0], nudged[1:]
+            first = last = float(problem.value(terms))
+        else:
+            nudged = problem.terms(probes)
+        jacobian = ((nudged - terms[None]) / nudge[:, None]).T  # (R, free parts)
         low = np.maximum(BOUNDS[0] - amplitude[index], -LARGEST_STEP)
         high = np.minimum(BOUNDS[1] - amplitude[index], LARGEST_STEP)
         step = np.zeros(parts)
@@ -357,6 +362,8 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         amplitude, last, terms = trial[best], float(values[best]), trial_terms[best]
         if gain < tolerance * abs(last):
             break
+    if terms is None:
+        first = last = float(problem.objective(amplitude[None])[0])
     adapted = problem.candidates(amplitude[None])
     per_state = 1.0 + (amplitude[None, :] - 1.0) * weight[:, None]
     return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state, first, last)
