@@ -43,6 +43,8 @@ def test_shipped_presets_load():
     for name in list_presets():
         preset = load_preset(name)
         assert preset.name == name
+    for name in ("standard", "strong-muscles", "weak-segments"):  # the paper's three: its 60 kg, 1.85 m body
+        preset = load_preset(name)
         assert preset.mass == 60.0 and preset.height == 1.85
     strong = load_preset("strong-muscles")
     weak = load_preset("weak-segments")
