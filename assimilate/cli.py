@@ -334,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(handler=command_run)
     presets = commands.add_parser("presets", help="list the character presets")
     presets.set_defaults(handler=command_presets)
+    from .batch import add_commands  # rank, batch: the motion library and batches of clips
+
+    add_commands(commands)
     return parser
 
 

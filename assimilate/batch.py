@@ -1,0 +1,447 @@
+"""The ``rank`` and ``batch`` commands: the motion library from the command line, and the stages at scale.
+
+``rank``  scores every clip of a library folder as the source for I and G (:mod:`engine.library`).
+``batch`` runs the stages for every clip (or the top ranked ones) and every character: one task per
+clip, each in a fresh Python process with ``bpy`` (bpy is neither fork- nor thread-safe, and a crash
+of one clip must not take the batch down), run by a local pool of worker threads that each wait on
+one process, or by the workers of a Dask distributed cluster (``--scheduler tcp://HOST:PORT``; the
+workers need this package importable and ``bpy``, and ``--out`` on a file system they share).
+
+Outputs in ``--out``: ``<clip>.blend`` (+ ``<clip>.bvh``/``<clip>-<character>.bvh`` with ``--bvh``)
+and ``<clip>.json`` (that clip's run report without timings), each written through a temporary name;
+``summary.tsv`` and ``report.json`` when the batch ends (clips sorted by name; timings only in
+report.json's ``timing`` section, so everything else is the same from run to run). A clip that
+fails is reported, its outputs from an earlier batch are removed, and the batch goes on. Exit code:
+0 all clips done, 1 some failed, 2 bad input (nothing written).
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPORT_VERSION = 1
+SCHEDULER_TIMEOUT = 10.0  # s to reach a Dask scheduler
+TASK_ENV = "ASSIMILATE_TASK"
+
+
+# ------------------------------------------------------------------------------------------------
+# Command-line wiring (called from cli.build_parser)
+
+
+def add_commands(commands) -> None:
+    from .cli import _add_clip_options
+
+    rank = commands.add_parser("rank", help="rank the clips of a library folder as sources for I and G")
+    _add_reference_options(rank)
+    rank.add_argument("--top", type=int, default=10, help="how many candidates to print (default: 10; 0 = all)")
+    rank.add_argument("--json", default=None, help="also write the ranking to this .json file")
+    _add_clip_options(rank)
+    rank.set_defaults(handler=command_rank)
+    batch = commands.add_parser("batch", help="the stages for every clip of a library folder, one .blend per clip")
+    _add_reference_options(batch, required=False)
+    batch.add_argument("--rank-top", type=int, default=None, metavar="N",
+                       help="only the N best ranked clips for --start (default: every clip, I = its own first frame)")
+    batch.add_argument("--start-frame", type=float, default=None,
+                       help="without --start: I is this frame of each clip (default: its first)")
+    batch.add_argument("--out", required=True, help="output folder")
+    batch.add_argument("--bvh", action="store_true", help="also write each character's final motion as BVH")
+    batch.add_argument("--workers", type=int, default=1, help="local worker processes (default: 1; 0 = in this process)")
+    batch.add_argument("--scheduler", default=None, help="run the tasks on a Dask cluster: tcp://HOST:PORT")
+    batch.add_argument("--search-budget", type=int, default=400, help="nodes the complement search may expand")
+    _add_clip_options(batch, many=True)
+    batch.set_defaults(handler=command_batch)
+
+
+def _add_reference_options(parser, required: bool = True) -> None:
+    parser.add_argument("--library", required=True, help="a folder of .bvh files")
+    parser.add_argument("--start", required=required, default=None, metavar="CLIP.bvh[:FRAME]",
+                        help="I: a frame of this clip (a file, or a clip of the library; default frame: its first)")
+    parser.add_argument("--goal-offset", default="0,3,0", help="G = I moved by X,Y,Z metres (sideways to the right, "
+                        "forward, up) relative to where I faces (default: 0,3,0)")
+
+
+def parse_start(text: str, library_dir) -> tuple:
+    """``(path, frame or None)`` of ``CLIP[:FRAME]``; a bare name is looked up in the library."""
+    from .cli import UsageError
+
+    path, frame = text, None
+    head, sep, tail = text.rpartition(":")
+    if sep and head:
+        try:
+            frame = float(tail)
+            path = head
+        except ValueError:
+            pass
+    candidate = Path(path)
+    if not candidate.is_file() and (Path(library_dir) / path).is_file():
+        candidate = Path(library_dir) / path
+    if not candidate.is_file():
+        raise UsageError(f"--start clip not found: {path}")
+    return candidate, frame
+
+
+# ------------------------------------------------------------------------------------------------
+# rank
+
+
+def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
+    """Read the library (through its cache), rank it for the reference: ``(candidates, library, skipped)``."""
+    from .blender import library as blender_library
+    from .blender.bvh import new_empty_scene
+    from .cli import UsageError, _options, _parse_vector, _preset, _require_bpy
+    from .engine import library as engine_library
+
+    offset = _parse_vector(args.goal_offset, "--goal-offset")
+    _require_bpy()
+    options, preset = _options(args), _preset(args)
+    files = blender_library.library_files(args.library)
+    reference_path, frame = parse_start(args.start, args.library)
+    new_empty_scene()
+    library = blender_library.read_folder(args.library, preset, options)
+    reference = next((f for f in library.features if Path(args.library, f.name).resolve() == reference_path.resolve()),
+                     None)
+    if reference is None:
+        settings = blender_library.analysis_settings(preset, options)
+        key = engine_library.cache_key(engine_library.file_digest(reference_path), settings)
+        reference = blender_library.bvh_features(reference_path, preset, options, key)
+    start = reference.state(reference.state_index(frame))
+    ranked_clips, other = blender_library.same_structure(library, reference)
+    skipped = library.skipped + other
+    print(f"library    {args.library}: {len(files)} clips ({library.hits} from the cache, {library.misses} analysed), "
+          f"{len(skipped)} skipped", file=out)
+    for name, reason in skipped:
+        print(f"skipped    {name}: {reason}", file=err)
+    if not ranked_clips:
+        raise UsageError(f"no clip of the library could be ranked ({len(skipped)} skipped)")
+    candidates = engine_library.rank(ranked_clips, start, tuple(offset))
+    return candidates, library, skipped, reference, start
+
+
+def command_rank(args) -> int:
+    from .cli import UsageError
+
+    if args.top < 0:
+        raise UsageError(f"--top must be 0 or more, got {args.top}")
+    json_path = Path(args.json) if args.json else None
+    if json_path is not None and json_path.suffix.lower() != ".json":
+        raise UsageError(f"--json must name a .json file, got {json_path}")
+    clock = time.perf_counter()
+    candidates, library, skipped, reference, _ = rank_library(args)
+    seconds = time.perf_counter() - clock
+    shown = candidates if args.top == 0 else candidates[:args.top]
+    print(f"reference  I = {reference.name} frame {args.start.rpartition(':')[2] if ':' in args.start else 'first'}; "
+          f"G = I + ({args.goal_offset}) m; score = h(I, S*) + h(S**, G) in W^2")
+    print(f"{'rank':>4}  {'clip':30s} {'score':>10}  why")
+    for c in shown:
+        print(f"{c.rank:>4}  {c.name:30s} {c.score:10.4g}  {c.explain()}")
+    print(f"seconds    {seconds:.3f} (reading {len(library.features)} clips, {library.misses} analysed, and ranking)")
+    if json_path is not None:
+        _write_atomic(json_path, json.dumps({"version": REPORT_VERSION, "reference": reference.name,
+                                             "start": args.start, "goal_offset": args.goal_offset,
+                                             "candidates": [c.to_json() for c in candidates],
+                                             "skipped": [{"clip": n, "reason": r} for n, r in skipped]}, indent=1))
+        print(f"wrote      {json_path}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------
+# batch: tasks
+
+
+def _clip_stem(name: str) -> str:
+    return Path(name).stem
+
+
+def clip_outputs(out_dir, clip: str, characters, bvh: bool) -> list:
+    """The files one clip's task writes."""
+    out_dir, stem = Path(out_dir), _clip_stem(clip)
+    files = [out_dir / f"{stem}.blend", out_dir / f"{stem}.json"]
+    if bvh:
+        files += [out_dir / f"{stem}.bvh"] if len(characters) == 1 else [out_dir / f"{stem}-{c}.bvh" for c in characters]
+    return files
+
+
+def run_task_here(task: dict) -> dict:
+    """One clip through the stages in this process (needs bpy): writes its outputs, returns its figures."""
+    import bpy
+
+    from .blender import pipeline
+    from .blender.bvh import new_empty_scene
+    from .blender.clips import AnalysisOptions, import_clip
+    from .cli import _save_outputs
+    from .engine.parts import preset_from_json
+
+    clock = time.perf_counter()
+    out_dir, clip = Path(task["out"]), Path(task["clip"])
+    stem = _clip_stem(clip.name)
+    new_empty_scene()
+    obj = import_clip(clip)
+    source_action = obj.animation_data.action
+    helper = None
+    if task.get("start_clip"):
+        helper = import_clip(task["start_clip"])
+        if [b.name for b in helper.data.bones] != [b.name for b in obj.data.bones]:
+            raise ValueError(f"{task['start_clip']} has another skeleton than {clip.name}")
+        start = pipeline.StateChoice(helper.animation_data.action, task.get("start_frame"))
+    else:
+        start = pipeline.StateChoice(None, task.get("start_frame"))
+    characters = {name: preset_from_json(data) for name, data in task["characters"].items()}
+    request = pipeline.StageRequest(start, tuple(task["goal_offset"]), None, characters, task["budget"],
+                                    AnalysisOptions(**task["options"]))
+    pipeline.assign(obj, source_action)
+    run = pipeline.run_stages(obj, source_action, request)
+    if helper is not None:
+        data, action = helper.data, helper.animation_data.action
+        bpy.data.objects.remove(helper)
+        bpy.data.armatures.remove(data)
+        bpy.data.actions.remove(action)
+    written = {label.split(" ", 1)[1]: action for label, action in run.actions.items() if label.startswith("adapt")}
+    pipeline.assign(obj, written.get("standard") or next(iter(written.values())))
+    report = run.report
+    seconds = report.pop("seconds", {})
+    report["source"]["clip"] = clip.name
+    bvh_path = out_dir / f"{stem}.bvh" if task["bvh"] else None
+    _save_outputs(out_dir / f"{stem}.blend", out_dir / f"{stem}.json", report, bvh_path, obj, written,
+                  bpy.context.scene, pipeline.last_frame(run))
+    return {"clip": clip.name, "status": "ok", "report": report,
+            "seconds": {"stages": seconds, "task": time.perf_counter() - clock}}
+
+
+def _task_command() -> list:
+    """How to start a fresh interpreter with bpy that runs one task (this Python, as a module)."""
+    return [sys.executable, "-m", "assimilate.batch"]
+
+
+def run_task(task: dict) -> dict:
+    """One clip in a fresh process (the unit of work locally and on a Dask worker); never raises:
+    a failure comes back as ``{"status": "failed", "error": ...}``."""
+    clock = time.perf_counter()
+    repo = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [repo, os.environ.get("PYTHONPATH")])))
+    with tempfile.TemporaryDirectory(prefix="assimilate-task-") as scratch:
+        result_path = Path(scratch) / "result.json"
+        env[TASK_ENV] = json.dumps({**task, "result": str(result_path)})
+        try:
+            done = subprocess.run(_task_command(), env=env, capture_output=True, text=True,
+                                  timeout=task.get("timeout", 3600))
+            if result_path.exists():
+                result = json.loads(result_path.read_text())
+            else:
+                lines = (done.stderr or "").strip().splitlines()
+                result = {"clip": Path(task["clip"]).name, "status": "failed",
+                          "error": (lines[-1] if lines else f"the task process exited with code {done.returncode}")}
+        except subprocess.TimeoutExpired:
+            result = {"clip": Path(task["clip"]).name, "status": "failed", "error": "the task timed out"}
+    if result["status"] != "ok":  # nothing of a failed clip may look complete
+        for path in clip_outputs(task["out"], task["clip"], task["characters"], task["bvh"]):
+            for stale in (path, path.with_name(path.name + ".part"), path.with_name(path.stem + ".part.blend")):
+                if stale.exists():
+                    stale.unlink()
+    result.setdefault("seconds", {})["wall"] = time.perf_counter() - clock
+    return result
+
+
+def _task_main() -> int:
+    """Entry point of a task process: the task in $ASSIMILATE_TASK, the result written to its file."""
+    task = json.loads(os.environ[TASK_ENV])
+    try:
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            result = run_task_here(task)
+    except Exception as error:  # reported, never hidden: the batch goes on
+        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        result = {"clip": Path(task["clip"]).name, "status": "failed", "error": message}
+    _write_atomic(Path(task["result"]), json.dumps(result, default=float))
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------
+# batch: running and reporting
+
+
+class Progress:
+    """A small progress bar on stderr (a line per clip when stderr is not a terminal)."""
+
+    def __init__(self, total: int, stream=sys.stderr, width: int = 30):
+        self.total, self.stream, self.width = total, stream, width
+        self.done, self.failed, self.start = 0, 0, time.perf_counter()
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def update(self, result: dict) -> None:
+        self.done += 1
+        self.failed += result["status"] != "ok"
+        filled = int(self.width * self.done / max(self.total, 1))
+        bar = "#" * filled + "." * (self.width - filled)
+        note = f"{result['clip']} {'ok' if result['status'] == 'ok' else 'FAILED: ' + result.get('error', '')}"
+        line = (f"[{bar}] {self.done}/{self.total} clips, {self.failed} failed, "
+                f"{time.perf_counter() - self.start:.0f} s  {note}")
+        self.stream.write(("\r\x1b[K" + line) if self.tty else line + "\n")
+        if self.tty and self.done == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def execute(tasks: list, workers: int = 1, scheduler: str | None = None, progress=None) -> list:
+    """Run the tasks (locally or on a Dask cluster); results in the tasks' order."""
+    results = [None] * len(tasks)
+    if scheduler is not None:
+        client = connect(scheduler)
+        try:
+            futures = {client.submit(run_task, task, key=f"assimilate-{n}-{Path(task['clip']).name}", pure=False): n
+                       for n, task in enumerate(tasks)}
+            from distributed import as_completed
+
+            for future in as_completed(list(futures)):
+                n = futures[future]
+                try:
+                    results[n] = future.result()
+                except Exception as error:  # a lost worker
+                    results[n] = {"clip": Path(tasks[n]["clip"]).name, "status": "failed", "error": str(error)}
+                if progress:
+                    progress(results[n])
+        finally:
+            client.close()
+        return results
+    if workers == 0:
+        for n, task in enumerate(tasks):
+            try:
+                results[n] = run_task_here(task)
+            except Exception as error:
+                results[n] = {"clip": Path(task["clip"]).name, "status": "failed",
+                              "error": str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__}
+            if progress:
+                progress(results[n])
+        return results
+    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:  # each thread waits on one process
+        futures = {pool.submit(run_task, task): n for n, task in enumerate(tasks)}
+        for future in concurrent.futures.as_completed(futures):
+            n = futures[future]
+            results[n] = future.result()
+            if progress:
+                progress(results[n])
+    return results
+
+
+def connect(address: str):
+    """A Dask client for ``tcp://HOST:PORT``, or a one-line error within :data:`SCHEDULER_TIMEOUT`."""
+    from .cli import UsageError
+
+    if not address.startswith("tcp://"):
+        raise UsageError(f"--scheduler takes tcp://HOST:PORT, got '{address}'")
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UsageError("--scheduler needs the 'distributed' package (pip install distributed)") from None
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError) as error:
+        raise UsageError(f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
+                         f"({type(error).__name__})") from None
+
+
+def summary_rows(results: list) -> list:
+    """The summary table: one row per clip, fixed columns."""
+    header = ["clip", "status", "S*", "S**", "M_R", "M_C0", "M_C1", "M_T", "h_over_g", "characters",
+              "goal_error_cm_max", "error"]
+    rows = [header]
+    for r in results:
+        rep = r.get("report") or {}
+        ident, lengths = rep.get("identify", {}), rep.get("lengths", {})
+        quality = rep.get("quality", {})
+        goal = max((q.get("goal_root_error_cm", 0.0) for q in quality.values()), default=float("nan"))
+
+        def fmt(x):
+            return "" if x is None else (f"{x:.6g}" if isinstance(x, float) else str(x))
+
+        rows.append([r["clip"], r["status"], fmt(ident.get("s_star")), fmt(ident.get("s_star_star")),
+                     fmt(lengths.get("M_R")), fmt(lengths.get("M_C0")), fmt(lengths.get("M_C1")),
+                     fmt(lengths.get("M_T")), fmt(rep.get("costs", {}).get("h_over_g")), ",".join(quality),
+                     fmt(goal) if quality else "", r.get("error", "")])
+    return rows
+
+
+def command_batch(args) -> int:
+    from .cli import UsageError, _characters, _options, _parse_vector, _require_bpy
+    from .blender.library import library_files
+
+    offset = _parse_vector(args.goal_offset, "--goal-offset")
+    if args.workers < 0:
+        raise UsageError(f"--workers must be 0 or more, got {args.workers}")
+    if args.rank_top is not None and (args.rank_top < 1 or args.start is None):
+        raise UsageError("--rank-top takes N >= 1 and needs --start CLIP[:FRAME]")
+    characters = _characters(args)
+    _require_bpy()
+    options = _options(args)
+    files = library_files(args.library)
+    start_clip, start_frame = (None, args.start_frame)
+    ranking = None
+    client_check = connect(args.scheduler) if args.scheduler else None  # unreachable: fail before any output
+    if client_check is not None:
+        client_check.close()
+    if args.start is not None:
+        start_clip, start_frame = parse_start(args.start, args.library)
+    if args.rank_top is not None:
+        candidates, *_ = rank_library(args)
+        ranking = [c.to_json() for c in candidates[:args.rank_top]]
+        files = [Path(args.library) / c["name"] for c in ranking]
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    from dataclasses import asdict
+
+    tasks = [{"clip": str(path), "out": str(out_dir), "start_clip": str(start_clip) if start_clip else None,
+              "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
+              "characters": {name: p.to_json() for name, p in characters.items()}, "budget": args.search_budget,
+              "options": asdict(options), "bvh": bool(args.bvh)} for path in sorted(files, key=lambda p: p.name)]
+    clock = time.perf_counter()
+    progress = Progress(len(tasks))
+    results = execute(tasks, args.workers, args.scheduler, progress.update)
+    wall = time.perf_counter() - clock
+    failed = [r for r in results if r["status"] != "ok"]
+    report = {"version": REPORT_VERSION, "library": str(args.library), "clips": len(results), "failed": len(failed),
+              "settings": {"start": args.start, "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
+                           "characters": sorted(characters), "options": asdict(options), "bvh": bool(args.bvh),
+                           "rank_top": args.rank_top},
+              "ranking": ranking,
+              "results": [{k: r.get(k) for k in ("clip", "status", "error", "report") if r.get(k) is not None}
+                          for r in results],
+              "timing": {"wall_s": wall, "workers": args.workers, "scheduler": args.scheduler,
+                         "clips_per_min": 60.0 * len(results) / max(wall, 1e-9),
+                         "per_clip_s": {r["clip"]: r.get("seconds", {}) for r in results}}}
+    rows = summary_rows(results)
+    _write_atomic(out_dir / "summary.tsv", "\n".join("\t".join(row) for row in rows) + "\n")
+    _write_atomic(out_dir / "report.json", json.dumps(report, indent=1, default=float))
+    for r in failed:
+        print(f"failed     {r['clip']}: {r.get('error', '')}", file=sys.stderr)
+    print(f"batch      {len(results) - len(failed)} of {len(results)} clips done, {len(failed)} failed, "
+          f"{wall:.1f} s ({report['timing']['clips_per_min']:.2f} clips/min)")
+    print(f"wrote      {out_dir / 'summary.tsv'} and {out_dir / 'report.json'}")
+    return 1 if failed else 0
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path = Path(path)
+    handle, temporary = tempfile.mkstemp(suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(handle, "w") as file:
+            file.write(text)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
+if __name__ == "__main__":
+    sys.exit(_task_main())

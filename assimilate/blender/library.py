@@ -1,0 +1,172 @@
+"""A motion library in Blender: a folder of .bvh files, or the actions of the open .blend.
+
+Features of each clip (:mod:`engine.library`) are cached in ``<folder>/.assimilate-cache/``; a clip
+whose cached features are missing, corrupt, of another format version or made from other bytes or
+settings is analysed again (Blender's BVH importer, then the engine) and its cache rewritten.
+Clips that cannot be read are reported (name and a one-line reason) and the rest go on.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import bpy
+
+from ..engine import library as engine_library
+from ..engine.parts import Preset, standard_preset
+from .clips import AnalysisOptions, analyse_action, import_clip
+
+
+@dataclass
+class Library:
+    """Clips read from a library: features (sorted by name), clips skipped and why, cache use."""
+
+    features: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)  # (name, reason)
+    hits: int = 0
+    misses: int = 0
+
+
+def analysis_settings(preset: Preset, options: AnalysisOptions) -> dict:
+    """What the features depend on besides the clip's bytes (part of the cache key)."""
+    return {"options": asdict(options), "mass": preset.mass, "preset": preset.to_json()}
+
+
+def library_files(folder) -> list:
+    """The .bvh files of a library folder, sorted by name; bad folders are refused with a message."""
+    folder = Path(folder)
+    if not folder.exists():
+        raise ValueError(f"library folder does not exist: {folder}")
+    if not folder.is_dir():
+        raise ValueError(f"the library is not a folder: {folder}")
+    files = sorted((p for p in folder.iterdir() if p.suffix.lower() == ".bvh" and p.is_file()), key=lambda p: p.name)
+    if not files:
+        raise ValueError(f"the library folder has no .bvh files: {folder}")
+    return files
+
+
+def _remove(obj) -> None:
+    data = obj.data
+    action = obj.animation_data.action if obj.animation_data else None
+    bpy.data.objects.remove(obj)
+    if data is not None and data.users == 0:
+        bpy.data.armatures.remove(data)
+    if action is not None and action.users == 0:
+        bpy.data.actions.remove(action)
+
+
+def bvh_features(path, preset: Preset, options: AnalysisOptions, key: str) -> engine_library.ClipFeatures:
+    """Import and analyse one BVH file (its objects are removed again)."""
+    obj = import_clip(path)
+    try:
+        analysis = analyse_action(obj, obj.animation_data.action, preset, options)
+        return engine_library.features_from_analysis(analysis, Path(path).name, key, [b.name for b in obj.data.bones])
+    finally:
+        _remove(obj)
+
+
+def read_folder(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions(),
+                progress=None) -> Library:
+    """Features of every .bvh file in ``folder``, from the cache where it is valid."""
+    preset = preset or standard_preset()
+    files = library_files(folder)
+    settings = analysis_settings(preset, options)
+    cache = Path(folder) / engine_library.CACHE_DIR
+    out = Library()
+    for done, path in enumerate(files):
+        try:
+            key = engine_library.cache_key(engine_library.file_digest(path), settings)
+        except OSError as error:
+            out.skipped.append((path.name, f"cannot be read ({error.strerror or error})"))
+            continue
+        where = engine_library.cache_path(cache, path.name, settings)
+        features = engine_library.load_features(where, key)
+        if features is not None:
+            out.hits += 1
+        else:
+            out.misses += 1
+            try:
+                with contextlib.redirect_stdout(io.StringIO()):
+                    features = bvh_features(path, preset, options, key)
+            except (ValueError, RuntimeError, OSError) as error:
+                message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+                out.skipped.append((path.name, message))
+                continue
+            try:
+                engine_library.save_features(where, features)
+            except OSError:
+                pass  # a read-only library still ranks, only slower next time
+        out.features.append(features)
+        if progress is not None:
+            progress(done + 1, len(files))
+    return out
+
+
+def action_features(obj, actions, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()
+                    ) -> Library:
+    """Features of actions played on the armature ``obj`` (the open .blend's library; not cached on
+    disk: an action has no file, so the key is its name and keyframe data, kept in memory)."""
+    preset = preset or standard_preset()
+    out = Library()
+    bones = [b.name for b in obj.data.bones]
+    settings = analysis_settings(preset, options)
+    for action in sorted(actions, key=lambda a: a.name):
+        key = engine_library.cache_key(_action_digest(action), settings)
+        cached = _MEMORY.get((action.name, key))
+        if cached is not None:
+            out.hits += 1
+            out.features.append(cached)
+            continue
+        out.misses += 1
+        try:
+            analysis = analyse_action(obj, action, preset, options)
+        except (ValueError, RuntimeError) as error:
+            out.skipped.append((action.name, str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"))
+            continue
+        features = engine_library.features_from_analysis(analysis, action.name, key, bones)
+        _MEMORY[(action.name, key)] = features
+        out.features.append(features)
+    return out
+
+
+_MEMORY: dict = {}
+
+
+def _action_digest(action) -> str:
+    import hashlib
+
+    from .armature_data import action_fcurves
+
+    digest = hashlib.sha256()
+    for fc in sorted(action_fcurves(action, None), key=lambda f: (f.data_path, f.array_index)):
+        digest.update(f"{fc.data_path}[{fc.array_index}]".encode())
+        values = [0.0] * (2 * len(fc.keyframe_points))
+        fc.keyframe_points.foreach_get("co", values)
+        digest.update(repr(values).encode())
+    return digest.hexdigest()
+
+
+def structure(features) -> tuple:
+    """What makes two clips' states comparable: the mapped segments (their part classes) and tree."""
+    return tuple(features.body.segment_class), tuple(int(p) for p in features.body.parents)
+
+
+def same_structure(library: Library, reference) -> tuple:
+    """``(features with the reference's segment structure, [(name, reason)] of the others)``.
+
+    I and G are a reference clip's states (root position, per-segment rotations from rest), so only
+    clips whose bones map onto the same segments in the same tree can be compared with them (the
+    bone names may differ: a CMU and a Mixamo rig of the same layout compare).
+    """
+    want = structure(reference)
+    keep, other = [], []
+    for features in library.features:
+        if structure(features) == want:
+            keep.append(features)
+        else:
+            other.append((features.name, f"its bones map onto another body ({features.body.segment_count} segments) "
+                                         f"than the reference's ({reference.body.segment_count}): only clips of the "
+                                         "reference's body structure are ranked"))
+    return keep, other
