@@ -14,6 +14,7 @@ import numpy as np
 
 from ..body import Body
 from ..contact import ContactModel
+from ..costs import transition_costs
 from ..motion import Motion
 from .adapt import adapt
 from .complement import DEFAULT_BUDGET, Pace, complement
@@ -85,8 +86,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
         raise StageError(f"the goal is {nearest:.1f} m from anywhere the source goes (it reaches "
                          f"{path.max():.1f} m from the start); choose a goal within {GOAL_REACH:g} m of its path")
     evaluator = Evaluator(standard, contact)
-    source_costs = evaluator.costs(placed)
-    threshold = natural_threshold(source_costs.g[0])
+    source_dynamics = evaluator.dynamics(placed)  # once: the threshold, the pace and the jumps come from it
+    threshold = natural_threshold(transition_costs(source_dynamics).g)
     ident = identify(evaluator, placed, start, goal)
     seconds["identify"] = time.perf_counter() - clock
     frames = source_frames if source_frames is not None else np.arange(source.state_count)
@@ -105,7 +106,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
 
     clock = time.perf_counter()
     i, j = ident.s_star, ident.s_star_star
-    pace = Pace.of(placed, evaluator.dynamics(placed).kinematics.joint_step)
+    pace = Pace.of(placed, source_dynamics.kinematics.joint_step)
     c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget)
     c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget)
     seconds["complement"] = time.perf_counter() - clock
@@ -132,7 +133,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     if last == 2:
         return generation
 
-    jumps_p95 = float(np.percentile(velocity_jumps(evaluator.dynamics(placed))[1:-1], 95))
+    jumps_p95 = float(np.percentile(velocity_jumps(source_dynamics)[1:-1], 95))
     seconds["adapt"] = {}
     report["quality"], report["range_of_motion"] = {}, {}
     for done, (name, body) in enumerate(characters.items()):
