@@ -370,18 +370,25 @@ def test_bad_input_is_cancelled_with_a_message_and_nothing_changes(walk):
 
 
 def test_undo_removes_what_a_stage_wrote(walk):
-    """Headless bpy has a window manager and one window, and memfile undo works there: undo_push
-    before, the operator (REGISTER | UNDO pushes its own step), then ed.undo() goes back."""
+    """Headless bpy has a window manager and one window, and memfile undo works there. A call from
+    Python pushes the operator's undo step only when asked (``undo=True``, as a button press does)
+    and only for operators with the UNDO flag; ed.undo() then goes back to the step before."""
+    for op in STAGE_OPS + ("import_bvh", "preset_load"):
+        assert {"REGISTER", "UNDO"} <= set(getattr(bpy.types, f"ASSIMILATE_OT_{op}").bl_options), op
     obj = armature(walk[0])
     name = obj.name
     scene = bpy.context.scene
     before = state_of_file(scene)
     source_keys = keys_of(obj.assimilate.source_action)
+    assigned = obj.animation_data.action.name
     assert bpy.ops.ed.undo_push(message="before compose") == {"FINISHED"}
-    assert bpy.ops.assimilate.compose() == {"FINISHED"}
+    assert not bpy.ops.ed.undo.poll()  # nothing to undo yet
+    assert bpy.ops.assimilate.compose("EXEC_DEFAULT", True) == {"FINISHED"}
     assert state_of_file(scene) != before
+    assert bpy.ops.ed.undo.poll()
     assert bpy.ops.ed.undo() == {"FINISHED"}
     scene = bpy.context.scene  # undo reloads the data: fetch everything again
     assert state_of_file(scene) == before
     obj = bpy.data.objects[name]
+    assert obj.animation_data.action.name == assigned
     assert keys_of(obj.assimilate.source_action) == source_keys
