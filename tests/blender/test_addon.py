@@ -392,3 +392,50 @@ def test_undo_removes_what_a_stage_wrote(walk):
     obj = bpy.data.objects[name]
     assert obj.animation_data.action.name == assigned
     assert keys_of(obj.assimilate.source_action) == source_keys
+
+
+class _Layout:
+    """Stands in for UILayout (no UI in background mode): checks every property and operator the panel names."""
+
+    def __init__(self, log):
+        self.log, self.enabled = log, True
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.log)
+
+    row = column = box = _child
+
+    def label(self, text="", icon="NONE"):
+        self.log.append(("label", text))
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, name
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        module, op = idname.split(".")
+        assert hasattr(bpy.types, f"{module.upper()}_OT_{op}"), idname
+        self.log.append(("operator", idname))
+
+    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kwargs):
+        assert hasattr(bpy.types, list_type) and prop in data.bl_rna.properties
+        self.log.append(("list", prop))
+
+
+def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
+    from assimilate.blender.panel import VIEW3D_PT_assimilate
+
+    armature(walk[0])
+    assert bpy.ops.assimilate.identify() == {"FINISHED"}
+    log = []
+    fake = type("Panel", (), {"layout": _Layout(log)})()
+    VIEW3D_PT_assimilate.draw(fake, bpy.context)
+    ops = [x for kind, x in log if kind == "operator"]
+    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete"):
+        assert f"assimilate.{op}" in ops
+    props = {x for kind, x in log if kind == "prop"}
+    assert {"source_action", "start_mode", "start_frame", "goal_mode", "goal_offset", "preset", "mass", "height",
+            "mirror_sides"} <= props
+    assert ("list", "parts") in log
+    labels = " ".join(x for kind, x in log if kind == "label")
+    assert "S* frame" in labels and "M_R" in labels and "Seconds" in labels
