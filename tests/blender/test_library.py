@@ -1,0 +1,82 @@
+"""The motion library through Blender: rank a folder of .bvh files, its cache, bad input."""
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy")
+
+from conftest import REPO  # noqa: E402
+
+CMU = REPO / "data" / "mocap" / "cmu"
+WALK = "131_01_start_walk_stop_metres.bvh"
+
+
+def run(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "assimilate", *map(str, args)], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.fixture
+def library(tmp_path):
+    folder = tmp_path / "lib"
+    folder.mkdir()
+    for name in (WALK, "12_01_walk.bvh", "01_01_jumps_trimmed.bvh"):
+        shutil.copy(CMU / name, folder / name)
+    return folder
+
+
+def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refreshed(library, tmp_path):
+    # I and G from 12_01 itself (its first frame, G on its own path): it must rank first among its body's clips
+    out = tmp_path / "rank.json"
+    first = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json", out)
+    assert first.returncode == 0, first.stderr
+    assert "3 clips (0 from the cache, 3 analysed)" in first.stdout
+    ranking = json.loads(out.read_text())
+    assert ranking["candidates"][0]["name"] == "12_01_walk.bvh" and ranking["candidates"][0]["rank"] == 1
+    assert all("h(I, S*)" in c["why"] and "reuses" in c["why"] for c in ranking["candidates"])
+    assert any(s["clip"] == WALK and "another body" in s["reason"] for s in ranking["skipped"])
+    cache = sorted((library / ".assimilate-cache").glob("*.npz"))
+    assert len(cache) == 3
+    second = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json", out)
+    assert "3 clips (3 from the cache, 0 analysed)" in second.stdout
+    assert json.loads(out.read_text())["candidates"] == ranking["candidates"]  # the cache gives the same answer
+    # a changed file is analysed again (its cache entry rewritten), an unchanged one is a hit
+    text = (library / "01_01_jumps_trimmed.bvh").read_text()
+    (library / "01_01_jumps_trimmed.bvh").write_text(text.replace("Frame Time:", "Frame Time: ", 1))
+    # a corrupt cache file and one of an older format are rebuilt, never trusted
+    walk_cache = next(p for p in cache if p.name.startswith(WALK))
+    walk_cache.write_bytes(walk_cache.read_bytes()[:1000])
+    third = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json", out)
+    assert third.returncode == 0, third.stderr
+    assert "3 clips (1 from the cache, 2 analysed)" in third.stdout
+    assert json.loads(out.read_text())["candidates"] == ranking["candidates"]
+    with np.load(walk_cache) as data:
+        header = json.loads(bytes(data["header"]).decode())
+    assert header["name"] == WALK
+
+
+def test_unreadable_files_are_reported_and_the_rest_ranked(library):
+    (library / "garbage.bvh").write_text("not a bvh\n")
+    (library / "empty.bvh").write_text("")
+    result = run("rank", "--library", library, "--start", "12_01_walk.bvh")
+    assert result.returncode == 0, result.stderr
+    assert "skipped    garbage.bvh: not a BVH file" in result.stderr and "skipped    empty.bvh" in result.stderr
+    assert " 1  12_01_walk.bvh" in result.stdout or "   1  12_01_walk.bvh" in result.stdout
+
+
+def test_bad_library_folders_and_start_get_one_line_and_exit_2(tmp_path, library):
+    missing = run("rank", "--library", tmp_path / "nowhere", "--start", "a.bvh")
+    assert missing.returncode == 2 and "library folder does not exist" in missing.stderr
+    (tmp_path / "empty").mkdir()
+    empty = run("rank", "--library", tmp_path / "empty", "--start", "a.bvh")
+    assert empty.returncode == 2 and "has no .bvh files" in empty.stderr
+    nostart = run("rank", "--library", library, "--start", "nothere.bvh")
+    assert nostart.returncode == 2 and "--start clip not found" in nostart.stderr
+    outside = run("rank", "--library", library, "--start", "12_01_walk.bvh:99999")
+    assert outside.returncode == 2 and "outside" in outside.stderr
+    for r in (missing, empty, nostart, outside):
+        assert len(r.stderr.strip().splitlines()) == 1
