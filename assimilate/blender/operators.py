@@ -157,6 +157,27 @@ def summary(fig: dict) -> str:
     return "; ".join(parts)
 
 
+def _write_character_cost(obj, action, run, preset) -> None:
+    """The per-frame cost g of a character's adapted motion on its own body, as the custom property
+    curve ``pipeline.COST_PROPERTY`` of its Action (as the compose stage writes M_T's)."""
+    import numpy as np
+
+    from ..engine.stages.transitions import Evaluator, hold_ends
+    from .armature_data import write_custom_property_curve
+    from .stage_actions import scene_fps
+
+    motion = run.generation.adapted[preset.name] if preset.name in run.generation.adapted else None
+    if motion is None:
+        return
+    body = run.analysis.body.with_preset(preset)
+    g = Evaluator(body, run.generation.contact).costs(hold_ends(motion)).g[0]
+    cost = np.concatenate(([0.0], g[1:-1]))
+    rate, fps = run.analysis.motion.rate, scene_fps(bpy.context.scene)
+    frames = np.arange(int(round((motion.state_count - 1) * fps / rate)) + 1)
+    values = np.interp(frames * rate / fps, np.arange(motion.state_count), cost)
+    write_custom_property_curve(obj, action, pipeline.COST_PROPERTY, values, float(action.frame_range[0]))
+
+
 class _StageOperator:
     bl_options = {"REGISTER", "UNDO"}
     stage = "adapt"
@@ -197,6 +218,10 @@ class _StageOperator:
             wm.progress_end()
         character = next(iter(request.characters))
         final = run.actions.get(f"adapt {character}") or (list(run.actions.values())[-1] if run.actions else None)
+        for label, action in run.actions.items():  # each character's own g next to its motion
+            name = label[len("adapt "):] if label.startswith("adapt ") else None
+            if name and action is not run.actions.get("compose"):
+                _write_character_cost(obj, action, run, request.characters[name])
         if final is not None:
             pipeline.assign(obj, final)
         if settings.source_action is None:

@@ -152,6 +152,9 @@ def test_generate_writes_the_stages_actions_markers_and_cost_without_touching_th
     g = key_values(cost)
     assert g[0, 0] == marks["I"] and g[-1, 0] == marks["G"]
     assert g[0, 1] == 0.0 and (g[:, 1] >= 0).all() and g[:, 1].max() > 0
+    own = key_values(curves(final, obj)[('["assimilate_cost_g"]', 0)])  # the character's own g, same frames
+    np.testing.assert_array_equal(own[:, 0], g[:, 0])
+    assert own[0, 1] == 0.0 and np.isfinite(own).all() and not np.allclose(own[:, 1], g[:, 1])
 
 
 def test_the_panel_character_gives_what_the_pipeline_gives_for_that_preset(walk):
@@ -164,7 +167,7 @@ def test_the_panel_character_gives_what_the_pipeline_gives_for_that_preset(walk)
     run = pipeline.run_stages(obj, obj.assimilate.source_action, request, write=("adapt",))
     direct = run.actions["adapt strong-muscles"]
     a, b = curves(panel, obj), curves(direct, obj)
-    assert set(a) == set(b)
+    assert set(a) == set(b) | {('["assimilate_cost_g"]', 0)}  # the operator adds the character's g
     worst = max(np.abs(key_values(a[k]) - key_values(b[k])).max() for k in a if k[0].startswith("pose.bones"))
     assert worst < 1e-5
     for action in (direct, run.actions["adapt standard"]):
