@@ -56,6 +56,10 @@ def add_commands(commands) -> None:
     batch.add_argument("--workers", type=int, default=1, help="local worker processes (default: 1; 0 = in this process)")
     batch.add_argument("--scheduler", default=None, help="run the tasks on a Dask cluster: tcp://HOST:PORT")
     batch.add_argument("--search-budget", type=int, default=400, help="nodes the complement search may expand")
+    batch.add_argument("--cm", action="append", default=[], metavar="PART=VALUE",
+                       help="muscle strength of a part for an extra 'custom' character (repeatable)")
+    batch.add_argument("--cb", action="append", default=[], metavar="PART=VALUE",
+                       help="segment strength of a part for the 'custom' character (repeatable)")
     _add_clip_options(batch, many=True)
     batch.set_defaults(handler=command_batch)
 
@@ -346,7 +350,7 @@ def connect(address: str):
 
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
     try:
-        return Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
     except (OSError, TimeoutError) as error:
         raise UsageError(f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
                          f"({type(error).__name__})") from None
