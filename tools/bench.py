@@ -306,7 +306,26 @@ def section_stages(body, args) -> dict:
             "stages_s_by_source_states": by_states}
 
 
-SECTIONS = (section_environment, section_inverse_dynamics, section_transitions, section_peak_memory, section_stages)
+def section_library(body, args) -> dict:
+    """Motion library and batch (tools/bench_library.py, run with a blender env's Python: it needs bpy)."""
+    print("\nmotion library (100 clips, ~50k states, ranked after caching) and batch throughput:")
+    found = subprocess.run([sys.executable, os.path.join(REPO, "tools", "testenv.py"), "python", "blender-5.2",
+                            "blender-5.0", "blender-4.2"], capture_output=True, text=True)
+    if found.returncode != 0 or not found.stdout.strip():
+        print("  skipped: no blender-* test env (python3 tools/testenv.py ensure)")
+        return {}
+    done = subprocess.run([found.stdout.strip().splitlines()[-1], os.path.join(REPO, "tools", "bench_library.py")],
+                          capture_output=True, text=True)
+    lines = done.stdout.strip().splitlines()
+    for line in lines[:-1]:
+        print(line)
+    if done.returncode != 0 or not lines:
+        print(f"  failed: {(done.stderr.strip().splitlines() or ['?'])[-1]}")
+        return {}
+    return json.loads(lines[-1])
+
+
+SECTIONS = (section_environment, section_inverse_dynamics, section_transitions, section_peak_memory, section_stages, section_library)
 
 
 def main() -> None:
@@ -331,7 +350,7 @@ def main() -> None:
     args.source_states = SOURCE_STATES
     if args.quick:
         args.repeats, args.frames, args.stage_repeats, args.repeats_long = 3, FRAME_COUNTS[:-1], 2, 1
-        sections = tuple(s for s in SECTIONS if s is not section_peak_memory)
+        sections = tuple(s for s in SECTIONS if s not in (section_peak_memory, section_library))
     if args.only:
         sections = tuple(s for s in sections if s.__name__[len("section_"):] in args.only)
     body = standard_body(standard_preset())

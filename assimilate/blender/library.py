@@ -76,13 +76,17 @@ def read_folder(folder, preset: Preset | None = None, options: AnalysisOptions =
     cache = Path(folder) / engine_library.CACHE_DIR
     out = Library()
     for done, path in enumerate(files):
+        where = engine_library.cache_path(cache, path.name, settings)
         try:
-            key = engine_library.cache_key(engine_library.file_digest(path), settings)
+            stamp = engine_library.file_stamp(path)
+            features = engine_library.load_features(where, stamp=stamp, settings=settings)  # unchanged since cached
+            key = None
+            if features is None:
+                key = engine_library.cache_key(engine_library.file_digest(path), settings)
+                features = engine_library.load_features(where, key)  # touched, same bytes
         except OSError as error:
             out.skipped.append((path.name, f"cannot be read ({error.strerror or error})"))
             continue
-        where = engine_library.cache_path(cache, path.name, settings)
-        features = engine_library.load_features(where, key)
         if features is not None:
             out.hits += 1
         else:
@@ -95,7 +99,7 @@ def read_folder(folder, preset: Preset | None = None, options: AnalysisOptions =
                 out.skipped.append((path.name, message))
                 continue
             try:
-                engine_library.save_features(where, features)
+                engine_library.save_features(where, features, stamp)
             except OSError:
                 pass  # a read-only library still ranks, only slower next time
         out.features.append(features)

@@ -188,7 +188,7 @@ def cache_path(cache_dir, name: str, settings: dict) -> Path:
     return Path(cache_dir) / f"{name}.{settings_digest(settings)}.npz"
 
 
-def save_features(path, features: ClipFeatures) -> None:
+def save_features(path, features: ClipFeatures, stamp=None) -> None:
     """Write the features atomically (temporary file in the same folder, renamed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -199,7 +199,8 @@ def save_features(path, features: ClipFeatures) -> None:
     header = {"version": FORMAT_VERSION, "key": features.key, "name": features.name, "dt": features.dt,
               "skeleton": list(features.skeleton), "segment_names": list(body.segment_names),
               "segment_class": list(body.segment_class), "floor": features.floor,
-              "slope": [float(s) for s in features.slope], "meta": features.meta}
+              "slope": [float(s) for s in features.slope], "meta": features.meta,
+              "stamp": list(stamp) if stamp is not None else None}
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     handle, temporary = tempfile.mkstemp(suffix=".npz.part", dir=path.parent)
     os.close(handle)
@@ -212,13 +213,25 @@ def save_features(path, features: ClipFeatures) -> None:
             os.remove(temporary)
 
 
-def load_features(path, key: str) -> ClipFeatures | None:
-    """The cached features at ``path`` if they are complete, of this version and made with ``key``;
+def file_stamp(path) -> list:
+    """``[size, mtime_ns]`` of a file: while both are unchanged its content hash is not recomputed."""
+    stat = os.stat(path)
+    return [stat.st_size, stat.st_mtime_ns]
+
+
+def load_features(path, key: str | None = None, *, stamp=None, settings: dict | None = None) -> ClipFeatures | None:
+    """The cached features at ``path`` if they are complete, of this version and made with ``key``
+    (or, without a key, made with ``settings`` from a file whose size and mtime are ``stamp``);
     None otherwise (missing, corrupt, older version, other content or settings)."""
     try:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(bytes(data["header"]).decode())
-            if header.get("version") != FORMAT_VERSION or header.get("key") != key:
+            if header.get("version") != FORMAT_VERSION:
+                return None
+            if key is not None and header.get("key") != key:
+                return None
+            if key is None and (stamp is None or header.get("stamp") != list(stamp) or settings is None
+                                or not str(header.get("key", "")).endswith(":" + settings_digest(settings))):
                 return None
             arrays = {name: data[name] for name in _STATE_ARRAYS}
             planes = {name: data[f"planes_{name}"] for name in _PLANES}
@@ -496,11 +509,12 @@ def _heading(body: LibraryBody, position: np.ndarray) -> float:
     return float(np.arctan2(forward[1], forward[0]))
 
 
-def into_clip_frame(features: ClipFeatures, start: Motion, goal: Motion) -> tuple:
+def into_clip_frame(features: ClipFeatures, start: Motion, goal: Motion, worlds: tuple | None = None) -> tuple:
     """I and G (one state each, on this clip's body) as :class:`WorldStates` in the clip's levelled
-    frame: the inverse of the placement ``level_and_place`` applies to the clip."""
+    frame: the inverse of the placement ``level_and_place`` applies to the clip. ``worlds``: their
+    world states on this body, if already known."""
     body = features.body
-    i_world, g_world = world_states(body, start), world_states(body, goal)
+    i_world, g_world = worlds if worlds is not None else (world_states(body, start), world_states(body, goal))
     yaw = _heading(body, i_world.position[0]) - _heading(body, features.position[0])
     back = _yaw_quat(-yaw)
     c, s = np.cos(-yaw), np.sin(-yaw)
@@ -547,10 +561,17 @@ def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion 
     library = [f for f in library if f.state_count >= 4]
     if not library:
         return []
-    goals = [goal_from_offset(f.body, start, goal_offset, goal_pose) for f in library]
+    known = {}  # clips of one capture subject share a body: I and G's kinematics once per body
     candidates = []
-    for features, goal in zip(library, goals):
-        i_state, g_state = into_clip_frame(features, start, goal)
+    for features in library:
+        body = features.body
+        digest = hashlib.sha1(b"".join(np.ascontiguousarray(getattr(body, name)).tobytes()
+                                       for name in ("joint_offset", "rest_rotation", "com"))).digest()
+        if digest not in known:
+            goal = goal_from_offset(body, start, goal_offset, goal_pose)
+            known[digest] = goal, (world_states(body, start), world_states(body, goal))
+        goal, worlds = known[digest]
+        i_state, g_state = into_clip_frame(features, start, goal, worlds)
         i, h_i, j, h_j = choose(features, i_state, g_state)
         distance = float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min())
         frames = features.source_frames

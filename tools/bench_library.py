@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+"""Motion-library and batch figures (needs bpy: run with a blender-* env's Python; tools/bench.py's
+``library`` section does). Prints readable lines, then one JSON line:
+
+    rank_s_100_clips        median seconds to rank a library of 100 clips (about 50,000 states) after
+                            caching: reading every clip's cached features (hashing the files to check
+                            the cache) plus ranking; target <= 1 s.
+    rank_states             states in that library.
+    batch_clips_per_min     {"1": .., "2": ..}: batch throughput with 1 and 2 local workers (4 short clips,
+                            the standard character).
+
+The 100 clips are the bundled CMU walk 131_01 (249 states) played forwards then backwards (about 500
+states), each made distinct by a per-clip root offset and a small turn of one joint channel.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
+SHORT = REPO / "data" / "mocap" / "cmu" / "12_01_walk.bvh"
+TARGET_S = 1.0
+
+
+def make_library(folder: Path, count: int) -> None:
+    text = WALK.read_text().splitlines()
+    at = next(n for n, line in enumerate(text) if line.strip() == "MOTION")
+    header, frame_time = text[:at + 1], text[at + 2]
+    rows = [np.array(line.split(), float) for line in text[at + 3:] if line.strip()]
+    motion = np.array(rows + rows[::-1][1:])
+    for n in range(count):
+        m = motion.copy()
+        m[:, 0] += 0.05 * n  # root X (the clip's channels start with the root position)
+        m[:, 8] += 0.2 * (n % 17)  # a small turn of one joint channel
+        body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in m)
+        (folder / f"walk_{n:03d}.bvh").write_text("\n".join(header + [f"Frames: {len(m)}", frame_time, body]) + "\n")
+
+
+def bench_rank(count: int, repeats: int) -> dict:
+    from assimilate.blender import library as blender_library
+    from assimilate.blender.bvh import new_empty_scene
+    from assimilate.blender.clips import AnalysisOptions
+    from assimilate.engine import library as engine_library
+    from assimilate.engine.parts import standard_preset
+
+    folder = Path(tempfile.mkdtemp(prefix="assimilate-bench-lib-"))
+    try:
+        make_library(folder, count)
+        new_empty_scene()
+        clock = time.perf_counter()
+        built = blender_library.read_folder(folder, standard_preset(), AnalysisOptions())
+        build_s = time.perf_counter() - clock
+        states = sum(f.state_count for f in built.features)
+        print(f"library of {count} clips ({len(built.features)} read), {states} states: first read (analyse + cache) {build_s:.1f} s, "
+              f"{len(built.skipped)} skipped")
+        reference = built.features[0]
+        start = reference.state(0)
+        times, load_times = [], []
+        for _ in range(repeats):
+            clock = time.perf_counter()
+            lib = blender_library.read_folder(folder, standard_preset(), AnalysisOptions())
+            loaded = time.perf_counter()
+            clips, _ = blender_library.same_structure(lib, reference)
+            ranked = engine_library.rank(clips, start, (0.0, 3.0, 0.0))
+            done = time.perf_counter()
+            assert lib.hits == count, (lib.hits, lib.skipped)
+            times.append(done - clock)
+            load_times.append(loaded - clock)
+        median = float(np.median(times))
+        print(f"  rank after caching: median {median:.3f} s (reading the cache {np.median(load_times):.3f} s, "
+              f"ranking {median - np.median(load_times):.3f} s; {repeats} runs); target <= {TARGET_S:g} s: "
+              f"{'met' if median <= TARGET_S else 'NOT met'}")
+        return {"rank_s_100_clips": round(median, 3), "rank_states": states,
+                "rank_cache_read_s": round(float(np.median(load_times)), 3)}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def bench_batch(clips: int) -> dict:
+    folder = Path(tempfile.mkdtemp(prefix="assimilate-bench-batch-"))
+    figures = {}
+    try:
+        for n in range(clips):
+            shutil.copy(SHORT, folder / f"short_{n}.bvh")
+        for workers in (1, 2):
+            out = folder / f"out{workers}"
+            clock = time.perf_counter()
+            result = subprocess.run([sys.executable, "-m", "assimilate", "batch", "--library", str(folder), "--preset",
+                                     "standard", "--out", str(out), "--workers", str(workers), "--goal-offset", "0,2,0"],
+                                    capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(REPO)))
+            wall = time.perf_counter() - clock
+            assert result.returncode == 0, result.stderr
+            figures[str(workers)] = round(60.0 * clips / wall, 2)
+            print(f"  batch of {clips} clips, {workers} worker(s): {wall:.1f} s -> {figures[str(workers)]} clips/min")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {"batch_clips_per_min": figures}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--clips", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--batch-clips", type=int, default=4)
+    args = parser.parse_args()
+    figures = bench_rank(args.clips, args.repeats)
+    if args.batch_clips:
+        figures.update(bench_batch(args.batch_clips))
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
