@@ -219,8 +219,13 @@ def run_task_here(task: dict) -> dict:
             "seconds": {"stages": seconds, "task": time.perf_counter() - clock}}
 
 
+TASK_LAUNCHER = None  # inside a Blender binary: blender.cli_command sets how to start Blender itself
+
+
 def _task_command() -> list:
     """How to start a fresh interpreter with bpy that runs one task (this Python, as a module)."""
+    if TASK_LAUNCHER is not None:
+        return TASK_LAUNCHER()
     return [sys.executable, "-m", "assimilate.batch"]
 
 
