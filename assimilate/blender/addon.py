@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, panel, properties, user_presets
+from . import cli_command, library_ops, operators, panel, properties, user_presets
 
 CLASSES = properties.CLASSES + operators.CLASSES + panel.CLASSES
 _SUFFIX = ".assimilate.blender"
@@ -29,11 +29,15 @@ def register() -> None:
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     properties.register_properties()
+    library_ops.register()
+    cli_command.register()  # blender --command assimilate ... (Blender 4.2+)
     bpy.types.TOPBAR_MT_file_import.append(_import_menu)
 
 
 def unregister() -> None:
     bpy.types.TOPBAR_MT_file_import.remove(_import_menu)
+    cli_command.unregister()
+    library_ops.unregister()
     properties.unregister_properties()
     for cls in reversed(CLASSES):
         if getattr(cls, "is_registered", True):

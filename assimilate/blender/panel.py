@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import properties, user_presets
+from . import library_ops, properties, user_presets
 
 
 class ASSIMILATE_UL_parts(bpy.types.UIList):
@@ -74,6 +74,10 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
         for stage in ("identify", "complement", "compose", "adapt"):
             row.operator(f"assimilate.{stage}")
         col.operator("assimilate.generate", icon="PLAY")
+
+        box = layout.box()
+        box.operator("assimilate.find_source", icon="VIEWZOOM")
+        library_ops.draw_candidates(box, context)
 
         fig = properties.last_report(s)
         if fig:

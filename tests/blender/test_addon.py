@@ -77,7 +77,7 @@ def armature(name):
 
 
 def test_registration_gives_the_operators_and_the_settings(walk):
-    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete"):
+    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete", "find_source"):
         assert hasattr(bpy.types, f"ASSIMILATE_OT_{op}"), op
     obj = armature(walk[0])
     s = obj.assimilate
@@ -419,6 +419,7 @@ class _Layout:
         module, op = idname.split(".")
         assert hasattr(bpy.types, f"{module.upper()}_OT_{op}"), idname
         self.log.append(("operator", idname))
+        return type("OperatorProperties", (), {})()
 
     def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kwargs):
         assert hasattr(bpy.types, list_type) and prop in data.bl_rna.properties
@@ -434,7 +435,7 @@ def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
     fake = type("Panel", (), {"layout": _Layout(log)})()
     VIEW3D_PT_assimilate.draw(fake, bpy.context)
     ops = [x for kind, x in log if kind == "operator"]
-    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete"):
+    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete", "find_source"):
         assert f"assimilate.{op}" in ops
     props = {x for kind, x in log if kind == "prop"}
     assert {"source_action", "start_mode", "start_frame", "goal_mode", "goal_offset", "preset", "mass", "height",

@@ -10,17 +10,15 @@ CMU = REPO / "data" / "mocap" / "cmu"
 
 @pytest.fixture
 def scene():
-    from assimilate.blender import addon, library_ops
+    from assimilate.blender import addon
     from assimilate.blender.bvh import new_empty_scene
     from assimilate.blender.clips import import_clip
 
     new_empty_scene()
-    addon.register()  # Object.assimilate
-    library_ops.register()
+    addon.register()  # Object.assimilate, Find Source and Use Source
     walk = import_clip(CMU / "12_01_walk.bvh")
     jumps = import_clip(CMU / "01_01_jumps_trimmed.bvh")
     yield walk, walk.animation_data.action, jumps.animation_data.action
-    library_ops.unregister()
     addon.unregister()
 
 
