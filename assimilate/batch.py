@@ -25,7 +25,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 REPORT_VERSION = 1
 SCHEDULER_TIMEOUT = 10.0  # s to reach a Dask scheduler

@@ -15,11 +15,11 @@ import contextlib
 import io
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .engine.files import save_npz_atomic
 from .engine.mapping import parse_map_arguments
 from .engine.parts import list_presets, load_preset
 
@@ -111,14 +111,7 @@ def _write_npz(path: Path, arrays: dict) -> None:
     path = Path(path)
     if not path.parent.is_dir():
         raise UsageError(f"output folder does not exist: {path.parent}")
-    handle, temporary = tempfile.mkstemp(suffix=".npz", dir=path.parent)
-    os.close(handle)
-    try:
-        np.savez_compressed(temporary, **arrays)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
+    save_npz_atomic(path, arrays, compressed=True)
 
 
 def command_dynamics(args) -> int:

@@ -72,7 +72,7 @@ def bench_rank(count: int, repeats: int) -> dict:
             lib = blender_library.read_folder(folder, standard_preset(), AnalysisOptions())
             loaded = time.perf_counter()
             clips, _ = blender_library.same_structure(lib, reference)
-            ranked = engine_library.rank(clips, start, (0.0, 3.0, 0.0))
+            engine_library.rank(clips, start, (0.0, 3.0, 0.0))
             done = time.perf_counter()
             assert lib.hits == count, (lib.hits, lib.skipped)
             times.append(done - clock)

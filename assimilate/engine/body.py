@@ -85,10 +85,7 @@ class Body:
     @cached_property
     def depth(self) -> np.ndarray:
         """``(B,)`` number of joints between each segment and the root."""
-        depth = np.zeros(self.segment_count, dtype=int)
-        for b in range(1, self.segment_count):
-            depth[b] = depth[self.parents[b]] + 1
-        return depth
+        return tree_depths(self.parents)
 
     @cached_property
     def subtree(self) -> np.ndarray:
@@ -271,7 +268,7 @@ def body_from_skeleton(skeleton: Skeleton, bone_map: BoneMap, preset: Preset,
     index = {n: i for i, n in enumerate(names)}
     mapped = {index[b]: c for b, c in bone_map.bone_class.items()}
     pelvis = [k for k, c in mapped.items() if c == "pelvis"]
-    depth = _depths(skeleton.parents)
+    depth = tree_depths(skeleton.parents)
     root = min(pelvis, key=lambda k: depth[k])
     kept = {root}
     for k in mapped:
@@ -314,7 +311,8 @@ def body_from_skeleton(skeleton: Skeleton, bone_map: BoneMap, preset: Preset,
     return body, ArmatureBinding(np.array(bones), float(unit_scale), bone_map.scheme, unit_name)
 
 
-def _depths(parents) -> np.ndarray:
+def tree_depths(parents) -> np.ndarray:
+    """``(K,)`` depth of every node of a tree given parents first (-1 for a root)."""
     depth = np.zeros(len(parents), dtype=int)
     for k, p in enumerate(parents):
         depth[k] = depth[p] + 1 if p >= 0 else 0

@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -35,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .body import GRAVITY
+from .body import GRAVITY, tree_depths
+from .files import save_npz_atomic
 from .kinematics import forward_kinematics
 from .motion import Motion
 from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, quat_conjugate, \
@@ -69,10 +69,7 @@ class LibraryBody:
 
     @cached_property
     def depth(self) -> np.ndarray:
-        depth = np.zeros(self.segment_count, dtype=int)
-        for b in range(1, self.segment_count):
-            depth[b] = depth[self.parents[b]] + 1
-        return depth
+        return tree_depths(self.parents)
 
 
 _BODY_ARRAYS = ("parents", "joint_offset", "rest_rotation", "com", "mass", "inertia")
@@ -202,15 +199,7 @@ def save_features(path, features: ClipFeatures, stamp=None) -> None:
               "slope": [float(s) for s in features.slope], "meta": features.meta,
               "stamp": list(stamp) if stamp is not None else None}
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    handle, temporary = tempfile.mkstemp(suffix=".npz.part", dir=path.parent)
-    os.close(handle)
-    try:
-        with open(temporary, "wb") as file:
-            np.savez(file, **arrays)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
+    save_npz_atomic(path, arrays)
 
 
 def file_stamp(path) -> list:

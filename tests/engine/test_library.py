@@ -6,7 +6,6 @@ import pytest
 
 from assimilate.engine import library
 from assimilate.engine.contact import ContactModel
-from assimilate.engine.dynamics import inverse_dynamics
 from assimilate.engine.kinematics import kinematics
 from assimilate.engine.motion import Motion
 from assimilate.engine.stages.experiment import goal_from_offset, level_and_place
