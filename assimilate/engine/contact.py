@@ -66,11 +66,19 @@ def calibrate(body: Body, soles: np.ndarray, dt: float) -> ContactModel:
     a point's planted height is the 10th percentile of its height above that plane while slow, at
     most 0.12 m. A clip with too few slow samples gets a level floor at its lowest sole point.
     """
+    return _calibrate(soles, dt)
+
+
+def _calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> ContactModel:
+    """:func:`calibrate`, given (optionally) ``_horizontal_speed(soles, dt)`` already computed."""
     points = soles.reshape((-1,) + soles.shape[-4:])[0] if soles.ndim > 4 else soles  # (T, 2, 3, 3)
-    speed = _horizontal_speed(points, dt)
+    if speed is None:
+        speed = _horizontal_speed(points, dt)
+    elif speed.ndim > 3:
+        speed = speed.reshape((-1,) + speed.shape[-3:])[0]
     slow = speed < 0.3
     z = points[..., 2]
-    if slow.sum() < 12 or len(np.unique(np.round(points[slow][:, :2], 2), axis=0)) < 6:
+    if slow.sum() < 12 or _distinct_rows(np.round(points[slow][:, :2], 2), 6) < 6:
         floor = float(np.percentile(z.min(axis=(1, 2)), 2))
         return ContactModel(floor=floor, clearance=np.clip(np.percentile(z, 5, axis=0) - floor, 0.0, 0.12))
     model = ContactModel(floor=float(np.percentile(z[slow], 2)))
@@ -90,6 +98,20 @@ def calibrate(body: Body, soles: np.ndarray, dt: float) -> ContactModel:
     return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance, 0.0, 0.12))
 
 
+def _distinct_rows(rows: np.ndarray, enough: int) -> int:
+    """``len(np.unique(rows, axis=0))``, or any count >= ``enough`` once that many are certain.
+
+    Distinct rows among the first few are distinct in the whole, so a prefix usually settles it
+    without sorting every row.
+    """
+    prefix = 64
+    if len(rows) > prefix:
+        found = len(np.unique(rows[:prefix], axis=0))
+        if found >= enough:
+            return found
+    return len(np.unique(rows, axis=0))
+
+
 def _horizontal_speed(soles: np.ndarray, dt: float) -> np.ndarray:
     if soles.shape[-4] < 2:
         return np.zeros(soles.shape[:-1])
@@ -98,8 +120,14 @@ def _horizontal_speed(soles: np.ndarray, dt: float) -> np.ndarray:
 
 def detect(model: ContactModel, soles: np.ndarray, dt: float) -> np.ndarray:
     """Planted flags ``(..., T, 2, 3)`` for sole positions ``(..., T, 2, 3, 3)``, with hysteresis."""
+    return _detect(model, soles, dt)
+
+
+def _detect(model: ContactModel, soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> np.ndarray:
+    """:func:`detect`, given (optionally) ``_horizontal_speed(soles, dt)`` already computed."""
     height = soles[..., 2] - model.floor_height(soles[..., :2]) - model.clearance
-    speed = _horizontal_speed(soles, dt)
+    if speed is None:
+        speed = _horizontal_speed(soles, dt)
     on = (height < model.height_on) & (speed < model.speed_on)
     off = (height > model.height_off) | (speed > model.speed_off)
     steps = np.arange(soles.shape[-4]).reshape((-1, 1, 1))

@@ -44,6 +44,19 @@ class TransitionCosts:
         return self.h_N.sum(axis=-1) + self.h_F.sum(axis=-1)
 
 
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.einsum("...k,...k->...", a, b)`` for 3-vectors, summed in einsum's order: (0 + 2) + 1.
+
+    (numpy's einsum adds the products pairwise in two lanes, the third onto the first lane; the
+    strided multiplies and adds here give the same sums in about half the time.)
+    """
+    out = a[..., 0] * b[..., 0]
+    tmp = np.multiply(a[..., 2], b[..., 2])
+    out += tmp
+    out += np.multiply(a[..., 1], b[..., 1], out=tmp)
+    return out
+
+
 def _power_squared(load: np.ndarray, step: np.ndarray, dt: float) -> np.ndarray:
     """``((load[t] . step[t])^2 + (load[t+1] . step[t])^2) / (2 dt^2)`` for loads ``(..., T, B, 3)``
     and steps ``(..., T-1, B, 3)``: the squared power at both states of the transition, averaged."""
@@ -54,8 +67,8 @@ def _power_squared(load: np.ndarray, step: np.ndarray, dt: float) -> np.ndarray:
     for m0, m1, _, _, s0, s1 in _chunks(count, T - 1, overlap=0):  # chunks of transitions stay in cache
         motions = slice(m0, m1)
         steps = flat_step[motions, s0:s1]
-        first = np.einsum("...k,...k->...", load[motions, s0:s1], steps)
-        second = np.einsum("...k,...k->...", load[motions, s0 + 1:s1 + 1], steps)
+        first = _dot3(load[motions, s0:s1], steps)
+        second = _dot3(load[motions, s0 + 1:s1 + 1], steps)
         np.multiply(first, first, out=out[motions, s0:s1])
         out[motions, s0:s1] += second * second
         out[motions, s0:s1] *= 0.5 / dt ** 2

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import contact
 from .body import GRAVITY, Body
-from .kinematics import Kinematics, _chunks, _kinematics, _put
+from .kinematics import CHUNK_STATES, Kinematics, _chunks, _kinematics, _put
 from .motion import Motion
 from .rotations import _cross_planes, _rotate_planes
 
@@ -91,13 +91,26 @@ class _Constants:
         self.mass = body.mass
         self.inertia = np.ascontiguousarray(np.moveaxis(body.inertia, 0, -1))  # (3, 3, B)
         self.subtree_t = np.ascontiguousarray(body.subtree.T)
+        self._tiled = {}
+
+    def tiled_inertia(self, shape: tuple) -> np.ndarray:
+        """The inertia planes repeated over the states, ``(3, 3) + shape`` (shape ending in B), cached per shape:
+        products with whole planes run faster than broadcasting a (B,) row over every state. Beyond
+        a chunk's size the broadcast view itself is returned (no copy)."""
+        if shape not in self._tiled:
+            lead = (1,) * (len(shape) - 1)
+            tiled = np.broadcast_to(self.inertia.reshape((3, 3) + lead + self.inertia.shape[-1:]), (3, 3) + shape)
+            small = int(np.prod(shape, dtype=int)) <= 4 * CHUNK_STATES * self.inertia.shape[-1]
+            self._tiled[shape] = np.ascontiguousarray(tiled) if small else tiled
+        return self._tiled[shape]
 
 
 def _torque_planes(c: _Constants, rotation: np.ndarray, omega: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """N about each COM, planes ``(3, ...)``: ``R (I w + w x I w)`` with w, alpha in the segment frame."""
+    inertia = c.tiled_inertia(rotation.shape[2:])
     omega_local = _rotate_planes(rotation, omega, transpose=True)
-    spin = _rotate_planes(c.inertia, omega_local)
-    local = _rotate_planes(c.inertia, _rotate_planes(rotation, alpha, transpose=True))
+    spin = _rotate_planes(inertia, omega_local)
+    local = _rotate_planes(inertia, _rotate_planes(rotation, alpha, transpose=True))
     local += _cross_planes(omega_local, spin)
     return _rotate_planes(rotation, local)
 
@@ -184,8 +197,9 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
     batch = kin.position.shape[:-3]
     out = {name: x.reshape(batch + x.shape[1:]) for name, x in out.items()}
     soles = out["soles"]
-    model = contact_model if contact_model is not None else contact.calibrate(body, soles, kin.dt)
-    planted = contact.detect(model, soles, kin.dt)
+    speed = contact._horizontal_speed(soles, kin.dt)  # once, for the fit and the detection
+    model = contact_model if contact_model is not None else contact._calibrate(soles, kin.dt, speed)
+    planted = contact._detect(model, soles, kin.dt, speed)
     side_force, side_point = contact.ground_reaction(model, planted, soles, out["total_force"], out["total_moment"])
     feet = seg[:, 0]
     contact_force = np.zeros_like(out["segment_force"])
@@ -194,12 +208,17 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
     contact_point[..., feet, :] = side_point
     joint_force, joint_torque = out["joint_force"], out["joint_torque"]
     # The contact terms of the subtree sums: only the rows of the feet and their ancestors change.
+    # Component planes (3, ..., T), contiguous; the cross products as np.cross forms them.
     feet = np.unique(feet)
-    ground = {f: np.ascontiguousarray(contact_force[..., f, :]) for f in feet}
-    lever = {f: np.ascontiguousarray(contact_point[..., f, :]) for f in feet}
+    ground = {f: np.ascontiguousarray(np.moveaxis(contact_force[..., f, :], -1, 0)) for f in feet}
+    lever = {f: np.ascontiguousarray(np.moveaxis(contact_point[..., f, :], -1, 0)) for f in feet}
+    arm = np.empty(ground[feet[0]].shape)
     for row in np.flatnonzero(body.subtree[:, feet].any(axis=1)):
+        origin = np.moveaxis(kin.position[..., row, :], -1, 0)
+        force_row, torque_row = np.moveaxis(joint_force[..., row, :], -1, 0), np.moveaxis(joint_torque[..., row, :], -1, 0)
         for f in feet[body.subtree[row, feet] > 0]:
-            joint_force[..., row, :] -= ground[f]
-            joint_torque[..., row, :] -= np.cross(lever[f] - kin.position[..., row, :], ground[f])
+            force_row -= ground[f]
+            np.subtract(lever[f], origin, out=arm)
+            torque_row -= _cross_planes(arm, ground[f])
     return Dynamics(kin, model, planted, contact_force, contact_point, joint_force, joint_torque,
                     out["segment_force"], out["segment_torque"])

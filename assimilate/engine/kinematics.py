@@ -66,7 +66,7 @@ def forward_kinematics(body: Body, motion: Motion) -> tuple:
     T, B = motion.state_count, body.segment_count
     quat, matrix, position = (np.empty((count, T, B) + tail) for tail in ((4,), (3, 3), (3,)))
     for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
-        q, rot, pos = _fk_planes(tree, _planes(rotation_in[m0:m1, w0:w1]), _planes(root_in[m0:m1, w0:w1]))
+        q, rot, pos = _fk_planes(tree, rotation_in[m0:m1, w0:w1], root_in[m0:m1, w0:w1])
         where = (slice(m0, m1), slice(s0, s1))
         _put(quat, where, q)
         _put(matrix, where, rot)
@@ -86,11 +86,22 @@ class _Tree:
     def __init__(self, body: Body):
         self.body = body
         self.parents = np.maximum(body.parents, 0)
-        self.rest = np.ascontiguousarray(np.moveaxis(matrix_to_quat(body.rest_rotation), -1, 0))  # (4, B)
+        self.rest_sm = np.moveaxis(matrix_to_quat(body.rest_rotation), -1, 0)[:, :, None, None].copy()  # (4, B, 1, 1)
         self.offset = np.ascontiguousarray(body.joint_offset.T)  # (3, B)
         self.com = np.ascontiguousarray(body.com.T)  # (3, B)
         self.levels = [(np.flatnonzero(body.depth == level), body.parents[body.depth == level])
                        for level in range(1, int(body.depth.max()) + 1)]
+        self._tiled = {}
+
+    def tiled(self, name: str, shape: tuple) -> np.ndarray:
+        """Constant planes ``(3, B)`` (``offset``, ``com``) repeated to ``(3,) + shape`` (shape ending in B),
+        cached per shape: products with whole planes run faster than broadcasting a (B,) row."""
+        key = (name, shape)
+        if key not in self._tiled:
+            value = getattr(self, name)
+            self._tiled[key] = np.ascontiguousarray(np.broadcast_to(
+                value.reshape((3,) + (1,) * (len(shape) - 1) + value.shape[-1:]), (3,) + shape))
+        return self._tiled[key]
 
 
 def _flat_motion(motion: Motion) -> tuple:
@@ -138,19 +149,28 @@ def _put(out: np.ndarray, where: tuple, planes: np.ndarray, keep: slice = slice(
 
 
 def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
-    """Planes of world quaternions ``(4, m, t, B)``, matrices ``(3, 3, m, t, B)``, joint origins ``(3, m, t, B)``."""
-    local = _qmul_planes(tree.rest, rotation)  # segment frame in parent frame
-    quat = np.empty_like(local)
-    quat[..., 0] = local[..., 0]
+    """Planes of world quaternions ``(4, m, t, B)``, matrices ``(3, 3, m, t, B)``, joint origins ``(3, m, t, B)``
+    from a window's rotations ``(m, t, B, 4)`` and root positions ``(m, t, 3)``.
+
+    The walk down the tree runs in segment-major planes ``(C, B, m, t)``, where a depth's segments
+    and their parents are whole blocks (cheap to gather and scatter), and the results are turned
+    back to component-first planes once.
+    """
+    local = _qmul_planes(tree.rest_sm, np.ascontiguousarray(np.moveaxis(rotation, (-1, -2), (0, 1))))
+    quat = local  # segment frame in parent frame, turned into the world frame one depth at a time
     for segments, parents in tree.levels:
-        quat[..., segments] = _qmul_planes(quat[..., parents], local[..., segments])
+        quat[:, segments] = _qmul_planes(quat[:, parents], local[:, segments])
+    quat = np.ascontiguousarray(np.moveaxis(quat, 1, -1))
     matrix = _qmatrix_planes(quat)
-    position = np.empty((3,) + local.shape[1:])
-    position[..., 0] = root
+    # Every joint offset rotated into the world at once (each segment by its parent's frame), then
+    # the origins accumulate down the tree one depth at a time: the same sums as placing each segment
+    # at its parent's origin plus its rotated offset.
+    offset = _rotate_planes(matrix[..., tree.parents], tree.tiled("offset", matrix.shape[2:]))
+    offset[..., 0] = np.moveaxis(root, -1, 0)
+    position = np.ascontiguousarray(np.moveaxis(offset, -1, 1))
     for segments, parents in tree.levels:
-        position[..., segments] = position[..., parents] + _rotate_planes(matrix[..., parents],
-                                                                           tree.offset[:, segments])
-    return quat, matrix, position
+        position[:, segments] += position[:, parents]
+    return quat, matrix, np.ascontiguousarray(np.moveaxis(position, 1, -1))
 
 
 def _kinematics(body: Body, motion: Motion, visit=None) -> Kinematics:
@@ -182,12 +202,12 @@ def _kinematics(body: Body, motion: Motion, visit=None) -> Kinematics:
             chunk[name] = planes
             _put(per_state[name] if name in per_state else per_step[name], out_where, planes, kept)
 
-        quat, matrix, position = _fk_planes(tree, _planes(rotation_in[m0:m1, w0:w1]), _planes(root_in[m0:m1, w0:w1]))
+        quat, matrix, position = _fk_planes(tree, rotation_in[m0:m1, w0:w1], root_in[m0:m1, w0:w1])
         put("quaternion", quat)
         put("rotation", matrix)
         put("position", position)
         put("position_step", np.diff(position, axis=-2), kept_steps, steps_where)
-        com = position + _rotate_planes(matrix, tree.com)
+        com = position + _rotate_planes(matrix, tree.tiled("com", matrix.shape[2:]))
         put("com_position", com)
         com_velocity, com_acceleration = _linear_derivatives(com, dt)
         put("com_velocity", com_velocity)
