@@ -81,21 +81,24 @@ def _calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) ->
     if slow.sum() < 12 or _distinct_rows(np.round(points[slow][:, :2], 2), 6) < 6:
         floor = float(np.percentile(z.min(axis=(1, 2)), 2))
         return ContactModel(floor=floor, clearance=np.clip(np.percentile(z, 5, axis=0) - floor, 0.0, 0.12))
-    model = ContactModel(floor=float(np.percentile(z[slow], 2)))
+    # Only the slow samples enter the fit: (N,) and (N, 2) arrays of them, t-major like z[slow].
+    xy, z_slow = points[..., :2][slow], z[slow]
+    _, side, point = np.nonzero(slow)
+    groups = [[(side == s) & (point == i) for i in range(3)] for s in range(2)]  # each sole point's samples
+
+    def clearance_of(model: ContactModel) -> np.ndarray:
+        above = z_slow - model.floor_height(xy)
+        return np.array([[np.percentile(above[g], 10) if g.any() else 0.0 for g in row] for row in groups])
+
+    model = ContactModel(floor=float(np.percentile(z_slow, 2)))
+    design = np.column_stack((np.ones(len(xy)), xy))
     for _ in range(2):
-        above = z - model.floor_height(points[..., :2])
-        clearance = np.array([[np.percentile(above[:, s, i][slow[:, s, i]], 10) if slow[:, s, i].any() else 0.0
-                               for i in range(3)] for s in range(2)])
-        xy = points[..., :2][slow]
-        target = (z - clearance)[slow]
-        design = np.column_stack((np.ones(len(xy)), xy))
+        clearance = clearance_of(model)
+        target = z_slow - clearance[side, point]
         coef, *_ = np.linalg.lstsq(design, target, rcond=None)
         level = float(np.percentile(target - design @ coef, 10))  # the plane under the planted points
         model = ContactModel(floor=float(coef[0] + level), slope=coef[1:], clearance=np.clip(clearance, 0.0, 0.12))
-    above = z - model.floor_height(points[..., :2])
-    clearance = np.array([[np.percentile(above[:, s, i][slow[:, s, i]], 10) if slow[:, s, i].any() else 0.0
-                           for i in range(3)] for s in range(2)])
-    return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance, 0.0, 0.12))
+    return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance_of(model), 0.0, 0.12))
 
 
 def _distinct_rows(rows: np.ndarray, enough: int) -> int:
@@ -115,7 +118,21 @@ def _distinct_rows(rows: np.ndarray, enough: int) -> int:
 def _horizontal_speed(soles: np.ndarray, dt: float) -> np.ndarray:
     if soles.shape[-4] < 2:
         return np.zeros(soles.shape[:-1])
-    return np.linalg.norm(np.gradient(soles[..., :2], dt, axis=-4), axis=-1)
+    velocity = np.gradient(soles[..., :2], dt, axis=-4)
+    return np.sqrt(_sum2(velocity[..., 0] * velocity[..., 0], velocity[..., 1] * velocity[..., 1]))  # the norm
+
+
+def _sum2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``np.sum`` over an axis of two, ``x`` and ``y``, as numpy forms it (``(0 + x) + y``), without the
+    reduction's per-element overhead on so short an axis."""
+    out = np.add(x, 0.0)
+    out += y
+    return out
+
+
+def _any3(flags: np.ndarray) -> np.ndarray:
+    """``flags.any(axis=-1)`` for a last axis of three."""
+    return flags[..., 0] | flags[..., 1] | flags[..., 2]
 
 
 def detect(model: ContactModel, soles: np.ndarray, dt: float) -> np.ndarray:
@@ -136,7 +153,7 @@ def _detect(model: ContactModel, soles: np.ndarray, dt: float, speed: np.ndarray
     planted = last_on > last_off
     # A foot that is down bears weight on every sole point near the floor, not only on those that
     # passed the stricter test (heel strike and toe-off are quick, and detection lags them).
-    return planted | (planted.any(axis=-1, keepdims=True) & (height < model.height_off))
+    return planted | (_any3(planted)[..., None] & (height < model.height_off))
 
 
 def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray, force: np.ndarray,
@@ -148,29 +165,35 @@ def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray,
         force, moment: ``(..., T, 3)`` external force and moment about the world origin the body
             needs besides gravity.
     """
-    feet_down = planted.any(axis=-1)  # (..., T, 2)
-    normal = np.where(feet_down.any(axis=-1), np.maximum(force[..., 2], 0.0), 0.0)
-    z = model.floor_height(soles[..., :2].mean(axis=(-3, -2)))[..., None]  # (..., T, 1) under the feet
+    # Reductions over the short axes (points, feet, x/y) are written out, in numpy's order of sums.
+    p0, p1, p2 = planted[..., 0], planted[..., 1], planted[..., 2]
+    feet_down = p0 | p1 | p2  # (..., T, 2)
+    normal = np.where(feet_down[..., 0] | feet_down[..., 1], np.maximum(force[..., 2], 0.0), 0.0)
+    flat = soles[..., :2]  # (..., T, 2, 3, 2)
+    middle = np.add(flat[..., 0, 0, :], 0.0)  # the mean of the six sole points, summed in numpy's order
+    for foot, point in ((0, 1), (0, 2), (1, 0), (1, 1), (1, 2)):
+        middle += flat[..., foot, point, :]
+    middle /= 6
+    z = model.floor_height(middle)[..., None]  # (..., T, 1) under the feet
     fz = force[..., 2]
     safe = np.where(np.abs(fz) > 1e-6, fz, 1.0)
     cop = np.stack(((z[..., 0] * force[..., 0] - moment[..., 1]) / safe,
                     (moment[..., 0] + z[..., 0] * force[..., 1]) / safe), -1)
-    flat = soles[..., :2]  # (..., T, 2, 3, 2)
-    first = np.argmax(planted, axis=-1)
-    last = 2 - np.argmax(planted[..., ::-1], axis=-1)
-    a = np.take_along_axis(flat, first[..., None, None], axis=-2)[..., 0, :]
-    b = np.take_along_axis(flat, last[..., None, None], axis=-2)[..., 0, :]
+    heel, ball, tip = flat[..., 0, :], flat[..., 1, :], flat[..., 2, :]
+    a = np.where(p0[..., None], heel, np.where(p1[..., None], ball, np.where(p2[..., None], tip, heel)))  # first planted
+    b = np.where(p2[..., None], tip, np.where(p1[..., None], ball, np.where(p0[..., None], heel, tip)))  # last planted
     count = np.maximum(feet_down.sum(axis=-1), 1)[..., None]
-    fallback = (0.5 * (a + b) * feet_down[..., None]).sum(axis=-2) / count  # no vertical force: mid-feet
+    middle = 0.5 * (a + b) * feet_down[..., None]
+    fallback = _sum2(middle[..., 0, :], middle[..., 1, :]) / count  # no vertical force: mid-feet
     cop = np.where((np.abs(fz) > 1e-6)[..., None], cop, fallback)
     q = _closest_on_segment(a, b, cop[..., None, :])  # (..., T, 2, 2)
     both = feet_down.all(axis=-1)
     span = q[..., 1, :] - q[..., 0, :]
-    lam = np.clip(np.sum((cop - q[..., 0, :]) * span, -1) / np.maximum(np.sum(span * span, -1), 1e-12), 0.0, 1.0)
+    lam = np.clip(_dot2(cop - q[..., 0, :], span) / np.maximum(_dot2(span, span), 1e-12), 0.0, 1.0)
     weight = np.where(both[..., None], np.stack((1 - lam, lam), -1), feet_down.astype(float))
     tangential = force[..., :2]
     limit = model.friction * normal
-    size = np.linalg.norm(tangential, axis=-1)
+    size = np.sqrt(_dot2(tangential, tangential))  # the norm
     tangential = tangential * np.where(size > limit, limit / np.maximum(size, 1e-12), 1.0)[..., None]
     total = np.concatenate((tangential, normal[..., None]), axis=-1)
     contact_force = weight[..., None] * total[..., None, :]
@@ -180,5 +203,10 @@ def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray,
 
 def _closest_on_segment(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
     ab = b - a
-    t = np.clip(np.sum((p - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+    t = np.clip(_dot2(p - a, ab) / np.maximum(_dot2(ab, ab), 1e-12), 0.0, 1.0)
     return a + t[..., None] * ab
+
+
+def _dot2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``np.sum(x * y, -1)`` for a last axis of two (x, y), summed as numpy does."""
+    return _sum2(x[..., 0] * y[..., 0], x[..., 1] * y[..., 1])
