@@ -180,8 +180,9 @@ def ground_reaction(model: ContactModel, planted: np.ndarray, soles: np.ndarray,
     cop = np.stack(((z[..., 0] * force[..., 0] - moment[..., 1]) / safe,
                     (moment[..., 0] + z[..., 0] * force[..., 1]) / safe), -1)
     heel, ball, tip = flat[..., 0, :], flat[..., 1, :], flat[..., 2, :]
-    a = np.where(p0[..., None], heel, np.where(p1[..., None], ball, np.where(p2[..., None], tip, heel)))  # first planted
-    b = np.where(p2[..., None], tip, np.where(p1[..., None], ball, np.where(p0[..., None], heel, tip)))  # last planted
+    p0, p1, p2 = p0[..., None], p1[..., None], p2[..., None]
+    a = np.where(p0, heel, np.where(p1, ball, np.where(p2, tip, heel)))  # first planted point (heel if none)
+    b = np.where(p2, tip, np.where(p1, ball, np.where(p0, heel, tip)))  # last planted point (tip if none)
     count = np.maximum(feet_down.sum(axis=-1), 1)[..., None]
     middle = 0.5 * (a + b) * feet_down[..., None]
     fallback = _sum2(middle[..., 0, :], middle[..., 1, :]) / count  # no vertical force: mid-feet

@@ -215,7 +215,8 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
     arm = np.empty(ground[feet[0]].shape)
     for row in np.flatnonzero(body.subtree[:, feet].any(axis=1)):
         origin = np.moveaxis(kin.position[..., row, :], -1, 0)
-        force_row, torque_row = np.moveaxis(joint_force[..., row, :], -1, 0), np.moveaxis(joint_torque[..., row, :], -1, 0)
+        force_row = np.moveaxis(joint_force[..., row, :], -1, 0)  # views: the updates land in the results
+        torque_row = np.moveaxis(joint_torque[..., row, :], -1, 0)
         for f in feet[body.subtree[row, feet] > 0]:
             force_row -= ground[f]
             np.subtract(lever[f], origin, out=arm)

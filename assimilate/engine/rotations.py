@@ -183,29 +183,39 @@ def _qmul_planes(a: np.ndarray, b: np.ndarray, conj_a: bool = False, conj_b: boo
     """Hamilton product of quaternion planes ``(4, ...)``; ``conj_a``/``conj_b`` conjugate an operand first."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    if conj_a:
-        ax, ay, az = -ax, -ay, -az
-    if conj_b:
-        bx, by, bz = -bx, -by, -bz
+    # Conjugation only flips signs, so it goes into the signs of the products (exactly the same
+    # sums as negating the operands first, without copies of them): sa, sb the signs of a's and
+    # b's vector parts, s = sa sb that of a product of two vector parts.
+    sa, sb = (-1 if conj_a else 1), (-1 if conj_b else 1)
+    s = sa * sb
+    first = -aw if conj_b else aw  # aw times b's (flipped) vector part
     out = np.empty((4,) + np.broadcast_shapes(aw.shape, bw.shape))
     w, x, y, z = out
     np.multiply(aw, bw, out=w)
-    w -= ax * bx
-    w -= ay * by
-    w -= az * bz
-    np.multiply(aw, bx, out=x)
-    x += ax * bw
-    x += ay * bz
-    x -= az * by
-    np.multiply(aw, by, out=y)
-    y -= ax * bz
-    y += ay * bw
-    y += az * bx
-    np.multiply(aw, bz, out=z)
-    z += ax * by
-    z -= ay * bx
-    z += az * bw
+    _accumulate(w, -s, ax, bx)
+    _accumulate(w, -s, ay, by)
+    _accumulate(w, -s, az, bz)
+    np.multiply(first, bx, out=x)
+    _accumulate(x, sa, ax, bw)
+    _accumulate(x, s, ay, bz)
+    _accumulate(x, -s, az, by)
+    np.multiply(first, by, out=y)
+    _accumulate(y, -s, ax, bz)
+    _accumulate(y, sa, ay, bw)
+    _accumulate(y, s, az, bx)
+    np.multiply(first, bz, out=z)
+    _accumulate(z, s, ax, by)
+    _accumulate(z, -s, ay, bx)
+    _accumulate(z, sa, az, bw)
     return out
+
+
+def _accumulate(out: np.ndarray, sign: int, p: np.ndarray, q: np.ndarray) -> None:
+    """``out += p * q`` (sign > 0) or ``out -= p * q``, in place."""
+    if sign > 0:
+        out += p * q
+    else:
+        out -= p * q
 
 
 def _qmatrix_planes(q: np.ndarray) -> np.ndarray:
