@@ -163,19 +163,14 @@ def _write_character_cost(obj, action, run, preset) -> None:
     import numpy as np
 
     from ..engine.stages.transitions import Evaluator, hold_ends
-    from .armature_data import write_custom_property_curve
-    from .stage_actions import scene_fps
 
     motion = run.generation.adapted[preset.name] if preset.name in run.generation.adapted else None
     if motion is None:
         return
     body = run.analysis.body.with_preset(preset)
     g = Evaluator(body, run.generation.contact).costs(hold_ends(motion)).g[0]
-    cost = np.concatenate(([0.0], g[1:-1]))
-    rate, fps = run.analysis.motion.rate, scene_fps(bpy.context.scene)
-    frames = np.arange(int(round((motion.state_count - 1) * fps / rate)) + 1)
-    values = np.interp(frames * rate / fps, np.arange(motion.state_count), cost)
-    write_custom_property_curve(obj, action, pipeline.COST_PROPERTY, values, float(action.frame_range[0]))
+    pipeline.write_cost_curve(obj, action, np.concatenate(([0.0], g[1:-1])), run.analysis.motion.rate,
+                              float(action.frame_range[0]))
 
 
 class _StageOperator:
@@ -313,19 +308,26 @@ def _armature(context):
     return obj if obj is not None and obj.type == "ARMATURE" and obj.library is None else None
 
 
-class ASSIMILATE_OT_preset_load(bpy.types.Operator):
-    """Load a character preset into the panel (mass, height, every part's C_m, C_b and mass share)"""
-    bl_idname = "assimilate.preset_load"
-    bl_label = "Load Preset"
-    bl_options = {"REGISTER", "UNDO"}
-    name: StringProperty(name="Preset", description="Preset name (empty = the one picked in the menu)")
+class _PresetOperator:
+    """The preset buttons need a local armature; ``needs`` says what for when there is none."""
+
+    needs = "Select a local armature"
 
     @classmethod
     def poll(cls, context):
         if _armature(context) is None:
-            cls.poll_message_set("Select a local armature to load a character into")
+            cls.poll_message_set(cls.needs)
             return False
         return True
+
+
+class ASSIMILATE_OT_preset_load(_PresetOperator, bpy.types.Operator):
+    """Load a character preset into the panel (mass, height, every part's C_m, C_b and mass share)"""
+    bl_idname = "assimilate.preset_load"
+    bl_label = "Load Preset"
+    bl_options = {"REGISTER", "UNDO"}
+    needs = "Select a local armature to load a character into"
+    name: StringProperty(name="Preset", description="Preset name (empty = the one picked in the menu)")
 
     def execute(self, context):
         settings = _armature(context).assimilate
@@ -340,19 +342,13 @@ class ASSIMILATE_OT_preset_load(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class ASSIMILATE_OT_preset_save(bpy.types.Operator):
+class ASSIMILATE_OT_preset_save(_PresetOperator, bpy.types.Operator):
     """Save the panel's character as a preset of yours (in Blender's user folder for this extension)"""
     bl_idname = "assimilate.preset_save"
     bl_label = "Save Preset As"
     bl_options = {"REGISTER"}
+    needs = "Select a local armature whose character to save"
     name: StringProperty(name="Name", default="my-character")
-
-    @classmethod
-    def poll(cls, context):
-        if _armature(context) is None:
-            cls.poll_message_set("Select a local armature whose character to save")
-            return False
-        return True
 
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self)
@@ -369,20 +365,12 @@ class ASSIMILATE_OT_preset_save(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class ASSIMILATE_OT_preset_delete(bpy.types.Operator):
+class ASSIMILATE_OT_preset_delete(_PresetOperator, bpy.types.Operator):
     """Delete one of your presets (shipped presets cannot be deleted)"""
     bl_idname = "assimilate.preset_delete"
     bl_label = "Delete Preset"
     bl_options = {"REGISTER"}
     name: StringProperty(name="Preset", description="Preset name (empty = the one picked in the menu)")
-
-    @classmethod
-    def poll(cls, context):
-        obj = _armature(context)
-        if obj is None:
-            cls.poll_message_set("Select a local armature")
-            return False
-        return True
 
     def execute(self, context):
         name = self.name or _armature(context).assimilate.preset

@@ -14,12 +14,12 @@ import numpy as np
 import bpy
 
 from ..engine.clip import ClipAnalysis
+from ..engine.motion import motion_from_animation
 from ..engine.parts import Preset, standard_preset
+from ..engine.skeleton import SkeletonAnimation
 from ..engine.stages.experiment import STAGES, Generation, generate, goal_from_offset, rest_state
 from ..engine.stages.states import take
 from . import stage_actions
-from ..engine.motion import motion_from_animation
-from ..engine.skeleton import SkeletonAnimation
 from .armature_data import skeleton_from_armature, write_custom_property_curve
 from .clips import AnalysisOptions, analyse_action
 
@@ -165,10 +165,7 @@ def write_results(obj, source_action, analysis: ClipAnalysis, generation: Genera
     if "compose" in stages and composition is not None:
         action = stage_actions.write_motion(obj, analysis, composition.motion, f"{stem} | compose | M_T",
                                             frame_start=frame_start)
-        fps = stage_actions.scene_fps(scene)
-        frames = np.arange(int(round((composition.motion.state_count - 1) * fps / rate)) + 1)
-        cost = np.interp(frames * rate / fps, np.arange(composition.motion.state_count), generation.state_cost)
-        write_custom_property_curve(obj, action, COST_PROPERTY, cost, frame_start)
+        write_cost_curve(obj, action, generation.state_cost, rate, frame_start)
         actions["compose"] = action
     if "adapt" in stages:
         for name, motion in generation.adapted.items():
@@ -178,8 +175,7 @@ def write_results(obj, source_action, analysis: ClipAnalysis, generation: Genera
             actions[f"adapt {name}"] = stage_actions.write_motion(obj, analysis, motion, f"{stem} | adapt | {name}",
                                                                   frame_start=frame_start)
     if composition is not None:
-        last = scene.frame_start + int(round((composition.motion.state_count - 1) * stage_actions.scene_fps(scene)
-                                             / rate))
+        last = stage_actions.state_frame(composition.motion.state_count - 1, rate, frame_start)
         scene.frame_end = max(scene.frame_end, last)
         stage_actions.add_markers({"I": 0, "S*": composition.reused[0], "S**": composition.reused[1] - 1,
                                    "G": composition.motion.state_count - 1}, rate, frame_start)
@@ -196,7 +192,14 @@ def assign(obj, action) -> None:
 
 def last_frame(run: StageRun) -> int:
     """The scene frame of G."""
-    scene = bpy.context.scene
-    motion = run.generation.composition.motion
-    return scene.frame_start + int(round((motion.state_count - 1) * stage_actions.scene_fps(scene)
-                                         / run.analysis.motion.rate))
+    return stage_actions.state_frame(run.generation.composition.motion.state_count - 1, run.analysis.motion.rate,
+                                     float(bpy.context.scene.frame_start))
+
+
+def write_cost_curve(obj, action, state_cost: np.ndarray, rate: float, frame_start: float) -> None:
+    """The per-state cost g ``(T,)`` at the working ``rate``, resampled to the scene's frames, as the
+    animated custom property :data:`COST_PROPERTY` of ``action``."""
+    fps = stage_actions.scene_fps(bpy.context.scene)
+    frames = np.arange(int(round((len(state_cost) - 1) * fps / rate)) + 1)
+    cost = np.interp(frames * rate / fps, np.arange(len(state_cost)), state_cost)
+    write_custom_property_curve(obj, action, COST_PROPERTY, cost, frame_start)
