@@ -29,7 +29,7 @@ import numpy as np
 
 from . import contact
 from .body import GRAVITY, Body
-from .kinematics import CHUNK_STATES, Kinematics, _chunks, _kinematics, _put
+from .kinematics import CHUNK_STATES, Kinematics, _chunks, _components_last, _kinematics, _put
 from .motion import Motion
 from .rotations import _cross_planes, _rotate_planes
 
@@ -41,7 +41,8 @@ class Dynamics:
     Attributes:
         kinematics: the motion's :class:`kinematics.Kinematics`.
         contact_model: floor and thresholds used.
-        planted: ``(..., T, 2, 3)`` sole points on the ground (left, right; heel, ball, tip).
+        soles: ``(..., T, 2, 3, 3)`` m, world positions of the sole points (left, right; heel, ball, tip).
+        planted: ``(..., T, 2, 3)`` which of them are on the ground.
         contact_force: N, ground force on each segment, applied at ``contact_point`` (m).
         joint_force: N, on segment b by its parent at b's joint origin (root: the residual).
         joint_torque: N m, likewise, about b's joint origin.
@@ -51,6 +52,7 @@ class Dynamics:
 
     kinematics: Kinematics
     contact_model: contact.ContactModel
+    soles: np.ndarray
     planted: np.ndarray
     contact_force: np.ndarray
     contact_point: np.ndarray
@@ -115,6 +117,9 @@ def _torque_planes(c: _Constants, rotation: np.ndarray, omega: np.ndarray, alpha
     return _rotate_planes(rotation, local)
 
 
+# What the contacts and the costs read of the kinematics; the other fields are computed again if read.
+KEPT_KINEMATICS = ("position", "joint_step", "position_step")
+
 BLAS_ROWS = 512  # (512, 21) @ (21, 21) stays under OpenBLAS's threading threshold (65536 * 4 multiply-adds)
 
 
@@ -158,12 +163,12 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
 
     def visit(chunk: dict, where: tuple, keep: slice) -> None:
         """Everything that does not need the contacts, on one chunk of planes (see the module docstring)."""
-        if not out:  # first chunk: allocate (M, T, ...) results
+        if not out:  # first chunk: allocate the results, planes (3, M, T, B) (totals (3, M, T))
             count, T = kin_shape
             B = body.segment_count
             for name in ("segment_force", "segment_torque", "joint_force", "joint_torque"):
-                out[name] = np.empty((count, T, B, 3))
-            out["total_force"], out["total_moment"] = np.empty((count, T, 3)), np.empty((count, T, 3))
+                out[name] = np.empty((3, count, T, B))
+            out["total_force"], out["total_moment"] = np.empty((3, count, T)), np.empty((3, count, T))
             out["soles"] = np.empty((count, T, 2, 3, 3))
         rotation, position, com = chunk["rotation"], chunk["position"], chunk["com_position"]
         force = constants.mass * (chunk["com_acceleration"] - GRAVITY[:, None, None, None])
@@ -177,7 +182,7 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
         for name, planes in (("segment_force", force), ("segment_torque", segment_torque),
                              ("joint_force", joint_force), ("joint_torque", joint_torque),
                              ("total_force", joint_force[..., 0]), ("total_moment", total_moment)):
-            _put(out[name], where, planes, keep)
+            _put(out[name], where, planes, keep, segments=not name.startswith("total_"))
         # sole points: (3, m, t, 2, 3) planes
         soles = position[..., seg] + _rotate_planes(rotation[..., seg], np.moveaxis(body.sole_point, -1, 0))
         for c in range(3):
@@ -193,33 +198,36 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
             visit(_planes_of(kin, names, (slice(m0, m1), slice(w0, w1))), (slice(m0, m1), slice(s0, s1)), slice(None))
     else:
         kin_shape = (int(np.prod(np.shape(motion.rotation)[:-3], dtype=int)), motion.state_count)
-        kin = _kinematics(body, motion, visit)
+        kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS)
     batch = kin.position.shape[:-3]
-    out = {name: x.reshape(batch + x.shape[1:]) for name, x in out.items()}
-    soles = out["soles"]
+    count, T = kin_shape
+    B = body.segment_count
+    soles = out["soles"].reshape(batch + out["soles"].shape[1:])
+    total_force, total_moment = (_components_last(out[name], batch, segments=False)
+                                 for name in ("total_force", "total_moment"))
     speed = contact._horizontal_speed(soles, kin.dt)  # once, for the fit and the detection
     model = contact_model if contact_model is not None else contact._calibrate(soles, kin.dt, speed)
     planted = contact._detect(model, soles, kin.dt, speed)
-    side_force, side_point = contact.ground_reaction(model, planted, soles, out["total_force"], out["total_moment"])
+    side_force, side_point = contact.ground_reaction(model, planted, soles, total_force, total_moment)
+    # Results as planes (3, M, T, B), like the kinematics': the contact rows, then their terms in
+    # the subtree sums (only the rows of the feet and their ancestors change).
     feet = seg[:, 0]
-    contact_force = np.zeros_like(out["segment_force"])
-    contact_point = kin.position.copy()
-    contact_force[..., feet, :] = side_force
-    contact_point[..., feet, :] = side_point
+    position = np.moveaxis(kin.position.reshape(count, T, B, 3), -1, 0)
+    contact_force = np.zeros((3, count, T, B))
+    contact_point = position.copy()
+    contact_force[..., feet] = np.moveaxis(side_force.reshape(count, T, 2, 3), -1, 0)
+    contact_point[..., feet] = np.moveaxis(side_point.reshape(count, T, 2, 3), -1, 0)
     joint_force, joint_torque = out["joint_force"], out["joint_torque"]
-    # The contact terms of the subtree sums: only the rows of the feet and their ancestors change.
-    # Component planes (3, ..., T), contiguous; the cross products as np.cross forms them.
     feet = np.unique(feet)
-    ground = {f: np.ascontiguousarray(np.moveaxis(contact_force[..., f, :], -1, 0)) for f in feet}
-    lever = {f: np.ascontiguousarray(np.moveaxis(contact_point[..., f, :], -1, 0)) for f in feet}
+    ground = {f: np.ascontiguousarray(contact_force[..., f]) for f in feet}
+    lever = {f: np.ascontiguousarray(contact_point[..., f]) for f in feet}
     arm = np.empty(ground[feet[0]].shape)
     for row in np.flatnonzero(body.subtree[:, feet].any(axis=1)):
-        origin = np.moveaxis(kin.position[..., row, :], -1, 0)
-        force_row = np.moveaxis(joint_force[..., row, :], -1, 0)  # views: the updates land in the results
-        torque_row = np.moveaxis(joint_torque[..., row, :], -1, 0)
+        origin = position[..., row]
+        force_row, torque_row = joint_force[..., row], joint_torque[..., row]  # views: the updates land in the results
         for f in feet[body.subtree[row, feet] > 0]:
             force_row -= ground[f]
             np.subtract(lever[f], origin, out=arm)
             torque_row -= _cross_planes(arm, ground[f])
-    return Dynamics(kin, model, planted, contact_force, contact_point, joint_force, joint_torque,
-                    out["segment_force"], out["segment_torque"])
+    fields = (contact_force, contact_point, joint_force, joint_torque, out["segment_force"], out["segment_torque"])
+    return Dynamics(kin, model, soles, planted, *(_components_last(planes, batch) for planes in fields))

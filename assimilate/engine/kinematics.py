@@ -15,8 +15,6 @@ working set stays in cache and long clips need little memory beyond their result
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .body import Body
@@ -26,7 +24,25 @@ from .rotations import _qmatrix_planes, _qmul_planes, _qrotvec_planes, _rotate_p
 CHUNK_STATES = 512  # states per chunk (several short motions, or a window of a long clip): fastest here
 
 
-@dataclass(frozen=True)
+FIELDS = ("rotation", "quaternion", "position", "com_position", "com_velocity", "com_acceleration",
+          "angular_velocity", "angular_acceleration", "root_velocity", "root_acceleration", "joint_step",
+          "position_step")
+
+
+class _Field:
+    """A Kinematics result, read from the kept ones or, on first need, from all of them computed again."""
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, kin, owner=None):
+        if kin is None:
+            return self
+        if self.name not in kin._fields:
+            kin._fields.update(kin._complete())  # every field, by the same code: the same values
+        return kin._fields[self.name]
+
+
 class Kinematics:
     """Positions, rotations and their derivatives; shapes ``(..., T, B, ...)``, world frame, SI.
 
@@ -39,21 +55,33 @@ class Kinematics:
         joint_step: ``(..., T-1, B, 3)`` rad, rotation of each segment relative to its parent over
             each transition, as a world-frame rotation vector (root: relative to world).
         position_step: ``(..., T-1, B, 3)`` m, displacement of each joint origin over each transition.
+
+    The arrays are views of component-first storage (not C-contiguous). A pass that needs only some
+    fields (inverse dynamics keeps what the costs read) keeps those; the others are computed from
+    the motion, all together, when one is first read.
     """
 
-    dt: float
-    rotation: np.ndarray
-    quaternion: np.ndarray
-    position: np.ndarray
-    com_position: np.ndarray
-    com_velocity: np.ndarray
-    com_acceleration: np.ndarray
-    angular_velocity: np.ndarray
-    angular_acceleration: np.ndarray
-    root_velocity: np.ndarray
-    root_acceleration: np.ndarray
-    joint_step: np.ndarray
-    position_step: np.ndarray
+    rotation = _Field()
+    quaternion = _Field()
+    position = _Field()
+    com_position = _Field()
+    com_velocity = _Field()
+    com_acceleration = _Field()
+    angular_velocity = _Field()
+    angular_acceleration = _Field()
+    root_velocity = _Field()
+    root_acceleration = _Field()
+    joint_step = _Field()
+    position_step = _Field()
+
+    def __init__(self, dt: float, fields: dict, complete=None):
+        """``fields``: name -> array, all of :data:`FIELDS` unless ``complete() -> dict`` can give them."""
+        missing = set(FIELDS) - set(fields)
+        if missing and complete is None:
+            raise ValueError(f"kinematics without {sorted(missing)} and no way to compute them")
+        self.dt = dt
+        self._fields = dict(fields)
+        self._complete = complete
 
 
 def forward_kinematics(body: Body, motion: Motion) -> tuple:
@@ -64,15 +92,14 @@ def forward_kinematics(body: Body, motion: Motion) -> tuple:
     tree = _Tree(body)
     rotation_in, root_in, batch, count = _flat_motion(motion)
     T, B = motion.state_count, body.segment_count
-    quat, matrix, position = (np.empty((count, T, B) + tail) for tail in ((4,), (3, 3), (3,)))
+    quat, matrix, position = (np.empty(lead + (count, T, B)) for lead in ((4,), (3, 3), (3,)))
     for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
         q, rot, pos = _fk_planes(tree, rotation_in[m0:m1, w0:w1], root_in[m0:m1, w0:w1])
         where = (slice(m0, m1), slice(s0, s1))
         _put(quat, where, q)
         _put(matrix, where, rot)
         _put(position, where, pos)
-    return (quat.reshape(batch + quat.shape[1:]), matrix.reshape(batch + matrix.shape[1:]),
-            position.reshape(batch + position.shape[1:]))
+    return tuple(_components_last(planes, batch) for planes in (quat, matrix, position))
 
 
 def kinematics(body: Body, motion: Motion) -> Kinematics:
@@ -138,14 +165,22 @@ def _planes(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(x, -1, 0))
 
 
-def _put(out: np.ndarray, where: tuple, planes: np.ndarray, keep: slice = slice(None)) -> None:
-    """Write component planes ``(C, m, t, ...)`` (or ``(3, 3, m, t, ...)``), states ``keep`` of the window,
-    into ``out[where]`` of shape ``(m, t, ..., C)`` (or ``(..., 3, 3)``), one component at a time."""
-    if out.ndim == 5:  # matrices (m, t, B, 3, 3): one assignment, numpy orders the 9 components well
-        out[where] = np.moveaxis(planes[:, :, :, keep], (0, 1), (-2, -1))
-    else:  # vectors: one contiguous plane at a time is faster here
-        for c in range(planes.shape[0]):
-            out[where + (Ellipsis, c)] = planes[c, :, keep]
+def _put(out: np.ndarray, where: tuple, planes: np.ndarray, keep: slice = slice(None), segments: bool = True) -> None:
+    """Write a window's planes ``(C..., m, t[, B])``, its states ``keep``, into ``out`` of the same
+    layout ``(C..., M, T[, B])`` at ``where`` (the motions and states slices)."""
+    tail = (slice(None),) if segments else ()
+    out[(Ellipsis,) + where + tail] = planes[(Ellipsis, slice(None), keep) + tail]
+
+
+def _components_last(planes: np.ndarray, batch: tuple, segments: bool = True) -> np.ndarray:
+    """The ``(*batch, T[, B], C...)`` view of results stored as planes ``(C..., M, T[, B])``, M = prod(batch).
+
+    Results are kept component-first, the layout they are computed in (writing them is a block
+    copy, and later steps read whole contiguous planes); the fields show the documented shape.
+    """
+    lead = planes.ndim - (3 if segments else 2)
+    view = np.moveaxis(planes, tuple(range(lead)), tuple(range(-lead, 0)))
+    return view.reshape(batch + view.shape[1:])
 
 
 def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
@@ -173,8 +208,9 @@ def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
     return quat, matrix, np.ascontiguousarray(np.moveaxis(position, 1, -1))
 
 
-def _kinematics(body: Body, motion: Motion, visit=None) -> Kinematics:
-    """:func:`kinematics`, calling ``visit(chunk, where, keep)`` on every chunk's planes.
+def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> Kinematics:
+    """:func:`kinematics`, calling ``visit(chunk, where, keep)`` on every chunk's planes, keeping only
+    ``keep_fields`` (the others are computed again if they are read).
 
     ``chunk`` maps Kinematics field names to the window's component planes (``(C, m, t, B)``,
     rotation ``(3, 3, m, t, B)``), ``where`` is the (motions, states) slice of the results it fills
@@ -186,21 +222,21 @@ def _kinematics(body: Body, motion: Motion, visit=None) -> Kinematics:
     tree = _Tree(body)
     rotation_in, root_in, batch, count = _flat_motion(motion)
     T, B = motion.state_count, body.segment_count
-    per_state = {name: np.empty((count, T, B) + tail) for name, tail in (
-        ("rotation", (3, 3)), ("quaternion", (4,)), ("position", (3,)), ("com_position", (3,)),
-        ("com_velocity", (3,)), ("com_acceleration", (3,)), ("angular_velocity", (3,)),
-        ("angular_acceleration", (3,)))}
-    per_state.update(root_velocity=np.empty((count, T, 3)), root_acceleration=np.empty((count, T, 3)))
-    per_step = {name: np.empty((count, T - 1, B, 3)) for name in ("joint_step", "position_step")}
+    leads = {"rotation": (3, 3), "quaternion": (4,), "root_velocity": (3,), "root_acceleration": (3,)}
+    kept = {}
+    for name in keep_fields:
+        states = T - 1 if name in ("joint_step", "position_step") else T
+        kept[name] = np.empty(leads.get(name, (3,)) + (count, states) + (() if name.startswith("root_") else (B,)))
     parents = body.parents[1:]  # of every segment but the root (segment 0)
     for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=1):
         where, keep = (slice(m0, m1), slice(s0, s1)), slice(s0 - w0, s1 - w0)
         steps_where, kept_steps = (where[0], slice(s0, min(s1, T - 1))), slice(s0 - w0, min(s1, T - 1) - w0)
         chunk = {}
 
-        def put(name, planes, kept=keep, out_where=where):  # write each result while it is still in cache
+        def put(name, planes, states=keep, out_where=where):  # write each kept result while it is still in cache
             chunk[name] = planes
-            _put(per_state[name] if name in per_state else per_step[name], out_where, planes, kept)
+            if name in kept:
+                _put(kept[name], out_where, planes, states, segments=not name.startswith("root_"))
 
         quat, matrix, position = _fk_planes(tree, rotation_in[m0:m1, w0:w1], root_in[m0:m1, w0:w1])
         put("quaternion", quat)
@@ -228,8 +264,8 @@ def _kinematics(body: Body, motion: Motion, visit=None) -> Kinematics:
         put("angular_acceleration", angular_acceleration)
         if visit is not None:
             visit(chunk, where, keep)
-    shaped = {name: out.reshape(batch + out.shape[1:]) for name, out in {**per_state, **per_step}.items()}
-    return Kinematics(dt, **shaped)
+    shaped = {name: _components_last(out, batch, segments=not name.startswith("root_")) for name, out in kept.items()}
+    return Kinematics(dt, shaped, None if len(kept) == len(FIELDS) else lambda: _kinematics(body, motion)._fields)
 
 
 def _linear_derivatives(x: np.ndarray, dt: float) -> tuple:

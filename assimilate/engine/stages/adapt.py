@@ -157,8 +157,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     scale_phi = np.maximum(target_phi.mean(axis=0), 1e-9 * max(float(target_phi.mean()), 1e-30) + 1e-30)
     terms = (T - 1) * (len(scale_tau) - 1)
     floor = character.contact
-    std_kin = std_dyn.kinematics
-    std_soles = sole_positions(body_std, std_kin.position, std_kin.rotation)
+    std_soles = std_dyn.soles
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
 
     planted = std_dyn.planted  # (T, 2, 3)
@@ -217,8 +216,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         # muscles and segments; the root's residual is no muscle
         r_tau = ((costs.g_tau / body.C_m - target_tau) / scale_tau)[..., 1:].reshape(n, -1)
         r_phi = ((costs.g_phi / body.C_b - target_phi) / scale_phi)[..., 1:].reshape(n, -1)
-        kin = dyn.kinematics
-        soles = sole_positions(body, kin.position, kin.rotation)
+        soles = dyn.soles
         depth = (floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth).reshape(n, -1)
         return np.concatenate((r_tau, r_phi, depth), axis=1)
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..body import Body
-from ..contact import sole_positions
 from ..dynamics import Dynamics
 from ..motion import Motion
 from ..parts import PART_NAMES
@@ -41,14 +40,13 @@ def range_of_motion(body: Body, motion: Motion) -> dict:
 
 def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, source_jump_p95: float) -> dict:
     """The quality figures of ``motion`` (its dynamics ``dyn`` held still at both ends)."""
-    kin = dyn.kinematics
     inner = slice(1, -1)  # dyn covers the motion with its ends repeated
     root_error = np.linalg.norm(motion.root_position[-1] - goal.root_position[0])
     relative = quat_multiply(quat_conjugate(goal.rotation[0]), motion.rotation[-1])
     joint_error = np.degrees(np.linalg.norm(quat_to_rotvec(relative), axis=-1).max())
     jumps = velocity_jumps(dyn)[inner]
     junction_jump = max(float(jumps[j]) for j in junctions)
-    soles = sole_positions(body, kin.position[inner], kin.rotation[inner])
+    soles = dyn.soles[inner]
     planted = dyn.planted[inner]
     both = planted[1:] & planted[:-1]
     slide = np.linalg.norm(np.diff(soles[..., :2], axis=0), axis=-1)
