@@ -201,7 +201,6 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
         kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS)
     batch = kin.position.shape[:-3]
     count, T = kin_shape
-    B = body.segment_count
     soles = out["soles"].reshape(batch + out["soles"].shape[1:])
     total_force, total_moment = (_components_last(out[name], batch, segments=False)
                                  for name in ("total_force", "total_moment"))
@@ -209,16 +208,32 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
     model = contact_model if contact_model is not None else contact._calibrate(soles, kin.dt, speed)
     planted = contact._detect(model, soles, kin.dt, speed)
     side_force, side_point = contact.ground_reaction(model, planted, soles, total_force, total_moment)
-    # Results as planes (3, M, T, B), like the kinematics': the contact rows, then their terms in
-    # the subtree sums (only the rows of the feet and their ancestors change).
-    feet = seg[:, 0]
-    position = np.moveaxis(kin.position.reshape(count, T, B, 3), -1, 0)
+    contact_force, contact_point = _contact_planes(body, kin, side_force, side_point, count, T)
+    _subtract_contacts(body, out["joint_force"], out["joint_torque"], contact_force, contact_point, kin, count, T)
+    fields = (contact_force, contact_point, out["joint_force"], out["joint_torque"], out["segment_force"],
+              out["segment_torque"])
+    return Dynamics(kin, model, soles, planted, *(_components_last(planes, batch) for planes in fields))
+
+
+def _contact_planes(body: Body, kin: Kinematics, side_force: np.ndarray, side_point: np.ndarray, count: int,
+                    T: int) -> tuple:
+    """Contact force and point planes ``(3, M, T, B)``: the feet's from the two sides ``(..., T, 2, 3)``;
+    no force elsewhere, applied at the joint origin."""
+    B, feet = body.segment_count, body.sole_segment[:, 0]
     contact_force = np.zeros((3, count, T, B))
-    contact_point = position.copy()
+    contact_point = np.moveaxis(kin.position.reshape(count, T, B, 3), -1, 0).copy()
     contact_force[..., feet] = np.moveaxis(side_force.reshape(count, T, 2, 3), -1, 0)
     contact_point[..., feet] = np.moveaxis(side_point.reshape(count, T, 2, 3), -1, 0)
-    joint_force, joint_torque = out["joint_force"], out["joint_torque"]
-    feet = np.unique(feet)
+    return contact_force, contact_point
+
+
+def _subtract_contacts(body: Body, joint_force: np.ndarray, joint_torque: np.ndarray, contact_force: np.ndarray,
+                       contact_point: np.ndarray, kin: Kinematics, count: int, T: int) -> None:
+    """The contact terms of the subtree sums, in place on planes ``(3, M, T, B)``: only the rows of
+    the feet and their ancestors change (the cross products as np.cross forms them)."""
+    B = body.segment_count
+    position = np.moveaxis(kin.position.reshape(count, T, B, 3), -1, 0)
+    feet = np.unique(body.sole_segment[:, 0])
     ground = {f: np.ascontiguousarray(contact_force[..., f]) for f in feet}
     lever = {f: np.ascontiguousarray(contact_point[..., f]) for f in feet}
     arm = np.empty(ground[feet[0]].shape)
@@ -229,5 +244,3 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
             force_row -= ground[f]
             np.subtract(lever[f], origin, out=arm)
             torque_row -= _cross_planes(arm, ground[f])
-    fields = (contact_force, contact_point, joint_force, joint_torque, out["segment_force"], out["segment_torque"])
-    return Dynamics(kin, model, soles, planted, *(_components_last(planes, batch) for planes in fields))

@@ -227,7 +227,6 @@ def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> K
     for name in keep_fields:
         states = T - 1 if name in ("joint_step", "position_step") else T
         kept[name] = np.empty(leads.get(name, (3,)) + (count, states) + (() if name.startswith("root_") else (B,)))
-    parents = body.parents[1:]  # of every segment but the root (segment 0)
     for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=1):
         where, keep = (slice(m0, m1), slice(s0, s1)), slice(s0 - w0, s1 - w0)
         steps_where, kept_steps = (where[0], slice(s0, min(s1, T - 1))), slice(s0 - w0, min(s1, T - 1) - w0)
@@ -255,9 +254,10 @@ def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> K
         step = _qmul_planes(quat[:, :, 1:], quat[:, :, :-1], conj_b=True)
         half_omega = _qrotvec_planes(step, 1.0 / dt)
         # Joint step in world: R_t rotvec(rel_t^-1 rel_t+1) = rotvec(step[parent]^-1 step[b]) (rel = parent^-1 q).
-        joint_step = np.empty_like(half_omega)
+        # Over all B segments (the root "relative to itself", then replaced): whole contiguous
+        # planes run several times faster than the strided views of segments 1..B-1.
+        joint_step = _qrotvec_planes(_qmul_planes(step[..., tree.parents], step, conj_a=True))
         joint_step[..., 0] = half_omega[..., 0] * dt
-        joint_step[..., 1:] = _qrotvec_planes(_qmul_planes(step[..., parents], step[..., 1:], conj_a=True))
         put("joint_step", joint_step, kept_steps, steps_where)
         angular_velocity, angular_acceleration = _from_half_steps(half_omega, dt)
         put("angular_velocity", angular_velocity)
