@@ -6,7 +6,7 @@ from assimilate.engine.body import GRAVITY
 from assimilate.engine.contact import ContactModel
 from assimilate.engine.costs import transition_costs
 from assimilate.engine.dynamics import inverse_dynamics
-from assimilate.engine.kinematics import kinematics
+from assimilate.engine.kinematics import FIELDS, kinematics
 from assimilate.engine.motion import Motion
 
 from synthetic import body, smooth_random, still, with_rotation
@@ -151,6 +151,23 @@ def test_a_batch_of_motions_equals_each_motion_alone():
         np.testing.assert_allclose(together.g_tau[n], alone.g_tau, rtol=1e-10, atol=1e-9)
         np.testing.assert_allclose(together.g_phi[n], alone.g_phi, rtol=1e-10, atol=1e-9)
         np.testing.assert_allclose(together.h_N[n], alone.h_N, rtol=1e-10, atol=1e-9)
+
+
+def test_kinematics_not_kept_by_inverse_dynamics_are_computed_on_demand_equal_to_the_eager_ones():
+    b = body()
+    motion = smooth_random(b, states=1100, seed=5, batch=(2,))  # longer than a chunk: windows are stitched
+    eager = kinematics(b, motion)
+    lazy = inverse_dynamics(b, motion, ContactModel()).kinematics
+    assert "rotation" not in lazy._fields  # inverse dynamics keeps only what the contacts and costs read
+    for name in FIELDS:
+        value = getattr(lazy, name)
+        assert value.shape == getattr(eager, name).shape, name
+        np.testing.assert_array_equal(value, getattr(eager, name), err_msg=name)
+    assert eager.rotation.shape == (2, 1100, b.segment_count, 3, 3)
+    assert eager.root_velocity.shape == (2, 1100, 3) and eager.joint_step.shape == (2, 1099, b.segment_count, 3)
+    root = eager.position[..., 0, :]  # state velocities: the mean of the neighbouring half steps
+    np.testing.assert_allclose(eager.root_velocity[:, 1:-1], (root[:, 2:] - root[:, :-2]) / (2 * motion.dt),
+                               rtol=1e-9, atol=1e-12)
 
 
 def test_costs_follow_the_paper_equations():
