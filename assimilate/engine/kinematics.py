@@ -11,7 +11,9 @@ before this, when the states are made (:mod:`motion`).
 Implementation: the work runs over chunks of about :data:`CHUNK_STATES` states (whole short motions
 of a batch, or overlapping windows of a long clip: each window carries one neighbouring state on
 either side for the derivatives), in component-first arrays (see :mod:`rotations`), so that the
-working set stays in cache and long clips need little memory beyond their results.
+working set stays in cache and long clips need little memory beyond their results. The results
+are stored in that layout too (``(C..., M, T, B)``; the fields are views in the documented shapes),
+and a caller can keep only the fields it reads (:class:`Kinematics` computes the others on demand).
 """
 from __future__ import annotations
 
