@@ -10,11 +10,21 @@ Choices (docs/MODEL.md):
 
 - The objective is summed over all transitions and solved for the whole motion at once. The
   variables are, per part, an *amplitude*: how far that part's joints move away from the motion's
-  mean pose (1 = as in M_T). A strong character can afford wider swings, a weak one narrower. The
-  amplitudes ease in after I and out before G (0.3 s cosine ramps), so I and G stay exactly as
-  they are, and so does the root's ground path (horizontal position and heading): the character
-  still goes where M_T goes. The root's height follows the planted feet (scaled legs still stand on
-  the floor). Solving for all states together (rather than state after state) keeps neighbouring states
+  mean pose (1 = as in M_T); the pelvis's amplitude scales the root's rotation about its own
+  smoothed path (Gaussian, 0.3 s), so the walk keeps its heading and only the sway is scaled. One
+  more variable, the *bob*, scales the root height's deviation from its smoothed path (how much
+  the body rises and falls with each step). A strong character can afford wider swings, a weak
+  one narrower ones and a flatter walk. All ease in after I and out before G (0.3 s cosine
+  ramps), so I and G stay exactly as they are, and so does the root's ground path (horizontal
+  position): the character still goes where M_T goes.
+- The feet follow the body: each leg is solved analytically (hip, knee, ankle) so that its ankle
+  and foot go to M_T's while the foot is down there (soles planted exactly where M_T plants them,
+  wherever the hip now is, as far as the leg reaches), and through each swing ease from the
+  scaled leg's own path (halfway) back to the next foothold (a cosine over the whole swing): the
+  knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed,
+  then the leg turns about the hip by the least rotation onto the point; the toes go with the
+  foot. A leg's amplitudes therefore shape its swing; its stance follows the pelvis and the bob.
+  Solving for all states together (rather than state after state) keeps neighbouring states
   consistent: scaling one state alone would only make its accelerations jump.
 - Each muscle's and segment's term is divided by its own mean load in M_T (the objective is
   dimensionless and a hand counts as much as a thigh), and the absolute values are smoothed
@@ -26,13 +36,13 @@ Choices (docs/MODEL.md):
   of forward-nudged motions (one part each, 0.05), minimises the objective on that linear model
   (it is convex there: a few projected Newton steps, no motion evaluated), then evaluates the
   model's step at full, half and quarter length in one batch; the best is kept only if it lowers
-  the objective. The model sees how the parts interact (a leg's amplitude changes the hip's
+  the objective. The model sees how the variables interact (a leg's amplitude changes the hip's
   load), which a per-part parabola does not, so few iterations are needed: at most 6, stopping
   when one gains less than 1 %. The objective is not smooth everywhere (a foot touching down or
   lifting off switches the ground reaction): when the combined step fails, each part's own best
   step on the model is tried instead, and a part whose own step fails is held from then on.
-  The motions of a batch share what they can: a part's rotations at an amplitude and the root's
-  height for the legs' amplitudes are computed once.
+  The motions of a batch share what they can: a part's rotations at an amplitude are computed
+  once, and the legs' solution needs the forward kinematics of the legs' chains only.
 """
 from __future__ import annotations
 
@@ -46,8 +56,8 @@ from ..costs import transition_costs
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import PART_NAMES
-from ..rotations import quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, quat_to_rotvec, \
-    rotvec_to_quat
+from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
+    quat_to_rotvec, rotvec_to_quat
 from .transitions import Evaluator
 
 SMOOTHING = 0.5        # of the normalised residual (a load over its mean): smooth near the optimum
@@ -59,6 +69,8 @@ LARGEST_STEP = 0.3     # largest change of one amplitude in one iteration
 TOLERANCE = 1e-2       # stop when an iteration lowers the objective by less than this fraction
 TRIAL_LENGTHS = (1.0, 0.5, 0.25)
 SINK_TOLERANCE = 1.5e-3  # m: no step may push a sole point deeper below the floor than M_T has it, beyond this
+SMOOTH_SECONDS = 0.3   # the root's height and rotation are scaled about paths low-passed this much (Gaussian sigma)
+HINGE_SHARE = 0.02     # a knee bends about its plane's normal, plus this much of its hinge (for a straight leg)
 
 
 @dataclass(frozen=True)
@@ -67,29 +79,20 @@ class Adaptation:
 
     motion: Motion
     amplitude: np.ndarray  # (T, 16) per part, 1 at I and G
+    bob: np.ndarray        # (T,) the root height's deviation from its smoothed path, 1 at I and G
     objective_before: float
     objective_after: float
 
 
 def _part_index(body: Body) -> np.ndarray:
-    """``(B,)`` index into PART_NAMES of each segment's host part (the root keeps -1: never scaled)."""
-    index = np.array([PART_NAMES.index(h) for h in body.host_part])
-    index[0] = -1
-    return index
+    """``(B,)`` index into PART_NAMES of each segment's host part (the root belongs to the pelvis)."""
+    return np.array([PART_NAMES.index(h) for h in body.host_part])
 
 
 def _mean_pose(rotation: np.ndarray) -> np.ndarray:
     """``(B, 4)`` the mean rotation of each segment over a sequence ``(T, B, 4)`` (normalised average)."""
     continuous = quat_make_continuous(rotation, axis=0)
     return quat_normalize(continuous.mean(axis=0))
-
-
-def _apply(mean: np.ndarray, deviation: np.ndarray, part_of: np.ndarray, amplitude: np.ndarray,
-           rotation: np.ndarray) -> np.ndarray:
-    """Rotations ``(N, B, 4)`` with each segment's deviation from ``mean`` scaled by its part's amplitude."""
-    scale = np.where(part_of >= 0, amplitude[..., np.maximum(part_of, 0)], 1.0)  # (N, B)
-    scaled = quat_multiply(mean, rotvec_to_quat(deviation * scale[..., None]))
-    return np.where((part_of < 0)[:, None], rotation, scaled)
 
 
 def ramp(T: int, dt: float, seconds: float = RAMP_SECONDS) -> np.ndarray:
@@ -99,23 +102,183 @@ def ramp(T: int, dt: float, seconds: float = RAMP_SECONDS) -> np.ndarray:
     return np.where(edge >= 1.0, 1.0, 0.5 - 0.5 * np.cos(np.pi * np.clip(edge, 0.0, 1.0)))
 
 
-def _sole_parts(body: Body, part_of: np.ndarray) -> np.ndarray:
-    """``(16,)`` bool: the parts on the way from the root to a sole point (only they move the soles)."""
-    on_path = np.zeros(body.segment_count, bool)
-    for seg in np.unique(body.sole_segment):
-        while seg >= 0:
-            on_path[seg] = True
-            seg = body.parents[seg]
-    parts = np.zeros(len(PART_NAMES), bool)
-    parts[part_of[on_path & (part_of >= 0)]] = True
-    return parts
+def smoothed(values: np.ndarray, dt: float, seconds: float = SMOOTH_SECONDS) -> np.ndarray:
+    """``values (T, ...)`` low-passed along the states: a Gaussian of ``seconds`` standard deviation,
+    the first and last states repeated beyond the ends."""
+    sigma = seconds / dt
+    radius = int(np.ceil(3.0 * sigma))
+    kernel = np.exp(-0.5 * (np.arange(-radius, radius + 1) / max(sigma, 1e-9)) ** 2)
+    kernel /= kernel.sum()
+    padded = np.concatenate((np.repeat(values[:1], radius, 0), values, np.repeat(values[-1:], radius, 0)))
+    windows = np.lib.stride_tricks.sliding_window_view(padded, len(kernel), axis=0)  # (T, ..., K)
+    return windows @ kernel
+
+
+def stance_weight(planted: np.ndarray) -> np.ndarray:
+    """``(T,)`` 1 while a foot is down (``planted (T,)``); through each swing it eases to 0 and back
+    (a cosine over the whole swing, 0 halfway), so the foot leaves and reaches its footholds smoothly.
+    A swing at an end of the motion eases only towards its foothold."""
+    T = len(planted)
+    weight = planted.astype(float)
+    if not planted.any():
+        return weight
+    edges = np.diff(np.concatenate(([0], (~planted).astype(int), [0])))
+    for start, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # swing states [start, end)
+        phase = (np.arange(start, end) - start + 1) / (end - start + 1)  # (0, 1) through the swing
+        if start == 0:      # the foot reaches its first foothold
+            weight[start:end] = 0.5 - 0.5 * np.cos(np.pi * phase)
+        elif end == T:      # it leaves its last one
+            weight[start:end] = 0.5 + 0.5 * np.cos(np.pi * phase)
+        else:
+            weight[start:end] = 0.5 + 0.5 * np.cos(2 * np.pi * phase)
+    return weight
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``v (..., 3)`` rotated by unit quaternions ``q (..., 4)``."""
+    u, w = q[..., 1:], q[..., :1]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(norm, 1e-12)
+
+
+@dataclass(frozen=True)
+class _Leg:
+    """One leg's chain: the top segments of thigh, calf and foot (their joint origins are hip,
+    knee and ankle), their parents, the foot's index in ``planted`` and the knee's hinge axis in
+    the frame of the calf's parent (from M_T, for a leg too straight to say which way it bends)."""
+
+    side: int
+    thigh: int
+    calf: int
+    foot: int
+    hinge: np.ndarray
+    toes: np.ndarray  # the foot's other segments (toes): their rotations go to M_T's with the foot's
+
+
+def _legs(body: Body, rotation_frames: np.ndarray, position: np.ndarray) -> list:
+    """The legs of ``body`` whose thigh, calf and foot parts form a chain (M_T's world frames
+    ``(T, B, 3, 3)`` and joint origins ``(T, B, 3)`` give each knee's hinge)."""
+    legs = []
+    host, parents = body.host_part, body.parents
+    for side, suffix in enumerate(("_l", "_r")):
+        def top(part, parent_part):
+            tops = [b for b in range(body.segment_count)
+                    if host[b] == part + suffix and parents[b] >= 0 and host[parents[b]] == parent_part]
+            return tops[0] if len(tops) == 1 else None
+        thigh = top("thigh", "pelvis")
+        calf = top("calf", "thigh" + suffix)
+        foot = top("foot", "calf" + suffix)
+        if None in (thigh, calf, foot):
+            continue
+        hip, knee, ankle = position[:, thigh], position[:, calf], position[:, foot]
+        normal = np.cross(knee - hip, ankle - knee)  # (T, 3), longer the more the knee bends
+        local = np.einsum("tji,tj->i", rotation_frames[:, parents[calf]], normal)
+        if np.linalg.norm(local) < 1e-9:
+            continue  # a leg that never bends: nothing to say how it would
+        toes = np.array([b for b in range(body.segment_count) if host[b] == "foot" + suffix and b != foot], int)
+        legs.append(_Leg(side, thigh, calf, foot, local / np.linalg.norm(local), toes))
+    return legs
+
+
+def _leg_kinematics(body: Body, legs: list, rest: np.ndarray, motion: Motion) -> tuple:
+    """World quaternions ``(..., T, B, 4)`` and joint origins ``(..., T, B, 3)`` of the segments from
+    the root down to each leg's foot (the others' entries are left unset): forward kinematics of
+    only what the legs' solution needs."""
+    parents, offset = body.parents, body.joint_offset
+    path = sorted({s for leg in legs for s in _ancestors(parents, leg.foot)})
+    quat = np.empty(motion.rotation.shape)
+    position = np.empty(motion.rotation.shape[:-1] + (3,))
+    for seg in path:  # parents first
+        local = quat_multiply(rest[seg], motion.rotation[..., seg, :])
+        if parents[seg] < 0:
+            quat[..., seg, :], position[..., seg, :] = local, motion.root_position
+        else:
+            up = quat[..., parents[seg], :]
+            quat[..., seg, :] = quat_multiply(up, local)
+            reach = _rotate(up, np.broadcast_to(offset[seg], up.shape[:-1] + (3,)))
+            position[..., seg, :] = position[..., parents[seg], :] + reach
+    return quat, position
+
+
+def _ancestors(parents: np.ndarray, seg: int) -> list:
+    """``seg`` and the segments above it up to the root."""
+    out = []
+    while seg >= 0:
+        out.append(int(seg))
+        seg = parents[seg]
+    return out
+
+
+def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
+                position: np.ndarray, target: dict, weight: dict) -> np.ndarray:
+    """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
+    goes ``weight`` (per leg, ``(T,)``) of the way from where the candidate (world quaternions
+    ``quat`` and joint origins from its forward kinematics) has it to ``target`` (M_T's
+    ankle position ``(T, 3)``, foot world rotation ``(T, 4)`` and toe rotations ``(T, n, 4)``):
+    the knee bends about its hinge until hip and ankle are as far apart as needed (as near as it
+    can), the leg then turns about the hip (the least rotation) onto the point, and the foot's
+    world rotation and its toes' go the same share of the way to M_T's. Where ``weight`` is 1 and
+    the hip is near enough, the foot is exactly where and as M_T has it."""
+    out = rotation.copy()
+    parents = body.parents
+    for leg in legs:
+        w = weight[leg.side][:, None]
+        goal_ankle, goal_foot, goal_toes = target[leg.side]
+        hip, knee, ankle = position[..., leg.thigh, :], position[..., leg.calf, :], position[..., leg.foot, :]
+        aim = ankle + w * (goal_ankle - ankle)
+        # the knee: about the plane's normal (the hinge where the leg is nearly straight), by the
+        # angle that makes |hip -> ankle| = |hip -> aim|
+        v, u = knee - hip, ankle - knee
+        hinge = _rotate(quat[..., parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
+        hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
+        n = _unit(np.cross(v, u) + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
+                  * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
+        along = np.sum(n * u, axis=-1, keepdims=True) * n
+        across = u - along
+        a = np.sum(v * across, axis=-1)
+        b = np.sum(v * np.cross(n, across), axis=-1)
+        wanted = 0.5 * (np.sum((aim - hip) ** 2, axis=-1) - np.sum(v * v, axis=-1) - np.sum(u * u, axis=-1)) \
+            - np.sum(v * along, axis=-1)
+        size = np.maximum(np.hypot(a, b), 1e-12)
+        phase, spread = np.arctan2(b, a), np.arccos(np.clip(wanted / size, -1.0, 1.0))
+        roots = np.stack((phase + spread, phase - spread))
+        roots = (roots + np.pi) % (2 * np.pi) - np.pi
+        angle = np.where(np.abs(roots[0]) <= np.abs(roots[1]), roots[0], roots[1])
+        bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
+        bent = knee + _rotate(bend, u)
+        # the leg about the hip: the least rotation taking the bent ankle onto the aim
+        e1, e2 = _unit(bent - hip), _unit(aim - hip)
+        swing = quat_normalize(np.concatenate(((1.0 + np.sum(e1 * e2, -1))[..., None], np.cross(e1, e2)), -1))
+        # back to rotations relative to each parent (world = parent * rest * rotation)
+        frame = quat_multiply(quat[..., parents[leg.thigh], :], rest[leg.thigh])
+        out[..., leg.thigh, :] = quat_multiply(quat_multiply(quat_conjugate(frame), quat_multiply(swing, frame)),
+                                               rotation[..., leg.thigh, :])
+        frame = quat_multiply(quat[..., parents[leg.calf], :], rest[leg.calf])
+        out[..., leg.calf, :] = quat_multiply(quat_multiply(quat_conjugate(frame), quat_multiply(bend, frame)),
+                                              rotation[..., leg.calf, :])
+        moved = quat_multiply(swing, bend)
+        foot = quat_multiply(moved, quat[..., leg.foot, :])
+        goal = goal_foot * np.where(np.sum(goal_foot * foot, -1, keepdims=True) < 0, -1.0, 1.0)
+        foot = quat_normalize(foot + w * (goal - foot))
+        frame = quat_multiply(quat_multiply(moved, quat[..., parents[leg.foot], :]), rest[leg.foot])
+        out[..., leg.foot, :] = quat_multiply(quat_conjugate(frame), foot)
+        if leg.toes.size:
+            toes = rotation[..., leg.toes, :]
+            goal = goal_toes * np.where(np.sum(goal_toes * toes, -1, keepdims=True) < 0, -1.0, 1.0)
+            out[..., leg.toes, :] = quat_normalize(toes + w[..., None] * (goal - toes))
+    return out
 
 
 @dataclass(frozen=True)
 class _Problem:
     """The adaptation objective in pieces (see :func:`adaptation_problem`).
 
-    ``terms(amplitude (N, 16)) -> (N, R)``: every term before it is summed: the normalised load
+    ``terms(amplitude (N, V)) -> (N, R)``: every term before it is summed: the normalised load
     mismatch of each muscle and segment in each transition (the first ``smooth_count``, smoothed
     absolute values) and each sole point's depth below the floor beyond M_T's in each state (the
     rest, squared where positive). ``value(terms (N, R)) -> (N,)`` sums them into the objective.
@@ -144,10 +307,14 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     body_std, body = standard.body, character.body
     T, dt = motion.state_count, motion.dt
     part_of = _part_index(body)
-    mean = _mean_pose(motion.rotation)
-    deviation = quat_to_rotvec(quat_multiply(quat_conjugate(mean), motion.rotation))  # (T, B, 3)
+    # each segment's rotation is scaled about a centre: its mean pose, the root about its own
+    # smoothed path (so the walk keeps its heading and only the pelvis's sway is scaled)
+    centre = np.broadcast_to(_mean_pose(motion.rotation), motion.rotation.shape).copy()
+    centre[:, 0] = quat_normalize(smoothed(quat_make_continuous(motion.rotation[:, 0], axis=0), dt))
+    deviation = quat_to_rotvec(quat_multiply(quat_conjugate(centre), motion.rotation))  # (T, B, 3)
     weight = ramp(T, dt)
     root = motion.root_position
+    height_path = smoothed(root[:, 2], dt)
     std_dyn = standard.dynamics(motion)
     std = transition_costs(std_dyn)
     target_tau = std.g_tau / body_std.C_m   # (T-1, B)
@@ -161,16 +328,17 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     std_soles = sole_positions(body_std, std_kin.position, std_kin.rotation)
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
 
-    planted = std_dyn.planted  # (T, 2, 3)
-    times = np.arange(T)
-    has_contact = planted.any(axis=(-1, -2))
-    sole_parts = _sole_parts(body, part_of)
-    lifts = {}  # the root's lift depends only on the amplitudes of the parts that move the soles
+    quat0, frames0, position0 = forward_kinematics(body, motion)
+    legs = _legs(body, frames0, position0)
+    rest = matrix_to_quat(body.rest_rotation)
+    planted = std_dyn.planted.any(axis=-1)  # (T, 2) feet down in M_T
+    stance = {leg.side: stance_weight(planted[:, leg.side]) for leg in legs}
+    target = {leg.side: (position0[:, leg.foot], quat0[:, leg.foot], motion.rotation[:, leg.toes]) for leg in legs}
     part_segments = [np.flatnonzero(part_of == p) for p in range(len(PART_NAMES))]
     blocks = {}  # (part, amplitude) -> the part's segment rotations (T, n, 4): nudges change one part
 
     def rotations(amplitude: np.ndarray) -> np.ndarray:
-        """:func:`_apply` per part, each (part, amplitude) computed once."""
+        """Each part's rotations with their deviations scaled, each (part, amplitude) computed once."""
         rotation = np.repeat(motion.rotation[None], len(amplitude), axis=0)
         for p, segments in enumerate(part_segments):
             if not segments.size:
@@ -179,34 +347,30 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
                 key = (p, float(value))
                 if key not in blocks:
                     per_state = 1.0 + (value - 1.0) * weight  # (T,)
-                    blocks[key] = quat_multiply(mean[segments], rotvec_to_quat(
+                    blocks[key] = quat_multiply(centre[:, segments], rotvec_to_quat(
                         deviation[:, segments] * per_state[:, None, None]))
                 rotation[row][:, segments] = blocks[key]
         return rotation
 
     def candidates(amplitude: np.ndarray) -> Motion:
-        """The motions ``(N, T)`` for N amplitude vectors ``(N, 16)``, ramped to 1 at I and G.
+        """The motions ``(N, T)`` for N variable vectors ``(N, 17)`` (16 part amplitudes, then the
+        root's bob), ramped to 1 at I and G.
 
-        The root keeps its ground path; its height follows the planted sole points back to where
-        they are in M_T (interpolated through flight), so scaled legs still stand on the floor.
+        The root keeps its ground path; its height's deviation from its smoothed path is scaled by
+        the bob; the legs then reach for M_T's footholds (see :func:`_solve_legs`).
         """
         amplitude = np.asarray(amplitude, float)
         n = len(amplitude)
-        rotation = rotations(amplitude)
-        keys = [row[sole_parts].tobytes() for row in amplitude]
-        new = [c for c, key in enumerate(keys) if key not in lifts]
-        new = [c for i, c in enumerate(new) if keys[c] not in [keys[d] for d in new[:i]]]
-        if new:
-            moved = Motion(dt, np.broadcast_to(root, (len(new),) + root.shape), rotation[new])
-            _, frames, position = forward_kinematics(body, moved)
-            rise = (std_soles[..., 2] - sole_positions(body, position, frames)[..., 2])  # (n, T, 2, 3)
-            lift = np.where(planted, rise, 0.0).sum((-1, -2)) / np.maximum(planted.sum((-1, -2)), 1)
-            if has_contact.any() and not has_contact.all():
-                lift = np.stack([np.interp(times, times[has_contact], row[has_contact]) for row in lift])
-            for c, row in zip(new, lift * weight[None]):
-                lifts[keys[c]] = row
+        rotation = rotations(amplitude[:, :len(PART_NAMES)])
         new_root = np.broadcast_to(root, (n,) + root.shape).copy()
-        new_root[..., 2] += np.stack([lifts[key] for key in keys])
+        bob = 1.0 + (amplitude[:, -1:] - 1.0) * weight[None]  # (n, T)
+        new_root[..., 2] = height_path + bob * (root[:, 2] - height_path)
+        moved = np.flatnonzero(np.any(amplitude != 1.0, axis=1))  # all 1: M_T itself
+        rotation[~np.isin(np.arange(n), moved)] = motion.rotation
+        new_root[~np.isin(np.arange(n), moved)] = root
+        if moved.size and legs:
+            quat, position = _leg_kinematics(body, legs, rest, Motion(dt, new_root[moved], rotation[moved]))
+            rotation[moved] = _solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance)
         return Motion(dt, new_root, rotation)
 
     def all_terms(amplitude: np.ndarray) -> np.ndarray:
@@ -315,7 +479,7 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     fraction ``tolerance`` of the objective.
     """
     problem = _problem(standard, character, motion)
-    T, dt, parts = motion.state_count, motion.dt, len(PART_NAMES)
+    T, dt, parts = motion.state_count, motion.dt, len(PART_NAMES) + 1  # the parts, then the bob
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
     free = np.ones(parts, bool)
@@ -366,4 +530,5 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         first = last = float(problem.objective(amplitude[None])[0])
     adapted = problem.candidates(amplitude[None])
     per_state = 1.0 + (amplitude[None, :] - 1.0) * weight[:, None]
-    return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state, first, last)
+    return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state[:, :-1], per_state[:, -1],
+                      first, last)
