@@ -77,16 +77,16 @@ def test_strong_muscles_widen_the_arm_swing():
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: with the root's ground path kept, the legs' segment power "
-                   "is set by the walk's travel, so a per-part amplitude cannot lower it (see docs/MODEL.md)")
+@pytest.mark.xfail(strict=True, reason="not reproduced: a wider or narrower leg swing is a sharp minimum of the "
+                   "objective at 1 (toes' segment terms, the legs' muscle terms; see docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in LEGS) > 1.01 * sum(rom["standard"][p] for p in LEGS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: weak segments change the arms here, the legs stay "
-                   "(see docs/MODEL.md)")
+@pytest.mark.xfail(strict=True, reason="not reproduced: weak segments walk flatter and the legs change (4 %), "
+                   "but the arms change more (12 %; see docs/MODEL.md)")
 def test_weak_segments_change_the_legs_and_hips_more_than_the_arms():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]
