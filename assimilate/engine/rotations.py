@@ -35,6 +35,15 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
     return np.asarray(q, dtype=float) * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+def quat_rotate(q: np.ndarray, v: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """Vectors ``v (..., 3)`` rotated by unit quaternions ``q (..., 4)`` (or by their inverse)."""
+    w, u = q[..., :1], q[..., 1:]
+    if inverse:
+        u = -u
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` from unit quaternions ``(..., 4)``."""
     w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)

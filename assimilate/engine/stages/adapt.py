@@ -57,7 +57,7 @@ from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import PART_NAMES
 from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
-    quat_to_rotvec, rotvec_to_quat
+    quat_rotate, quat_to_rotvec, rotvec_to_quat
 from .transitions import Evaluator
 
 SMOOTHING = 0.5        # of the normalised residual (a load over its mean): smooth near the optimum
@@ -134,13 +134,6 @@ def stance_weight(planted: np.ndarray) -> np.ndarray:
     return weight
 
 
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``v (..., 3)`` rotated by unit quaternions ``q (..., 4)``."""
-    u, w = q[..., 1:], q[..., :1]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def _unit(v: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.maximum(norm, 1e-12)
@@ -185,35 +178,6 @@ def _legs(body: Body, rotation_frames: np.ndarray, position: np.ndarray) -> list
     return legs
 
 
-def _leg_kinematics(body: Body, legs: list, rest: np.ndarray, motion: Motion) -> tuple:
-    """World quaternions ``(..., T, B, 4)`` and joint origins ``(..., T, B, 3)`` of the segments from
-    the root down to each leg's foot (the others' entries are left unset): forward kinematics of
-    only what the legs' solution needs."""
-    parents, offset = body.parents, body.joint_offset
-    path = sorted({s for leg in legs for s in _ancestors(parents, leg.foot)})
-    quat = np.empty(motion.rotation.shape)
-    position = np.empty(motion.rotation.shape[:-1] + (3,))
-    for seg in path:  # parents first
-        local = quat_multiply(rest[seg], motion.rotation[..., seg, :])
-        if parents[seg] < 0:
-            quat[..., seg, :], position[..., seg, :] = local, motion.root_position
-        else:
-            up = quat[..., parents[seg], :]
-            quat[..., seg, :] = quat_multiply(up, local)
-            reach = _rotate(up, np.broadcast_to(offset[seg], up.shape[:-1] + (3,)))
-            position[..., seg, :] = position[..., parents[seg], :] + reach
-    return quat, position
-
-
-def _ancestors(parents: np.ndarray, seg: int) -> list:
-    """``seg`` and the segments above it up to the root."""
-    out = []
-    while seg >= 0:
-        out.append(int(seg))
-        seg = parents[seg]
-    return out
-
-
 def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
                 position: np.ndarray, target: dict, weight: dict) -> np.ndarray:
     """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
@@ -234,7 +198,7 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
         # the knee: about the plane's normal (the hinge where the leg is nearly straight), by the
         # angle that makes |hip -> ankle| = |hip -> aim|
         v, u = knee - hip, ankle - knee
-        hinge = _rotate(quat[..., parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
+        hinge = quat_rotate(quat[..., parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
         hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
         n = _unit(np.cross(v, u) + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
                   * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
@@ -250,7 +214,7 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
         roots = (roots + np.pi) % (2 * np.pi) - np.pi
         angle = np.where(np.abs(roots[0]) <= np.abs(roots[1]), roots[0], roots[1])
         bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
-        bent = knee + _rotate(bend, u)
+        bent = knee + quat_rotate(bend, u)
         # the leg about the hip: the least rotation taking the bent ankle onto the aim
         e1, e2 = _unit(bent - hip), _unit(aim - hip)
         swing = quat_normalize(np.concatenate(((1.0 + np.sum(e1 * e2, -1))[..., None], np.cross(e1, e2)), -1))
@@ -368,7 +332,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         rotation[~np.isin(np.arange(n), moved)] = motion.rotation
         new_root[~np.isin(np.arange(n), moved)] = root
         if moved.size and legs:
-            quat, position = _leg_kinematics(body, legs, rest, Motion(dt, new_root[moved], rotation[moved]))
+            quat, _, position = forward_kinematics(body, Motion(dt, new_root[moved], rotation[moved]))
             rotation[moved] = _solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance)
         return Motion(dt, new_root, rotation)
 
