@@ -147,8 +147,8 @@ def _planes_of(kin: Kinematics, names, where=(Ellipsis,)) -> dict:
     return out
 
 
-def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: contact.ContactModel | None = None
-                     ) -> Dynamics:
+def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: contact.ContactModel | None = None,
+                     planted: np.ndarray | None = None) -> Dynamics:
     """Joint forces and torques, ground reaction and residual for a motion.
 
     Args:
@@ -156,6 +156,8 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
         motion: states ``(..., T)`` or their precomputed kinematics.
         contact_model: floor and thresholds; ``None`` fits one to this motion (:func:`contact.calibrate`),
             which is right for a captured clip and wrong for a motion that never touches the ground.
+        planted: ``(T, 2, 3)`` (or ``(..., T, 2, 3)``) which sole points are on the ground, instead
+            of detecting them: for variations of a motion whose feet keep its contacts (adapt).
     """
     constants = _Constants(body)
     seg = body.sole_segment
@@ -206,7 +208,10 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
                                  for name in ("total_force", "total_moment"))
     speed = contact._horizontal_speed(soles, kin.dt)  # once, for the fit and the detection
     model = contact_model if contact_model is not None else contact._calibrate(soles, kin.dt, speed)
-    planted = contact._detect(model, soles, kin.dt, speed)
+    if planted is None:
+        planted = contact._detect(model, soles, kin.dt, speed)
+    else:
+        planted = np.broadcast_to(np.asarray(planted, bool), soles.shape[:-1])
     side_force, side_point = contact.ground_reaction(model, planted, soles, total_force, total_moment)
     contact_force, contact_point = _contact_planes(body, kin, side_force, side_point, count, T)
     _subtract_contacts(body, out["joint_force"], out["joint_torque"], contact_force, contact_point, kin, count, T)

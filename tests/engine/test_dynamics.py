@@ -170,6 +170,20 @@ def test_kinematics_not_kept_by_inverse_dynamics_are_computed_on_demand_equal_to
                                rtol=1e-9, atol=1e-12)
 
 
+def test_given_contacts_replace_the_detected_ones():
+    b = body()
+    motion = smooth_random(b, states=30, seed=6)
+    detected = inverse_dynamics(b, motion, ContactModel())
+    assert detected.planted.any()  # the random motion stands on the floor part of the time
+    again = inverse_dynamics(b, motion, ContactModel(), planted=detected.planted)
+    np.testing.assert_array_equal(again.joint_torque, detected.joint_torque)
+    airborne = inverse_dynamics(b, motion, ContactModel(), planted=np.zeros((30, 2, 3), bool))
+    assert not airborne.contact_force.any() and not airborne.planted.any()
+    # with no contact the residual at the root carries everything the ground carried before
+    np.testing.assert_allclose(airborne.residual_force, detected.residual_force + detected.contact_force.sum(-2),
+                               atol=1e-9)
+
+
 def test_costs_follow_the_paper_equations():
     b = body()
     motion = smooth_random(b, states=30, seed=8)

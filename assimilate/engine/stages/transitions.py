@@ -29,9 +29,10 @@ class Evaluator:
     body: Body
     contact: ContactModel
 
-    def dynamics(self, motion: Motion) -> Dynamics:
-        """Inverse dynamics of a sequence ``(T)`` or batch ``(N, T)`` on this body and floor."""
-        return inverse_dynamics(self.body, motion, self.contact)
+    def dynamics(self, motion: Motion, planted: np.ndarray | None = None) -> Dynamics:
+        """Inverse dynamics of a sequence ``(T)`` or batch ``(N, T)`` on this body and floor (contacts
+        detected, or the sole points ``planted (T, 2, 3)`` given)."""
+        return inverse_dynamics(self.body, motion, self.contact, planted)
 
     def costs(self, windows: Motion) -> TransitionCosts:
         """Per-transition, per-segment costs ``(N, W-1, B)`` of a batch of windows ``(N, W)``."""
