@@ -12,10 +12,13 @@ from conftest import REPO, require_clip  # noqa: E402
 
 from assimilate.blender.bvh import new_empty_scene  # noqa: E402
 from assimilate.blender.clips import analyse_bvh  # noqa: E402
+from assimilate.engine.contact import sole_positions  # noqa: E402
+from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.parts import load_preset  # noqa: E402
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
 from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
+from assimilate.engine.stages.transitions import Evaluator  # noqa: E402
 
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
 ARMS = ("upperarm_l", "upperarm_r", "forearm_l", "forearm_r")
@@ -71,22 +74,40 @@ def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_sourc
         assert np.isfinite(list(quality.values())).all()
 
 
+def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_them():
+    analysis, _, _, generation = experiment()
+    body = analysis.body
+    standard = generation.adapted["standard"]
+    planted = Evaluator(body, generation.contact).dynamics(standard).planted.all(axis=-1)  # (T, 2) whole soles down
+    _, frames, position = forward_kinematics(body, standard)
+    reference = sole_positions(body, position, frames)  # (T, 2, 3, 3)
+    for name in ("strong-muscles", "weak-segments"):
+        motion = generation.adapted[name]
+        _, frames, position = forward_kinematics(body, motion)
+        slip = np.linalg.norm(sole_positions(body, position, frames) - reference, axis=-1).max(axis=-1)  # (T, 2)
+        assert planted.sum() > 20  # the walk's feet are down most of the time
+        # exactly where the leg reaches; a straight leg may fall a few millimetres short
+        assert np.mean(slip[planted] < 1e-6) > 0.98 and slip[planted].max() < 0.01, name  # m
+        turned = quat_to_rotvec(quat_multiply(quat_conjugate(standard.rotation), motion.rotation))
+        assert np.degrees(np.linalg.norm(turned, axis=-1)).max() > 2.0, name  # the body did change
+
+
 def test_strong_muscles_widen_the_arm_swing():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: a wider or narrower leg swing is a sharp minimum of the "
-                   "objective at 1 (toes' segment terms, the legs' muscle terms; see docs/MODEL.md)")
+@pytest.mark.xfail(strict=True, reason="not reproduced: with the feet on M_T's footholds the legs' muscle power "
+                   "is in the stance, which the leg amplitudes do not change (see docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in LEGS) > 1.01 * sum(rom["standard"][p] for p in LEGS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: weak segments walk flatter and the legs change (4 %), "
-                   "but the arms change more (12 %; see docs/MODEL.md)")
+@pytest.mark.xfail(strict=True, reason="not reproduced: the legs' load is set by the walk's travel over planted "
+                   "feet; an arm lowers its own by swinging less (see docs/MODEL.md)")
 def test_weak_segments_change_the_legs_and_hips_more_than_the_arms():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]

@@ -11,19 +11,23 @@ Choices (docs/MODEL.md):
 - The objective is summed over all transitions and solved for the whole motion at once. The
   variables are, per part, an *amplitude*: how far that part's joints move away from the motion's
   mean pose (1 = as in M_T); the pelvis's amplitude scales the root's rotation about its own
-  smoothed path (Gaussian, 0.3 s), so the walk keeps its heading and only the sway is scaled. One
-  more variable, the *bob*, scales the root height's deviation from its smoothed path (how much
-  the body rises and falls with each step). A strong character can afford wider swings, a weak
-  one narrower ones and a flatter walk. All ease in after I and out before G (0.3 s cosine
-  ramps), so I and G stay exactly as they are, and so does the root's ground path (horizontal
-  position): the character still goes where M_T goes.
+  smoothed path (Gaussian, 0.3 s), so the walk keeps its heading and only the sway is scaled. Two
+  more variables scale the root's position about its smoothed path: the *bob* its height (how
+  much the body rises and falls with each step), the *surge* its horizontal deviation (the
+  speeding up and slowing down within each step, and the side-to-side shift). A strong character
+  can afford wider swings, a weak one narrower ones and a steadier walk. All ease in after I and
+  out before G (0.3 s cosine ramps), so I and G stay exactly as they are, and so does the root's
+  route (its smoothed ground path): the character still goes where M_T goes, when M_T does.
 - The feet follow the body: each leg is solved analytically (hip, knee, ankle) so that its ankle
   and foot go to M_T's while the foot is down there (soles planted exactly where M_T plants them,
   wherever the hip now is, as far as the leg reaches), and through each swing ease from the
   scaled leg's own path (halfway) back to the next foothold (a cosine over the whole swing): the
   knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed,
   then the leg turns about the hip by the least rotation onto the point; the toes go with the
-  foot. A leg's amplitudes therefore shape its swing; its stance follows the pelvis and the bob.
+  foot. A leg's amplitudes therefore shape its swing; its stance follows the pelvis, the bob and
+  the surge. The feet keep M_T's contacts too: the ground reaction of every candidate is shared
+  among the sole points M_T has planted (detecting them again would switch a contact on and off
+  with every millimetre the IK leaves, and make the objective jump).
   Solving for all states together (rather than state after state) keeps neighbouring states
   consistent: scaling one state alone would only make its accelerations jump.
 - Each muscle's and segment's term is divided by its own mean load in M_T (the objective is
@@ -70,6 +74,8 @@ TOLERANCE = 1e-2       # stop when an iteration lowers the objective by less tha
 TRIAL_LENGTHS = (1.0, 0.5, 0.25)
 SINK_TOLERANCE = 1.5e-3  # m: no step may push a sole point deeper below the floor than M_T has it, beyond this
 SMOOTH_SECONDS = 0.3   # the root's height and rotation are scaled about paths low-passed this much (Gaussian sigma)
+BOB, SURGE = len(PART_NAMES), len(PART_NAMES) + 1  # the root's variables, after the parts' amplitudes
+VARIABLES = len(PART_NAMES) + 2
 HINGE_SHARE = 0.02     # a knee bends about its plane's normal, plus this much of its hinge (for a straight leg)
 
 
@@ -80,6 +86,7 @@ class Adaptation:
     motion: Motion
     amplitude: np.ndarray  # (T, 16) per part, 1 at I and G
     bob: np.ndarray        # (T,) the root height's deviation from its smoothed path, 1 at I and G
+    surge: np.ndarray      # (T,) the root's horizontal deviation from its smoothed path, likewise
     objective_before: float
     objective_after: float
 
@@ -278,7 +285,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     deviation = quat_to_rotvec(quat_multiply(quat_conjugate(centre), motion.rotation))  # (T, B, 3)
     weight = ramp(T, dt)
     root = motion.root_position
-    height_path = smoothed(root[:, 2], dt)
+    route = smoothed(root, dt)  # (T, 3): bob and surge scale the root about it
     std_dyn = standard.dynamics(motion)
     std = transition_costs(std_dyn)
     target_tau = std.g_tau / body_std.C_m   # (T-1, B)
@@ -316,18 +323,19 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         return rotation
 
     def candidates(amplitude: np.ndarray) -> Motion:
-        """The motions ``(N, T)`` for N variable vectors ``(N, 17)`` (16 part amplitudes, then the
-        root's bob), ramped to 1 at I and G.
+        """The motions ``(N, T)`` for N variable vectors ``(N, 18)`` (16 part amplitudes, then the
+        root's bob and surge), ramped to 1 at I and G.
 
-        The root keeps its ground path; its height's deviation from its smoothed path is scaled by
-        the bob; the legs then reach for M_T's footholds (see :func:`_solve_legs`).
+        The root's deviation from its route is scaled, vertically by the bob and horizontally by
+        the surge; the legs then reach for M_T's footholds (see :func:`_solve_legs`).
         """
         amplitude = np.asarray(amplitude, float)
         n = len(amplitude)
         rotation = rotations(amplitude[:, :len(PART_NAMES)])
         new_root = np.broadcast_to(root, (n,) + root.shape).copy()
-        bob = 1.0 + (amplitude[:, -1:] - 1.0) * weight[None]  # (n, T)
-        new_root[..., 2] = height_path + bob * (root[:, 2] - height_path)
+        bob, surge = (1.0 + (amplitude[:, v, None] - 1.0) * weight[None] for v in (BOB, SURGE))  # (n, T)
+        new_root[..., :2] = route[:, :2] + surge[..., None] * (root[:, :2] - route[:, :2])
+        new_root[..., 2] = route[:, 2] + bob * (root[:, 2] - route[:, 2])
         moved = np.flatnonzero(np.any(amplitude != 1.0, axis=1))  # all 1: M_T itself
         rotation[~np.isin(np.arange(n), moved)] = motion.rotation
         new_root[~np.isin(np.arange(n), moved)] = root
@@ -338,7 +346,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
 
     def all_terms(amplitude: np.ndarray) -> np.ndarray:
         candidate = candidates(amplitude)
-        dyn = character.dynamics(candidate)
+        dyn = character.dynamics(candidate, std_dyn.planted)  # M_T's contacts (see the module docstring)
         costs = transition_costs(dyn)
         n = len(candidate.root_position)
         # muscles and segments; the root's residual is no muscle
@@ -352,7 +360,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
 
 
 def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion) -> tuple:
-    """``(objective, candidates)``: the batched objective of amplitudes ``(N, 16) -> (N,)`` (the
+    """``(objective, candidates)``: the batched objective of variables ``(N, VARIABLES) -> (N,)`` (the
     paper's normalised mismatch summed over transitions, plus the floor term) and the motions
     ``(N, T)`` they give."""
     problem = _problem(standard, character, motion)
@@ -441,7 +449,7 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     fraction ``tolerance`` of the objective.
     """
     problem = _problem(standard, character, motion)
-    T, dt, parts = motion.state_count, motion.dt, len(PART_NAMES) + 1  # the parts, then the bob
+    T, dt, parts = motion.state_count, motion.dt, VARIABLES
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
     free = np.ones(parts, bool)
@@ -492,5 +500,5 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         first = last = float(problem.objective(amplitude[None])[0])
     adapted = problem.candidates(amplitude[None])
     per_state = 1.0 + (amplitude[None, :] - 1.0) * weight[:, None]
-    return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state[:, :-1], per_state[:, -1],
-                      first, last)
+    return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state[:, :len(PART_NAMES)],
+                      per_state[:, BOB], per_state[:, SURGE], first, last)
