@@ -69,11 +69,15 @@ class Preset:
                 parts[part] = replace(parts[part], **{key: _positive(value, f"{key} of {part}")})
         return replace(self, parts=parts)
 
-    def to_json(self) -> dict:
+    def to_json(self, *, exact: bool = False) -> dict:
+        """The preset document :func:`preset_from_json` reads. Mass shares are rounded to 6 decimals
+        for people to read; ``exact`` keeps them as they are, so that reading the document gives
+        back an equal preset (the motion library's cache stores a body's preset this way)."""
         return {
             "name": self.name, "description": self.description, "mass_kg": self.mass,
             "height_m": self.height,
-            "parts": {p: {"mass_share": round(v.mass_share, 6), "length_m": v.length, "C_m": v.C_m, "C_b": v.C_b}
+            "parts": {p: {"mass_share": v.mass_share if exact else round(v.mass_share, 6), "length_m": v.length,
+                          "C_m": v.C_m, "C_b": v.C_b}
                       for p, v in self.parts.items()},
         }
 

@@ -67,6 +67,16 @@ def test_load_by_path_and_round_trip(tmp_path):
     assert load_preset(str(path)).parts["thigh_r"].C_m == 1.0
 
 
+def test_an_exact_document_reads_back_as_an_equal_preset():
+    """to_json rounds mass shares for people (0.24000000000000002 -> 0.24); exact keeps them."""
+    preset = standard_preset().with_strengths(C_m={"thigh_l": 1.5})
+    assert preset_from_json(preset.to_json()) != preset  # the built-in shares are 14.4 / 60 ...
+    assert preset_from_json(json.loads(json.dumps(preset.to_json(exact=True)))) == preset
+    panel = preset_from_json({"name": "odd", "height_m": None, "parts": {"head": {"mass_share": 0.13 + 1e-7},
+                                                                         "thoracic": {"mass_share": 0.24 - 1e-7}}})
+    assert preset_from_json(json.loads(json.dumps(panel.to_json(exact=True)))) == panel
+
+
 def test_missing_fields_take_the_standard_values():
     preset = preset_from_json({"name": "light", "mass_kg": 45, "height_m": None,
                                "parts": {"hand_l": {"C_b": 0.7}}})
