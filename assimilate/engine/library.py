@@ -18,9 +18,14 @@ clip at I, I and G are moved into each clip's own (levelled) frame: two states p
 all of its states. The levelling (each state's root height corrected by the capture floor's rise
 under it) is a per-state vertical shift, applied once when the features are made.
 
-Cache files (``.npz``, uncompressed so loading is a copy) hold :data:`FORMAT_VERSION` and a key:
-the SHA-256 of the clip file's bytes plus the analysis settings (rate, cut-off, units, bone map,
-preset mass). A file whose version, key or arrays do not match is rebuilt, never trusted.
+Cache files (``.npz``, uncompressed so loading is a copy) hold :data:`FORMAT_VERSION`, a key (the
+SHA-256 of the clip file's bytes plus the analysis settings: rate, cut-off, units, bone map, preset
+and its mass), the clip's states and world quantities, and its whole :class:`body.Body`: the array
+fields packed in one integer and one float array (fixed order, shapes from the segment count), the
+names, classes and host parts in the JSON header, the preset as its exact ``Preset.to_json``
+document (read back, and validated, by ``parts.preset_from_json``). Loading gives back a Body equal
+field by field to the analysis's. A file whose version, key, arrays, shapes or preset do not match
+is rebuilt, never trusted.
 """
 from __future__ import annotations
 
@@ -34,14 +39,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .body import GRAVITY, tree_depths
+from .body import GRAVITY, Body
 from .files import save_npz_atomic
 from .kinematics import forward_kinematics
 from .motion import Motion
+from .parts import preset_from_json
 from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, quat_conjugate, \
     quat_multiply, quat_to_rotvec
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the whole Body (1 held only the fields ranking reads)
 CACHE_DIR = ".assimilate-cache"
 GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed source's path is refused by run
 
@@ -50,29 +56,34 @@ GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed sour
 # Features of one clip
 
 
-@dataclass(frozen=True, eq=False)
-class LibraryBody:
-    """The body fields forward kinematics and h need (duck-types :class:`body.Body` for those)."""
-
-    segment_names: tuple
-    segment_class: tuple
-    parents: np.ndarray
-    joint_offset: np.ndarray
-    rest_rotation: np.ndarray
-    com: np.ndarray
-    mass: np.ndarray
-    inertia: np.ndarray
-
-    @property
-    def segment_count(self) -> int:
-        return len(self.segment_names)
-
-    @cached_property
-    def depth(self) -> np.ndarray:
-        return tree_depths(self.parents)
+# The Body in a cache file: names in the header, the preset as its exact document, and the array
+# fields packed in two arrays (int, float), in this order: an npz member costs ~50 us to read.
+_BODY_NAMES = ("segment_names", "segment_class", "host_part")  # (B,) strings
+_BODY_INTEGERS = ("parents", "sole_segment")
+_BODY_REALS = ("joint_offset", "rest_rotation", "mass", "com", "inertia", "length", "C_m", "C_b", "axis",
+               "sole_point")
+_BODY_ARRAYS = _BODY_INTEGERS + _BODY_REALS  # with _BODY_NAMES and the preset: every field of Body (tested)
 
 
-_BODY_ARRAYS = ("parents", "joint_offset", "rest_rotation", "com", "mass", "inertia")
+def _body_shapes(B: int) -> dict:
+    """The shape of every array field of a :class:`body.Body` of ``B`` segments."""
+    return {"parents": (B,), "sole_segment": (2, 3), "joint_offset": (B, 3), "rest_rotation": (B, 3, 3),
+            "mass": (B,), "com": (B, 3), "inertia": (B, 3, 3), "length": (B,), "C_m": (B,), "C_b": (B,),
+            "axis": (B, 3), "sole_point": (2, 3, 3)}
+
+
+def _pack(body, names) -> np.ndarray:
+    return np.concatenate([np.ravel(getattr(body, name)) for name in names])
+
+
+def _unpack(flat: np.ndarray, names, shapes: dict) -> dict | None:
+    """``{name: array of shapes[name]}`` (views of ``flat``), or None if ``flat`` is not their size."""
+    sizes = [int(np.prod(shapes[name])) for name in names]
+    if flat.ndim != 1 or flat.size != sum(sizes):
+        return None
+    return {name: part.reshape(shapes[name]) for name, part in zip(names, np.split(flat, np.cumsum(sizes)[:-1]))}
+
+
 _STATE_ARRAYS = ("source_frames", "root_position", "rotation")
 _PLANES = ("q", "p", "c", "lever", "iw", "forward")  # saved in their computed layout: loading is a copy
 
@@ -96,7 +107,7 @@ class ClipFeatures:
     key: str
     skeleton: tuple
     dt: float
-    body: LibraryBody
+    body: Body
     source_frames: np.ndarray
     root_position: np.ndarray
     rotation: np.ndarray
@@ -145,13 +156,11 @@ class ClipFeatures:
 def features_from_analysis(analysis, name: str, key: str, skeleton) -> ClipFeatures:
     """Features of an analysed clip (:class:`clip.ClipAnalysis`)."""
     body, kin, contact = analysis.body, analysis.dynamics.kinematics, analysis.dynamics.contact_model
-    lbody = LibraryBody(tuple(body.segment_names), tuple(body.segment_class), np.asarray(body.parents),
-                        body.joint_offset, body.rest_rotation, body.com, body.mass, body.inertia)
     rise = contact.floor_height(kin.position[:, 0, :2])  # (T,) the levelling of level_and_place
     position, com = kin.position.copy(), kin.com_position.copy()
     position[..., 2] -= rise[:, None]
     com[..., 2] -= rise[:, None]
-    return ClipFeatures(name, key, tuple(skeleton), float(analysis.motion.dt), lbody,
+    return ClipFeatures(name, key, tuple(skeleton), float(analysis.motion.dt), body,
                         np.asarray(analysis.info.source_frames, float), analysis.motion.root_position,
                         analysis.motion.rotation, kin.quaternion, position, com, float(contact.floor),
                         np.asarray(contact.slope, float),
@@ -190,12 +199,12 @@ def save_features(path, features: ClipFeatures, stamp=None) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     body = features.body
-    arrays = {f"body_{name}": np.asarray(getattr(body, name)) for name in _BODY_ARRAYS}
+    arrays = {"body_integers": _pack(body, _BODY_INTEGERS), "body_reals": _pack(body, _BODY_REALS)}
     arrays.update({name: np.asarray(getattr(features, name)) for name in _STATE_ARRAYS})
     arrays.update({f"planes_{name}": features.planes[name] for name in _PLANES})
     header = {"version": FORMAT_VERSION, "key": features.key, "name": features.name, "dt": features.dt,
-              "skeleton": list(features.skeleton), "segment_names": list(body.segment_names),
-              "segment_class": list(body.segment_class), "floor": features.floor,
+              "skeleton": list(features.skeleton), **{name: list(getattr(body, name)) for name in _BODY_NAMES},
+              "preset": body.preset.to_json(exact=True), "floor": features.floor,
               "slope": [float(s) for s in features.slope], "meta": features.meta,
               "stamp": list(stamp) if stamp is not None else None}
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
@@ -224,17 +233,20 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
                 return None
             arrays = {name: data[name] for name in _STATE_ARRAYS}
             planes = {name: data[f"planes_{name}"] for name in _PLANES}
-            body_arrays = {name: data[f"body_{name}"] for name in _BODY_ARRAYS}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError):
+            body_arrays = {name: data[f"body_{name}"] for name in ("integers", "reals")}
+    except (OSError, ValueError, KeyError, AttributeError, EOFError, zipfile.BadZipFile, UnicodeDecodeError,
+            json.JSONDecodeError):
         return None
     try:
-        body = LibraryBody(tuple(header["segment_names"]), tuple(header["segment_class"]), **body_arrays)
+        body = _body_from_cache(header, body_arrays)
+        if body is None:
+            return None
         features = ClipFeatures(header["name"], header["key"], tuple(header["skeleton"]), float(header["dt"]), body,
                                 floor=float(header["floor"]), slope=np.asarray(header["slope"], float),
                                 meta=dict(header.get("meta", {})), quaternion=np.moveaxis(planes["q"], 0, -1),
                                 position=np.moveaxis(planes["p"], 0, -1), com_position=np.moveaxis(planes["c"], 0, -1),
                                 **arrays)
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, AttributeError):  # PresetError is a ValueError
         return None
     T, B = features.state_count, body.segment_count
     plane_shapes = {"q": (4, T, B), "p": (3, T, B), "c": (3, T, B), "lever": (3, T, B), "iw": (6, T, B),
@@ -246,10 +258,32 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
     shapes = {"source_frames": (T,), "root_position": (T, 3), "rotation": (T, B, 4), "quaternion": (T, B, 4),
               "position": (T, B, 3), "com_position": (T, B, 3)}
     if any(getattr(features, name).shape != shape for name, shape in shapes.items()) or T < 4 \
-            or body.parents.shape != (B,) or body.inertia.shape != (B, 3, 3) \
             or not all(np.isfinite(getattr(features, name)).all() for name in shapes):
         return None
     return features
+
+
+def _body_from_cache(header: dict, packed: dict) -> Body | None:
+    """The :class:`body.Body` a cache file holds, or None if any field is missing or of the wrong
+    type or size (the preset is read, and validated, by ``parts.preset_from_json``)."""
+    names = {name: tuple(header[name]) for name in _BODY_NAMES}
+    B = len(names["segment_names"])
+    if B == 0 or any(len(v) != B or not all(isinstance(n, str) for n in v) for v in names.values()):
+        return None
+    integers, reals = packed["integers"], packed["reals"]
+    if not (np.issubdtype(integers.dtype, np.integer) and np.issubdtype(reals.dtype, np.floating)) \
+            or not np.isfinite(reals).all():
+        return None
+    shapes = _body_shapes(B)
+    arrays, real_arrays = _unpack(integers, _BODY_INTEGERS, shapes), _unpack(reals, _BODY_REALS, shapes)
+    if arrays is None or real_arrays is None:
+        return None
+    arrays.update(real_arrays)
+    parents, soles = arrays["parents"], arrays["sole_segment"]
+    if parents[0] != -1 or not (parents[1:] >= 0).all() or not (parents[1:] < np.arange(1, B)).all() \
+            or not ((soles >= 0) & (soles < B)).all():
+        return None
+    return Body(**names, **arrays, preset=preset_from_json(header["preset"], origin="the cached body's preset"))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -492,7 +526,7 @@ def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
-def _heading(body: LibraryBody, position: np.ndarray) -> float:
+def _heading(body: Body, position: np.ndarray) -> float:
     left = position[body.segment_class.index("thigh_l")] - position[body.segment_class.index("thigh_r")]
     forward = np.cross(left, [0.0, 0.0, 1.0])
     return float(np.arctan2(forward[1], forward[0]))

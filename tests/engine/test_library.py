@@ -1,10 +1,13 @@
 """Motion library: the cached features' h equals the engine's, ranking, cache validity."""
+import dataclasses
+import json
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from assimilate.engine import library
+from assimilate.engine.body import Body
 from assimilate.engine.contact import ContactModel
 from assimilate.engine.kinematics import kinematics
 from assimilate.engine.motion import Motion
@@ -115,15 +118,98 @@ def test_cache_round_trip_and_what_is_never_trusted(tmp_path):
     assert library.load_features(corrupt, "key-c") is None
     old = tmp_path / "old.npz"
     library.save_features(old, features)
-    with np.load(old) as data:
-        arrays = dict(data)
-    import json
-    header = json.loads(bytes(arrays["header"]).decode())
-    header["version"] = library.FORMAT_VERSION - 1
-    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    np.savez(old, **arrays)
+    rewrite(old, lambda header, arrays: header.update(version=library.FORMAT_VERSION - 1))
     assert library.load_features(old, "key-c") is None
     assert not list(tmp_path.glob("*.part"))
+
+
+def rewrite(path, change):
+    """Edit a cache file's header and arrays in place: ``change(header, arrays)``."""
+    with np.load(path) as data:
+        arrays = dict(data)
+    header = json.loads(bytes(arrays.pop("header")).decode())
+    change(header, arrays)
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
+
+
+def assert_same_body(got, expected):
+    assert isinstance(got, Body)
+    for field in dataclasses.fields(Body):
+        a, b = getattr(got, field.name), getattr(expected, field.name)
+        if isinstance(b, np.ndarray):
+            assert a.dtype == b.dtype and a.shape == b.shape, field.name
+            np.testing.assert_array_equal(a, b, err_msg=field.name)
+        else:
+            assert type(a) is type(b) and a == b, field.name
+
+
+def test_the_cache_holds_every_field_of_the_body():
+    assert {f.name for f in dataclasses.fields(Body)} == {*library._BODY_NAMES, *library._BODY_ARRAYS, "preset"}
+
+
+def test_features_saved_and_loaded_have_the_analysis_body_field_by_field(tmp_path):
+    """The whole Body comes back: arrays bit for bit, names, host parts, sole points and the preset."""
+    b = body()  # the built-in standard preset, whose shares to_json would round
+    b = b.with_preset(dataclasses.replace(b.preset.with_strengths(C_m={"thigh_l": 1.5}, C_b={"head": 0.7}),
+                                          name="custom", height=None))
+    features = features_of(b, walk(b, states=20, seed=5), "c")
+    assert features.body is b  # features_from_analysis keeps the analysis's own body
+    path = tmp_path / "c.npz"
+    library.save_features(path, features)
+    loaded = library.load_features(path, "key-c")
+    assert_same_body(loaded.body, b)
+    assert loaded.body.preset == b.preset and loaded.body.preset.height is None
+    np.testing.assert_array_equal(loaded.body.rest_sole_points(), b.rest_sole_points())
+    for name in ("q", "p", "c", "lever", "iw", "forward", "mass"):
+        np.testing.assert_array_equal(loaded.planes[name], features.planes[name])
+    start = take(walk(b, seed=6), 3)
+    assert library.rank([loaded], start) == library.rank([features], start)
+
+
+def test_a_cache_of_the_old_format_is_rebuilt(tmp_path):
+    """Version 1 held only some body fields (no host parts, lengths, strengths, axes, soles, preset)."""
+    b = body()
+    features = features_of(b, walk(b, states=20, seed=7), "c")
+    path = tmp_path / "c.npz"
+
+    def version_1(header, arrays):  # the body as version 1 wrote it
+        body_fields = {"parents": b.parents, "joint_offset": b.joint_offset, "rest_rotation": b.rest_rotation,
+                       "com": b.com, "mass": b.mass, "inertia": b.inertia}
+        del arrays["body_integers"], arrays["body_reals"], header["host_part"], header["preset"]
+        arrays.update({f"body_{name}": value for name, value in body_fields.items()})
+        header["version"] = 1
+
+    library.save_features(path, features)
+    rewrite(path, version_1)
+    assert library.load_features(path, "key-c") is None
+    rewrite(path, lambda header, arrays: header.update(version=library.FORMAT_VERSION))  # and not by its contents
+    assert library.load_features(path, "key-c") is None
+
+
+@pytest.mark.parametrize("change", [
+    lambda h, a: a.update(body_reals=a["body_reals"][:-1]),
+    lambda h, a: a.update(body_reals=a["body_reals"].reshape(-1, 3)),
+    lambda h, a: a.update(body_integers=np.append(a["body_integers"], 0)),
+    lambda h, a: a.update(body_integers=a["body_integers"].astype(float)),
+    lambda h, a: a["body_integers"].__setitem__(-1, 100),  # a sole segment
+    lambda h, a: a["body_integers"].__setitem__(2, 5),  # a parent after its child
+    lambda h, a: a["body_reals"].__setitem__(0, np.nan),
+    lambda h, a: a.pop("body_reals"),
+    lambda h, a: h.update(host_part=h["host_part"][:-1]),
+    lambda h, a: h.update(segment_names=[]),
+    lambda h, a: h["preset"].update(mass_kg=-1.0),
+    lambda h, a: h["preset"]["parts"]["head"].update(mass_share=0.5),
+    lambda h, a: h.update(preset="standard"),
+], ids=["short arrays", "arrays not flat", "long integers", "float integers", "sole segment", "parents",
+        "nan", "no arrays", "host parts", "no segments", "preset mass", "preset shares", "preset not a document"])
+def test_a_cache_with_a_bad_body_is_rebuilt(tmp_path, change):
+    b = body()
+    path = tmp_path / "c.npz"
+    library.save_features(path, features_of(b, walk(b, states=20, seed=8), "c"))
+    assert library.load_features(path, "key-c") is not None
+    rewrite(path, change)
+    assert library.load_features(path, "key-c") is None
 
 
 def test_cache_key_follows_content_and_settings(tmp_path):
