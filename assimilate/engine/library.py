@@ -45,7 +45,7 @@ from .kinematics import forward_kinematics
 from .motion import Motion
 from .parts import preset_from_json
 from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, quat_conjugate, \
-    quat_multiply, quat_to_rotvec
+    quat_multiply, quat_rotate, quat_to_rotvec
 
 FORMAT_VERSION = 2  # 2: the whole Body (1 held only the fields ranking reads)
 CACHE_DIR = ".assimilate-cache"
@@ -315,15 +315,6 @@ def _half_omega(a: np.ndarray, b: np.ndarray, dt: float) -> tuple:
     return step, quat_to_rotvec(step) / dt
 
 
-def _rotate(q: np.ndarray, v: np.ndarray, inverse: bool = False) -> np.ndarray:
-    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)`` (or by their inverse)."""
-    w, u = q[..., :1], q[..., 1:]
-    if inverse:
-        u = -u
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def _world_inertia_planes(body, q: np.ndarray) -> np.ndarray:
     """``(6, ...)`` world inertia R I R^T (xx, yy, zz, xy, xz, yz) of quaternion planes ``(4, ..., B)``."""
     m = _qmatrix_planes(q)  # (3, 3, ..., B)
@@ -449,11 +440,11 @@ def choose(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates) -
 def _segment_torque(mass, inertia, quat, position, com, omega, alpha, com_acc):
     """``(F, N about the joint origin)`` of each segment on its own (gravity and inertia)."""
     force = mass[..., None] * (com_acc - GRAVITY)
-    omega_l = _rotate(quat, omega, inverse=True)
-    alpha_l = _rotate(quat, alpha, inverse=True)
+    omega_l = quat_rotate(quat, omega, inverse=True)
+    alpha_l = quat_rotate(quat, alpha, inverse=True)
     spin = np.einsum("...ij,...j->...i", inertia, omega_l)
     local = np.einsum("...ij,...j->...i", inertia, alpha_l) + np.cross(omega_l, spin)
-    torque = _rotate(quat, local) + np.cross(com - position, force)
+    torque = quat_rotate(quat, local) + np.cross(com - position, force)
     return force, torque
 
 
