@@ -26,11 +26,6 @@ from .rotations import _qmatrix_planes, _qmul_planes, _qrotvec_planes, _rotate_p
 CHUNK_STATES = 512  # states per chunk (several short motions, or a window of a long clip): fastest here
 
 
-FIELDS = ("rotation", "quaternion", "position", "com_position", "com_velocity", "com_acceleration",
-          "angular_velocity", "angular_acceleration", "root_velocity", "root_acceleration", "joint_step",
-          "position_step")
-
-
 class _Field:
     """A Kinematics result, read from the kept ones or, on first need, from all of them computed again."""
 
@@ -84,6 +79,9 @@ class Kinematics:
         self.dt = dt
         self._fields = dict(fields)
         self._complete = complete
+
+
+FIELDS = tuple(name for name, value in vars(Kinematics).items() if isinstance(value, _Field))
 
 
 def forward_kinematics(body: Body, motion: Motion) -> tuple:
