@@ -9,8 +9,9 @@ exactly as :func:`stages.identify.identify` chooses S* and S** (same windows (I,
 and (S_j-1, S_j, G, G), same index ranges), on the source levelled and placed at I as
 :func:`stages.experiment.level_and_place` does. h needs no contact and no propagation, so a
 window's h follows from per-segment world quantities of its four states (joint origins, COM
-positions, world rotations) and the body's masses and inertias: those are computed once per clip
-(:func:`features_from_analysis`) and cached; ranking then runs no inverse dynamics at all.
+positions, world rotations) and the body's masses and inertias (:mod:`estimate`, the code stage 1
+uses too): those are computed once per clip (:func:`features_from_analysis`) and cached; ranking
+then runs no inverse dynamics at all.
 
 Placement without recomputing kinematics: h is unchanged when all four states of a window are
 turned about the vertical and moved together (gravity is vertical). So instead of placing each
@@ -39,13 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .body import GRAVITY, Body
+from .body import Body
 from .files import save_npz_atomic
-from .kinematics import forward_kinematics
 from .motion import Motion
 from .parts import preset_from_json
-from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, quat_conjugate, \
-    quat_multiply, quat_rotate, quat_to_rotvec
+from .estimate import WorldStates, identify_estimates, sequence_planes, world_states
+from .rotations import quat_multiply
 
 FORMAT_VERSION = 2  # 2: the whole Body (1 held only the fields ranking reads)
 CACHE_DIR = ".assimilate-cache"
@@ -135,13 +135,13 @@ class ClipFeatures:
 
     @cached_property
     def planes(self) -> dict:
-        """Query-independent per-state quantities in component-first layout ``(k, T, B)``, for :func:`_clip_h`."""
-        q = np.ascontiguousarray(np.moveaxis(self.quaternion, -1, 0))
-        p = np.ascontiguousarray(np.moveaxis(self.position, -1, 0))
-        c = np.ascontiguousarray(np.moveaxis(self.com_position, -1, 0))
-        forward = _qrotvec_planes(_qmul_planes(q[:, 1:], q[:, :-1], conj_b=True), 1.0 / self.dt)  # (3, T-1, B)
-        return {"q": q, "p": p, "c": c, "lever": c - p, "iw": _world_inertia_planes(self.body, q),
-                "mass": self.body.mass, "forward": forward}
+        """:func:`estimate.sequence_planes` of the levelled states (cached with the features)."""
+        return sequence_planes(self.body, WorldStates(self.quaternion, self.position, self.com_position), self.dt)
+
+    def estimates(self, start: WorldStates, goal: WorldStates, k_start=None, k_goal=None,
+                  forces_only: bool = False) -> tuple:
+        """:func:`estimate.identify_estimates` on this clip, I and G in its levelled frame."""
+        return identify_estimates(self.planes, self.body, self.dt, start, goal, k_start, k_goal, forces_only)
 
     def state_index(self, frame: float | None) -> int:
         """The state nearest a scene frame (None: the first); a frame outside the clip is refused."""
@@ -290,121 +290,6 @@ def _body_from_cache(header: dict, packed: dict) -> Body | None:
 # h of many windows from world quantities
 
 
-@dataclass(frozen=True)
-class WorldStates:
-    """World quantities of N states: ``quaternion (N, B, 4)``, ``position``/``com`` ``(N, B, 3)``."""
-
-    quaternion: np.ndarray
-    position: np.ndarray
-    com: np.ndarray
-
-    def take(self, index) -> "WorldStates":
-        return WorldStates(self.quaternion[index], self.position[index], self.com[index])
-
-
-def world_states(body, motion: Motion) -> WorldStates:
-    """Forward kinematics of ``motion`` (T states) as :class:`WorldStates` ``(T, ...)``."""
-    quat, matrix, position = forward_kinematics(body, motion)
-    com = position + np.einsum("...ij,...j->...i", matrix, body.com)
-    return WorldStates(quat, position, com)
-
-
-def _half_omega(a: np.ndarray, b: np.ndarray, dt: float) -> tuple:
-    """``(step quaternion b a^-1, world angular velocity of the half step)``."""
-    step = quat_multiply(b, quat_conjugate(a))
-    return step, quat_to_rotvec(step) / dt
-
-
-def _world_inertia_planes(body, q: np.ndarray) -> np.ndarray:
-    """``(6, ...)`` world inertia R I R^T (xx, yy, zz, xy, xz, yz) of quaternion planes ``(4, ..., B)``."""
-    m = _qmatrix_planes(q)  # (3, 3, ..., B)
-    inertia = np.moveaxis(body.inertia, 0, -1)  # (3, 3, B)
-    mi = np.einsum("ij...,jk...->ik...", m, inertia[(slice(None), slice(None)) + (None,) * (m.ndim - 3)])
-    out = np.empty((6,) + m.shape[2:])
-    for n, (i, k) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
-        out[n] = mi[i, 0] * m[k, 0] + mi[i, 1] * m[k, 1] + mi[i, 2] * m[k, 2]
-    return out
-
-
-def _sym_times(iw: np.ndarray, v: np.ndarray) -> np.ndarray:
-    xx, yy, zz, xy, xz, yz = iw
-    return np.stack((xx * v[0] + xy * v[1] + xz * v[2], xy * v[0] + yy * v[1] + yz * v[2],
-                     xz * v[0] + yz * v[1] + zz * v[2]))
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = a[0] * b[0]
-    out += a[1] * b[1]
-    out += a[2] * b[2]
-    return out
-
-
-def _force_planes(mass, acc) -> np.ndarray:
-    force = mass * acc
-    force[2] += mass * 9.81  # a - g with g = (0, 0, -9.81)
-    return force
-
-
-def _clip_h(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates, k_start=None, k_goal=None,
-            forces_only: bool = False) -> tuple:
-    """``(h_start, h_goal)`` of one clip for candidate states ``k_start``, ``k_goal`` (default: all of
-    1..T-2), I and G given in the clip's frame; ``forces_only``: only the h_F part (a lower bound of h)."""
-    pl, dt, parents, body = features.planes, features.dt, features.body.parents, features.body
-    q, p, c, lever, iw, forward, mass = (pl[k] for k in ("q", "p", "c", "lever", "iw", "forward", "mass"))
-    T = features.state_count
-    k_start = np.arange(1, T - 1) if k_start is None else np.asarray(k_start)
-    k_goal = np.arange(1, T - 1) if k_goal is None else np.asarray(k_goal)
-
-    def planes_of(state: WorldStates) -> tuple:
-        sq = np.moveaxis(state.quaternion[0], -1, 0)[:, None]  # (4, 1, B)
-        sp, sc = np.moveaxis(state.position[0], -1, 0)[:, None], np.moveaxis(state.com[0], -1, 0)[:, None]
-        return sq, sp, sc, sc - sp
-
-    def finish(total):
-        return total.sum(-1) * (0.5 / dt ** 2)
-
-    iq, ip, ic, il = planes_of(i_state)
-    gq, gp, gc, gl = planes_of(g_state)
-    # start windows (I, I, S_k, S_k+1)
-    ck = c[:, k_start]
-    acc_i, acc_s = (ck - ic) / dt ** 2, (c[:, k_start + 1] - 2.0 * ck + ic) / dt ** 2
-    dp = p[:, k_start] - ip
-    f_i, f_s = _force_planes(mass, acc_i), _force_planes(mass, acc_s)
-    h_start = np.square(_dot(f_i, dp)) + np.square(_dot(f_s, dp))
-    # goal windows (S_k-1, S_k, G, G)
-    ck = c[:, k_goal]
-    acc_s_goal, acc_g = (gc - 2.0 * ck + c[:, k_goal - 1]) / dt ** 2, (ck - gc) / dt ** 2
-    dp_goal = gp - p[:, k_goal]
-    f_s_goal, f_g = _force_planes(mass, acc_s_goal), _force_planes(mass, acc_g)
-    h_goal = np.square(_dot(f_s_goal, dp_goal)) + np.square(_dot(f_g, dp_goal))
-    if forces_only:
-        return finish(h_start), finish(h_goal)
-
-    def torques(step, w_before, w_after, other_iw, other_lever, other_omega, other_alpha, f_state, f_other, k):
-        """The h_N part: N at S_k (between half steps w_before, w_after) and at I or G, on the joint steps."""
-        joint = np.empty((3,) + step.shape[1:])
-        joint[..., 0] = _qrotvec_planes(step[..., 0])
-        joint[..., 1:] = _qrotvec_planes(_qmul_planes(step[..., parents[1:]], step[..., 1:], conj_a=True))
-        n_state = _sym_times(iw[:, k], (w_after - w_before) / dt)
-        omega = 0.5 * (w_before + w_after)
-        n_state += _cross_planes(omega, _sym_times(iw[:, k], omega))
-        n_state += _cross_planes(lever[:, k], f_state)
-        n_other = _sym_times(other_iw, other_alpha)
-        n_other += _cross_planes(other_omega, _sym_times(other_iw, other_omega))
-        n_other += _cross_planes(other_lever, f_other)
-        return np.square(_dot(n_state, joint)) + np.square(_dot(n_other, joint))
-
-    step = _qmul_planes(q[:, k_start], iq, conj_b=True)
-    w1 = _qrotvec_planes(step, 1.0 / dt)
-    h_start += torques(step, w1, forward[:, k_start], _world_inertia_planes(body, iq), il, 0.5 * w1, w1 / dt,
-                       f_s, f_i, k_start)
-    step = _qmul_planes(gq, q[:, k_goal], conj_b=True)
-    w1 = _qrotvec_planes(step, 1.0 / dt)
-    h_goal += torques(step, forward[:, k_goal - 1], w1, _world_inertia_planes(body, gq), gl, 0.5 * w1, -w1 / dt,
-                      f_s_goal, f_g, k_goal)
-    return finish(h_start), finish(h_goal)
-
-
 def _argmin_bounded(evaluate, candidates: np.ndarray, bound: np.ndarray, first: int = 16) -> tuple:
     """``(candidate, value)`` minimising ``evaluate(candidates) (n,)``, the lowest candidate on a tie
     (as ``np.nanargmin``), evaluating candidates in order of a lower bound and stopping once the
@@ -428,52 +313,13 @@ def choose(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates) -
     """``(S*, h(I, S*), S**, h(S**, G))`` as ``identify`` chooses them, evaluating h in full only
     where its force part h_F (a lower bound: h = h_N + h_F, both >= 0) leaves a chance."""
     T = features.state_count
-    bound_start, bound_goal = _clip_h(features, i_state, g_state, forces_only=True)  # states 1..T-2
+    bound_start, bound_goal = features.estimates(i_state, g_state, forces_only=True)  # states 1..T-2
     none = np.arange(0)
-    i, h_i = _argmin_bounded(lambda k: _clip_h(features, i_state, g_state, k, none)[0],
+    i, h_i = _argmin_bounded(lambda k: features.estimates(i_state, g_state, k, none)[0],
                              np.arange(1, T - 2), bound_start[:T - 3])
-    j, h_j = _argmin_bounded(lambda k: _clip_h(features, i_state, g_state, none, k)[1],
+    j, h_j = _argmin_bounded(lambda k: features.estimates(i_state, g_state, none, k)[1],
                              np.arange(i + 1, T - 1), bound_goal[i:])
     return i, h_i, j, h_j
-
-
-def _segment_torque(mass, inertia, quat, position, com, omega, alpha, com_acc):
-    """``(F, N about the joint origin)`` of each segment on its own (gravity and inertia)."""
-    force = mass[..., None] * (com_acc - GRAVITY)
-    omega_l = quat_rotate(quat, omega, inverse=True)
-    alpha_l = quat_rotate(quat, alpha, inverse=True)
-    spin = np.einsum("...ij,...j->...i", inertia, omega_l)
-    local = np.einsum("...ij,...j->...i", inertia, alpha_l) + np.cross(omega_l, spin)
-    torque = quat_rotate(quat, local) + np.cross(com - position, force)
-    return force, torque
-
-
-def window_h(body_mass, body_inertia, parents, dt: float, a: WorldStates, b: WorldStates, c: WorldStates,
-             d: WorldStates) -> np.ndarray:
-    """h of the middle transition b -> c of windows (a, b, c, d), ``(N,)`` W^2.
-
-    The same numbers as ``transition_costs(inverse_dynamics(body, window_motion)).h[:, 1]``: central
-    differences at b and c, the squared segment powers at both states averaged. ``body_mass (N|1, B)``
-    and ``body_inertia (N|1, B, 3, 3)`` allow a different body per window.
-    """
-    parents = np.asarray(parents)
-    _, w_ab = _half_omega(a.quaternion, b.quaternion, dt)
-    step_bc, w_bc = _half_omega(b.quaternion, c.quaternion, dt)
-    _, w_cd = _half_omega(c.quaternion, d.quaternion, dt)
-    acc_b = (c.com - 2.0 * b.com + a.com) / dt ** 2
-    acc_c = (d.com - 2.0 * c.com + b.com) / dt ** 2
-    f_b, n_b = _segment_torque(body_mass, body_inertia, b.quaternion, b.position, b.com,
-                               0.5 * (w_ab + w_bc), (w_bc - w_ab) / dt, acc_b)
-    f_c, n_c = _segment_torque(body_mass, body_inertia, c.quaternion, c.position, c.com,
-                               0.5 * (w_bc + w_cd), (w_cd - w_bc) / dt, acc_c)
-    joint_step = np.empty_like(w_bc)
-    joint_step[..., 0, :] = w_bc[..., 0, :] * dt
-    joint_step[..., 1:, :] = quat_to_rotvec(quat_multiply(quat_conjugate(step_bc[..., parents[1:], :]),
-                                                          step_bc[..., 1:, :]))
-    position_step = c.position - b.position
-    h_n = np.sum(n_b * joint_step, -1) ** 2 + np.sum(n_c * joint_step, -1) ** 2
-    h_f = np.sum(f_b * position_step, -1) ** 2 + np.sum(f_c * position_step, -1) ** 2
-    return (h_n + h_f).sum(-1) * (0.5 / dt ** 2)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -556,7 +402,7 @@ def _identify_many(library, starts, goals) -> list:
         i_state, g_state = into_clip_frame(features, start, goal)
         T = features.state_count
         h_start, h_goal = np.full(T, np.nan), np.full(T, np.nan)
-        h_start[1:T - 1], h_goal[1:T - 1] = _clip_h(features, i_state, g_state)
+        h_start[1:T - 1], h_goal[1:T - 1] = features.estimates(i_state, g_state)
         distance = float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min())
         out.append((h_start, h_goal, distance))
     return out

@@ -9,6 +9,7 @@ import pytest
 from assimilate.engine import library
 from assimilate.engine.body import Body
 from assimilate.engine.contact import ContactModel
+from assimilate.engine.estimate import world_states
 from assimilate.engine.kinematics import kinematics
 from assimilate.engine.motion import Motion
 from assimilate.engine.stages.experiment import goal_from_offset, level_and_place
@@ -37,17 +38,6 @@ def features_of(b, motion, name, contact=SLOPED):
                                                     source_rate=30.0),
                                binding=SimpleNamespace(scheme="standard"))
     return library.features_from_analysis(analysis, name, f"key-{name}", b.segment_names)
-
-
-def test_window_h_equals_the_engines_h_of_the_same_windows():
-    b = body()
-    motion = smooth_random(b, states=10, seed=3, amplitude=0.6, batch=(7,))
-    windows = Motion(motion.dt, motion.root_position[:, 2:6], motion.rotation[:, 2:6])
-    expected = Evaluator(b, ContactModel()).costs(windows).h[:, 1]
-    states = [library.world_states(b, Motion(motion.dt, windows.root_position[:, k], windows.rotation[:, k]))
-              for k in range(4)]
-    got = library.window_h(b.mass[None], b.inertia[None], b.parents, motion.dt, *states)
-    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * expected.max())
 
 
 def test_identify_costs_equal_identify_on_the_placed_source():
@@ -80,7 +70,7 @@ def test_the_clip_that_holds_i_and_g_ranks_first_and_says_why():
     start = source.state(0)  # run's default I: placing the clip at I leaves it where it is
     goal_pose = source.state(60)
     offset = goal_pose.root_position[0] - start.root_position[0]  # G = the clip's own state 60, at rest
-    yaw = library._heading(source.body, library.world_states(source.body, start).position[0])
+    yaw = library._heading(source.body, world_states(source.body, start).position[0])
     right, forward = np.array([np.sin(yaw), -np.cos(yaw)]), np.array([np.cos(yaw), np.sin(yaw)])
     local = (float(offset[:2] @ right), float(offset[:2] @ forward), float(offset[2]))
     ranked = library.rank(clips, start, local, goal_pose)

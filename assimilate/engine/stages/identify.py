@@ -1,9 +1,10 @@
 """Stage 1, identify: the reusable part M_R = (S*, ..., S**) of a source motion.
 
 S* minimises h(I, S_i) and S** minimises h(S_j, G) over 1 < i < j < f (the paper's indices;
-0-based here: 0 < i < j < f-1). Every candidate transition is evaluated in one batched call, each
-in its window: (I, I, S_i, S_i+1) for the start, I being at rest, and (S_j-1, S_j, G, G) for the
-goal, G at rest.
+0-based here: 0 < i < j < f-1). Every candidate transition is evaluated at once, each in its
+window: (I, I, S_i, S_i+1) for the start, I being at rest, and (S_j-1, S_j, G, G) for the goal,
+G at rest. h needs no inverse dynamics (:mod:`estimate`): the source's per-state world quantities
+once, then a few products per candidate; the motion library ranks clips by the same code.
 """
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..estimate import identify_estimates, sequence_planes, world_states
 from ..motion import Motion
-from .states import batch, join, take
 from .transitions import Evaluator
 
 
@@ -41,14 +42,13 @@ def identify(evaluator: Evaluator, source: Motion, start: Motion, goal: Motion) 
     f = source.state_count
     if f < 4:
         raise StageError(f"the source has {f} states; at least 4 are needed (1 < i < j < f)")
-    candidates = np.arange(1, f - 1)
-    start_windows = [join(start, start, take(source, [i, i + 1])) for i in candidates]
-    goal_windows = [join(take(source, [j - 1, j]), goal, goal) for j in candidates]
-    h = evaluator.costs(batch(start_windows + goal_windows)).h[:, 1]
+    body = evaluator.body
+    planes = sequence_planes(body, world_states(body, source), source.dt)
+    h_start_inner, h_goal_inner = identify_estimates(planes, body, source.dt, world_states(body, start),
+                                                     world_states(body, goal))  # states 1..f-2
     h_start = np.full(f, np.nan)
     h_goal = np.full(f, np.nan)
-    h_start[candidates] = h[: len(candidates)]
-    h_goal[candidates] = h[len(candidates):]
+    h_start[1:f - 1], h_goal[1:f - 1] = h_start_inner, h_goal_inner
     s_star = int(np.nanargmin(h_start[:-2]))  # leave room for a later S**
     later = np.where(np.arange(f) > s_star, h_goal, np.nan)
     s_star_star = int(np.nanargmin(later))
