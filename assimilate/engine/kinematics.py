@@ -244,12 +244,13 @@ def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> K
         put("position_step", np.diff(position, axis=-2), kept_steps, steps_where)
         com = position + _rotate_planes(matrix, tree.tiled("com", matrix.shape[2:]))
         put("com_position", com)
-        com_velocity, com_acceleration = _linear_derivatives(com, dt)
+        com_velocity, com_acceleration = _linear_derivatives(com, dt, velocity="com_velocity" in kept)
         put("com_velocity", com_velocity)
         put("com_acceleration", com_acceleration)
-        root_velocity, root_acceleration = _linear_derivatives(position[..., 0], dt)
-        put("root_velocity", root_velocity)
-        put("root_acceleration", root_acceleration)
+        if "root_velocity" in kept or "root_acceleration" in kept:  # nothing in the chunk reads them
+            root_velocity, root_acceleration = _linear_derivatives(position[..., 0], dt)
+            put("root_velocity", root_velocity)
+            put("root_acceleration", root_acceleration)
         # half-step rotations in world: q[t+1] = step[t] q[t]
         step = _qmul_planes(quat[:, :, 1:], quat[:, :, :-1], conj_b=True)
         half_omega = _qrotvec_planes(step, 1.0 / dt)
@@ -268,14 +269,15 @@ def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> K
     return Kinematics(dt, shaped, None if len(kept) == len(FIELDS) else lambda: _kinematics(body, motion)._fields)
 
 
-def _linear_derivatives(x: np.ndarray, dt: float) -> tuple:
+def _linear_derivatives(x: np.ndarray, dt: float, velocity: bool = True) -> tuple:
     """Velocity and acceleration of planes ``x (..., t, [B])`` along the states axis (-2 for 4-D, else -1)."""
     axis = -2 if x.ndim == 4 else -1
-    return _from_half_steps(np.diff(x, axis=axis) / dt, dt, axis)
+    return _from_half_steps(np.diff(x, axis=axis) / dt, dt, axis, velocity)
 
 
-def _from_half_steps(half: np.ndarray, dt: float, axis: int = -2) -> tuple:
-    """State velocity and acceleration from half-step velocities ``(..., t-1, ...)`` along ``axis`` (negative)."""
+def _from_half_steps(half: np.ndarray, dt: float, axis: int = -2, velocity: bool = True) -> tuple:
+    """State velocity (None unless ``velocity``) and acceleration from half-step velocities
+    ``(..., t-1, ...)`` along ``axis`` (negative)."""
     tail = (slice(None),) * (-axis - 1)
 
     def at(start, stop):  # states start:stop along the axis
@@ -283,13 +285,15 @@ def _from_half_steps(half: np.ndarray, dt: float, axis: int = -2) -> tuple:
 
     shape = list(half.shape)
     shape[axis] += 1
-    velocity = np.empty(shape)
-    np.add(half[at(1, None)], half[at(None, -1)], out=velocity[at(1, -1)])
-    velocity[at(1, -1)] *= 0.5
-    velocity[at(None, 1)] = 1.5 * half[at(None, 1)] - 0.5 * half[at(1, 2)]
-    velocity[at(-1, None)] = 1.5 * half[at(-1, None)] - 0.5 * half[at(-2, -1)]
+    out_velocity = None
+    if velocity:
+        out_velocity = np.empty(shape)
+        np.add(half[at(1, None)], half[at(None, -1)], out=out_velocity[at(1, -1)])
+        out_velocity[at(1, -1)] *= 0.5
+        out_velocity[at(None, 1)] = 1.5 * half[at(None, 1)] - 0.5 * half[at(1, 2)]
+        out_velocity[at(-1, None)] = 1.5 * half[at(-1, None)] - 0.5 * half[at(-2, -1)]
     acceleration = np.empty(shape)
     np.subtract(half[at(1, None)], half[at(None, -1)], out=acceleration[at(1, -1)])
     acceleration[at(1, -1)] /= dt
     acceleration[at(None, 1)], acceleration[at(-1, None)] = acceleration[at(1, 2)], acceleration[at(-2, -1)]
-    return velocity, acceleration
+    return out_velocity, acceleration
