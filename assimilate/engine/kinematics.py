@@ -55,7 +55,8 @@ class Kinematics:
 
     The arrays are views of component-first storage (not C-contiguous). A pass that needs only some
     fields (inverse dynamics keeps what the costs read) keeps those; the others are computed from
-    the motion, all together, when one is first read.
+    the motion, all together, when one is first read (so the motion's arrays must not be changed in
+    place meanwhile: the engine never does).
     """
 
     rotation = _Field()
