@@ -84,11 +84,11 @@ def _calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) ->
     # Only the slow samples enter the fit: (N,) and (N, 2) arrays of them, t-major like z[slow].
     xy, z_slow = points[..., :2][slow], z[slow]
     _, side, point = np.nonzero(slow)
-    groups = [[(side == s) & (point == i) for i in range(3)] for s in range(2)]  # each sole point's samples
+    sole_point = 3 * side + point  # which of the six sole points each sample is
 
     def clearance_of(model: ContactModel) -> np.ndarray:
         above = z_slow - model.floor_height(xy)
-        return np.array([[np.percentile(above[g], 10) if g.any() else 0.0 for g in row] for row in groups])
+        return _percentile_by_group(above, sole_point, 6, 10.0).reshape(2, 3)
 
     model = ContactModel(floor=float(np.percentile(z_slow, 2)))
     design = np.column_stack((np.ones(len(xy)), xy))
@@ -99,6 +99,23 @@ def _calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) ->
         level = float(np.percentile(target - design @ coef, 10))  # the plane under the planted points
         model = ContactModel(floor=float(coef[0] + level), slope=coef[1:], clearance=np.clip(clearance, 0.0, 0.12))
     return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance_of(model), 0.0, 0.12))
+
+
+def _percentile_by_group(values: np.ndarray, group: np.ndarray, groups: int, q: float) -> np.ndarray:
+    """``(groups,)`` the ``q``-th percentile of ``values (N,)`` within each group (``group (N,)`` in
+    0..groups-1), as ``np.percentile``'s linear method has it; 0 for an empty group. One sort for all."""
+    count = np.bincount(group, minlength=groups)
+    if not len(values):
+        return np.zeros(groups)
+    ordered = values[np.lexsort((values, group))]  # by group, then by value
+    start, top = np.cumsum(count) - count, np.maximum(count - 1, 0)
+    virtual = top * (q / 100.0)
+    below = np.floor(virtual).astype(int)
+    gamma = virtual - below
+    low = ordered[np.minimum(start + below, len(ordered) - 1)]
+    high = ordered[np.minimum(start + np.minimum(below + 1, top), len(ordered) - 1)]
+    value = np.where(gamma >= 0.5, high - (high - low) * (1 - gamma), low + (high - low) * gamma)
+    return np.where(count > 0, value, 0.0)
 
 
 def _distinct_rows(rows: np.ndarray, enough: int) -> int:

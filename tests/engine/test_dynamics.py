@@ -210,3 +210,12 @@ def test_still_motion_costs_nothing():
     b = body()
     costs = transition_costs(inverse_dynamics(b, still(b), ContactModel()))
     assert np.abs(costs.g).max() < 1e-12 and np.abs(costs.h).max() < 1e-12
+
+
+def test_percentiles_by_group_equal_numpys():
+    from assimilate.engine.contact import _percentile_by_group
+    rng = np.random.default_rng(0)
+    for n in (0, 1, 2, 7, 50):
+        values, group = rng.normal(size=n), rng.integers(0, 6, size=n)
+        expected = [np.percentile(values[group == k], 10) if (group == k).any() else 0.0 for k in range(6)]
+        np.testing.assert_array_equal(_percentile_by_group(values, group, 6, 10.0), expected)
