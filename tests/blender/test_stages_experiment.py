@@ -92,6 +92,18 @@ def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_th
         assert np.degrees(np.linalg.norm(turned, axis=-1)).max() > 2.0, name  # the body did change
 
 
+def test_the_report_says_what_adapt_changed_and_weak_segments_walk_steadier():
+    _, _, _, generation = experiment()
+    adaptation = generation.report["adaptation"]
+    assert set(adaptation) == {"strong-muscles", "weak-segments"}
+    for name, summary in adaptation.items():
+        assert summary["objective_after"] <= summary["objective_before"], name
+        assert len(summary["amplitude"]) == 16 and np.isfinite(list(summary["amplitude"].values())).all()
+    weak = adaptation["weak-segments"]
+    assert weak["objective_after"] < 0.8 * weak["objective_before"]
+    assert weak["bob"] < 0.9  # segments half as strong: the body rises and falls less with each step
+
+
 def test_strong_muscles_widen_the_arm_swing():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]

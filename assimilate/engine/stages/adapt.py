@@ -90,6 +90,13 @@ class Adaptation:
     objective_before: float
     objective_after: float
 
+    def summary(self) -> dict:
+        """The chosen variables between the ramps (their full values) and the objective, for a report."""
+        middle = len(self.bob) // 2
+        return {"objective_before": self.objective_before, "objective_after": self.objective_after,
+                "amplitude": {p: float(a) for p, a in zip(PART_NAMES, self.amplitude[middle])},
+                "bob": float(self.bob[middle]), "surge": float(self.surge[middle])}
+
 
 def _part_index(body: Body) -> np.ndarray:
     """``(B,)`` index into PART_NAMES of each segment's host part (the root belongs to the pelvis)."""

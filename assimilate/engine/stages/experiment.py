@@ -135,13 +135,15 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
 
     jumps_p95 = float(np.percentile(velocity_jumps(source_dynamics)[1:-1], 95))
     seconds["adapt"] = {}
-    report["quality"], report["range_of_motion"] = {}, {}
+    report["quality"], report["range_of_motion"], report["adaptation"] = {}, {}, {}
     for done, (name, body) in enumerate(characters.items()):
         clock = time.perf_counter()
         if name == "standard" and body is standard:
             adapted = motion
         else:
-            adapted = adapt(evaluator, Evaluator(body, contact), motion).motion
+            adaptation = adapt(evaluator, Evaluator(body, contact), motion)
+            adapted = adaptation.motion
+            report["adaptation"][name] = adaptation.summary()
         seconds["adapt"][name] = time.perf_counter() - clock
         generation.adapted[name] = adapted
         dyn = Evaluator(body, contact).dynamics(hold_ends(adapted))
