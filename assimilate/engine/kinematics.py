@@ -161,11 +161,6 @@ def _chunks(count: int, states: int, overlap: int):
             yield m, m + 1, max(s0 - overlap, 0), min(s1 + overlap, states), s0, s1
 
 
-def _planes(x: np.ndarray) -> np.ndarray:
-    """``(C, ...)`` contiguous component-first copy of ``x (..., C)``."""
-    return np.ascontiguousarray(np.moveaxis(x, -1, 0))
-
-
 def _put(out: np.ndarray, where: tuple, planes: np.ndarray, keep: slice = slice(None), segments: bool = True) -> None:
     """Write a window's planes ``(C..., m, t[, B])``, its states ``keep``, into ``out`` of the same
     layout ``(C..., M, T[, B])`` at ``where`` (the motions and states slices)."""
