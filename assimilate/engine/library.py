@@ -41,10 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from .body import Body
+from .estimate import WorldStates, identify_estimates, sequence_planes, world_states
 from .files import save_npz_atomic
 from .motion import Motion
 from .parts import preset_from_json
-from .estimate import WorldStates, identify_estimates, sequence_planes, world_states
 from .rotations import quat_multiply
 
 FORMAT_VERSION = 2  # 2: the whole Body (1 held only the fields ranking reads)

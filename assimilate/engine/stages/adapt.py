@@ -46,7 +46,7 @@ Choices (docs/MODEL.md):
   lifting off switches the ground reaction): when the combined step fails, each part's own best
   step on the model is tried instead, and a part whose own step fails is held from then on.
   The motions of a batch share what they can: a part's rotations at an amplitude are computed
-  once, and the legs' solution needs the forward kinematics of the legs' chains only.
+  once.
 """
 from __future__ import annotations
 
