@@ -108,3 +108,22 @@ def test_goal_offset_is_relative_to_where_the_start_faces():
     right = goal_from_offset(b, turned, (1.0, 0.0, 0.5))
     np.testing.assert_allclose(right.root_position[0] - turned.root_position[0], [0.0, -1.0, 0.5], atol=1e-12)
     np.testing.assert_allclose(offset_in_world(0.0, (0, 1, 0)), [1, 0, 0], atol=1e-12)
+
+
+def test_adapt_smoothing_keeps_straight_lines_and_the_stance_weight_eases_through_each_swing():
+    from assimilate.engine.stages.adapt import smoothed, stance_weight
+    dt = 1 / 30
+    line = np.arange(100) * 0.1
+    inner = slice(30, 70)  # the Gaussian (sigma 0.3 s = 9 states) reaches 27 states: the ends are held
+    np.testing.assert_allclose(smoothed(line, dt)[inner], line[inner], atol=1e-12)
+    np.testing.assert_allclose(smoothed(np.full((50, 3), 2.5), dt), 2.5, atol=1e-12)
+    planted = np.ones(40, bool)
+    np.testing.assert_array_equal(stance_weight(planted), 1.0)
+    planted[10:19] = False  # a swing of 9 states
+    weight = stance_weight(planted)
+    assert np.all(weight[:10] == 1.0) and np.all(weight[19:] == 1.0)
+    swing = weight[10:19]
+    assert swing.min() == pytest.approx(0.0, abs=0.07) and np.argmin(swing) == 4  # the leg is free halfway
+    np.testing.assert_allclose(swing, swing[::-1], atol=1e-12)  # leaves and lands alike
+    first = stance_weight(np.concatenate((np.zeros(5, bool), np.ones(5, bool))))  # starts in the air
+    assert np.all(np.diff(first[:6]) > 0) and first[5] == 1.0
