@@ -343,9 +343,9 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         bob, surge = (1.0 + (amplitude[:, v, None] - 1.0) * weight[None] for v in (BOB, SURGE))  # (n, T)
         new_root[..., :2] = route[:, :2] + surge[..., None] * (root[:, :2] - route[:, :2])
         new_root[..., 2] = route[:, 2] + bob * (root[:, 2] - route[:, 2])
-        moved = np.flatnonzero(np.any(amplitude != 1.0, axis=1))  # all 1: M_T itself
-        rotation[~np.isin(np.arange(n), moved)] = motion.rotation
-        new_root[~np.isin(np.arange(n), moved)] = root
+        unchanged = np.all(amplitude == 1.0, axis=1)  # all 1: M_T itself
+        rotation[unchanged], new_root[unchanged] = motion.rotation, root
+        moved = np.flatnonzero(~unchanged)
         if moved.size and legs:
             quat, _, position = forward_kinematics(body, Motion(dt, new_root[moved], rotation[moved]))
             rotation[moved] = _solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance)
