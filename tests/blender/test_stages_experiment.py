@@ -110,16 +110,12 @@ def test_strong_muscles_widen_the_arm_swing():
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: with the feet on M_T's footholds the legs' muscle power "
-                   "is in the stance, which the leg amplitudes do not change (see docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in LEGS) > 1.01 * sum(rom["standard"][p] for p in LEGS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: the legs' load is set by the walk's travel over planted "
-                   "feet; an arm lowers its own by swinging less (see docs/MODEL.md)")
 def test_weak_segments_change_the_legs_and_hips_more_than_the_arms():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]

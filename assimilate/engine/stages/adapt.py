@@ -30,10 +30,17 @@ Choices (docs/MODEL.md):
   with every millimetre the IK leaves, and make the objective jump).
   Solving for all states together (rather than state after state) keeps neighbouring states
   consistent: scaling one state alone would only make its accelerations jump.
-- Each muscle's and segment's term is divided by its own mean load in M_T (the objective is
-  dimensionless and a hand counts as much as a thigh), and the absolute values are smoothed
-  (``sqrt(x^2 + d^2) - d``, d = 0.5). Sole points are kept from sinking deeper into the floor
-  than in M_T: a soft term in the objective, and no step may push one more than 1.5 mm deeper.
+- The terms are made dimensionless by reference loads (:func:`load_references`): a muscle's
+  against the peak (90th percentile over M_T's transitions) of its own part's muscle loads, since
+  each part's muscles are sized for that part (a strong character's forearm can afford to swing
+  wider as much as its thigh); a segment's against an even share, over the 16 parts, of the peak of
+  the whole skeleton's load, since the segments form one load path that carries the body's weight
+  and momentum to the ground (segments half as strong must lighten that path, which runs through
+  the legs and hips; an arm carries only itself). The absolute values are smoothed
+  (``sqrt(x^2 + d^2) - d``, d = 0.5), and a weak pull, 0.01 x sum (a - 1)^2, keeps a variable the
+  loads do not care about (a foot's rotation in the air) where M_T has it. Sole points are kept
+  from sinking deeper into the floor than in M_T: a soft term in the objective, and no step may
+  push one more than 1.5 mm deeper.
 - Optimiser: Gauss-Newton steps within bounds (amplitudes 0.25-3, at most 0.3 per step). Each
   iteration linearises every term of the objective (each muscle's and segment's normalised load
   in every transition, each sole point's depth in every state) in the amplitudes from one batch
@@ -64,7 +71,9 @@ from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, qu
     quat_rotate, quat_to_rotvec, rotvec_to_quat
 from .transitions import Evaluator
 
-SMOOTHING = 0.5        # of the normalised residual (a load over its mean): smooth near the optimum
+SMOOTHING = 0.5        # of the normalised residual (a load over its reference): smooth near the optimum
+PEAK_PERCENTILE = 90   # a load's reference: this percentile over M_T's transitions (a peak that spikes do not decide)
+PULL = 0.01            # weight of sum (a - 1)^2: a variable the loads do not care about stays as M_T has it
 FLOOR_WEIGHT = 1e3     # per m^2 of sole point below the floor (mean over states)
 BOUNDS = (0.25, 3.0)
 RAMP_SECONDS = 0.3     # amplitudes ease in after I and out before G
@@ -146,6 +155,28 @@ def stance_weight(planted: np.ndarray) -> np.ndarray:
         else:
             weight[start:end] = 0.5 + 0.5 * np.cos(2 * np.pi * phase)
     return weight
+
+
+def load_references(target_tau: np.ndarray, target_phi: np.ndarray, part_of: np.ndarray) -> tuple:
+    """``(scale_tau, scale_phi)``, each ``(B,)``: what each muscle's and segment's normalised load
+    ``target (T-1, B)`` (M_T's loads over the standard's strengths) is measured against.
+
+    Muscles are separate actuators, each sized for its own part: a muscle's load is measured against
+    the peak of its part's muscle loads (the :data:`PEAK_PERCENTILE` of the part's summed load over
+    the transitions), so a forearm's muscles count as much as a thigh's. The segments are one load
+    path: the body's weight and momentum pass through them from segment to segment to the ground,
+    so they are measured together, each against an even share (over the 16 parts) of the peak of
+    the whole skeleton's summed load. The root's residual is no load of either (left out).
+    """
+    parts = len(PART_NAMES)
+    tau = target_tau.copy()
+    tau[:, 0] = 0.0
+    per_part = np.zeros((len(tau), parts))
+    np.add.at(per_part.T, part_of, tau.T)  # (T-1, 16) each part's summed muscle load
+    peak = np.percentile(per_part, PEAK_PERCENTILE, axis=0)
+    skeleton = np.percentile(target_phi[:, 1:].sum(axis=1), PEAK_PERCENTILE) / parts
+    tiny = 1e-9 * max(float(peak.max()), skeleton, 1e-30) + 1e-30
+    return np.maximum(peak[part_of], tiny), np.full(len(part_of), max(skeleton, tiny))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -258,27 +289,36 @@ class _Problem:
 
     ``terms(amplitude (N, V)) -> (N, R)``: every term before it is summed: the normalised load
     mismatch of each muscle and segment in each transition (the first ``smooth_count``, smoothed
-    absolute values) and each sole point's depth below the floor beyond M_T's in each state (the
-    rest, squared where positive). ``value(terms (N, R)) -> (N,)`` sums them into the objective.
+    absolute values), each sole point's depth below the floor beyond M_T's in each state (the next
+    ``depth_count``, squared where positive) and each variable's distance from 1 times
+    ``sqrt(PULL)`` (the last :data:`VARIABLES`, squared). ``value(terms (N, R)) -> (N,)`` sums
+    them into the objective.
     """
 
     candidates: object
     terms: object
     smooth_count: int
+    depth_count: int
     norm: float        # the smoothed terms' sum is divided by this
     floor_scale: float  # the squared depths' sum is multiplied by this
 
+    def split(self, terms: np.ndarray) -> tuple:
+        """The three blocks of ``terms``: load mismatches, sole depths, pulls."""
+        k, d = self.smooth_count, self.smooth_count + self.depth_count
+        return terms[..., :k], terms[..., k:d], terms[..., d:]
+
     def value(self, terms: np.ndarray) -> np.ndarray:
-        x, depth = terms[..., :self.smooth_count], terms[..., self.smooth_count:]
+        x, depth, pull = self.split(terms)
         smooth = np.sqrt(x ** 2 + SMOOTHING ** 2).sum(-1) - self.smooth_count * SMOOTHING
-        return smooth / self.norm + self.floor_scale * np.sum(np.clip(depth, 0.0, None) ** 2, axis=-1)
+        return smooth / self.norm + self.floor_scale * np.sum(np.clip(depth, 0.0, None) ** 2, axis=-1) \
+            + np.sum(pull ** 2, axis=-1)
 
     def objective(self, amplitude: np.ndarray) -> np.ndarray:
         return self.value(self.terms(amplitude))
 
     def sinking(self, terms: np.ndarray) -> np.ndarray:
         """``(N,)`` m, how much deeper than in M_T the deepest sole point goes (0 if none does)."""
-        return np.maximum(terms[..., self.smooth_count:].max(axis=-1), 0.0)
+        return np.maximum(self.split(terms)[1].max(axis=-1), 0.0)
 
 
 def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Problem:
@@ -297,10 +337,8 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     std = transition_costs(std_dyn)
     target_tau = std.g_tau / body_std.C_m   # (T-1, B)
     target_phi = std.g_phi / body_std.C_b
-    # each muscle and segment measured against its own mean load in M_T, so small parts count too
-    scale_tau = np.maximum(target_tau.mean(axis=0), 1e-9 * max(float(target_tau.mean()), 1e-30) + 1e-30)
-    scale_phi = np.maximum(target_phi.mean(axis=0), 1e-9 * max(float(target_phi.mean()), 1e-30) + 1e-30)
-    terms = (T - 1) * (len(scale_tau) - 1)
+    scale_tau, scale_phi = load_references(target_tau, target_phi, part_of)
+    terms = (T - 1) * (body.segment_count - 1)
     floor = character.contact
     std_soles = std_dyn.soles
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
@@ -361,9 +399,10 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         r_phi = ((costs.g_phi / body.C_b - target_phi) / scale_phi)[..., 1:].reshape(n, -1)
         soles = dyn.soles
         depth = (floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth).reshape(n, -1)
-        return np.concatenate((r_tau, r_phi, depth), axis=1)
+        pull = np.sqrt(PULL) * (np.asarray(amplitude, float) - 1.0)
+        return np.concatenate((r_tau, r_phi, depth, pull), axis=1)
 
-    return _Problem(candidates, all_terms, 2 * terms, float(terms), FLOOR_WEIGHT / T)
+    return _Problem(candidates, all_terms, 2 * terms, std_depth.size, float(terms), FLOOR_WEIGHT / T)
 
 
 def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion) -> tuple:
@@ -378,19 +417,18 @@ def _model_step(problem: _Problem, terms: np.ndarray, jacobian: np.ndarray, low:
                 high: np.ndarray, iterations: int = 12) -> np.ndarray:
     """The step ``d`` within ``[low, high]`` minimising the objective of the linear model
     ``terms + jacobian @ d`` (convex: projected Newton steps with a backtracking search)."""
-    k = problem.smooth_count
     d = np.zeros(jacobian.shape[1])
     model = lambda step: float(problem.value(terms + jacobian @ step))  # noqa: E731
     current = model(d)
-    smooth_j, floor_j = jacobian[:k], jacobian[k:]
+    smooth_j, floor_j, pull_j = (block.T for block in problem.split(jacobian.T))
     for _ in range(iterations):
-        y = terms + jacobian @ d
-        x, depth = y[:k], y[k:]
+        x, depth, pull = problem.split(terms + jacobian @ d)
         s = np.sqrt(x ** 2 + SMOOTHING ** 2)
         below = depth > 0
-        gradient = smooth_j.T @ (x / s) / problem.norm + 2 * problem.floor_scale * floor_j[below].T @ depth[below]
+        gradient = smooth_j.T @ (x / s) / problem.norm + 2 * problem.floor_scale * floor_j[below].T @ depth[below] \
+            + 2 * pull_j.T @ pull
         hessian = (smooth_j.T * (SMOOTHING ** 2 / s ** 3)) @ smooth_j / problem.norm \
-            + 2 * problem.floor_scale * floor_j[below].T @ floor_j[below]
+            + 2 * problem.floor_scale * floor_j[below].T @ floor_j[below] + 2 * pull_j.T @ pull_j
         free = ~(((d <= low + 1e-12) & (gradient > 0)) | ((d >= high - 1e-12) & (gradient < 0)))
         if not free.any():
             break
@@ -415,19 +453,19 @@ def _model_steps_alone(problem: _Problem, terms: np.ndarray, jacobian: np.ndarra
                        high: np.ndarray, iterations: int = 8) -> np.ndarray:
     """``(K,)`` for each column of ``jacobian (R, K)`` on its own, the step within its bounds that
     minimises the linear model ``terms + column * step`` (1-D Newton steps, all columns at once)."""
-    k = problem.smooth_count
     values = lambda steps: problem.value((terms[:, None] + jacobian * steps[None]).T)  # noqa: E731
     step = np.zeros(jacobian.shape[1])
     current = values(step)
+    smooth_j, floor_j, pull_j = (block.T for block in problem.split(jacobian.T))
     for _ in range(iterations):
-        y = terms[:, None] + jacobian * step[None]
-        x, depth = y[:k], y[k:]
+        x, depth, pull = (block.T for block in problem.split((terms[:, None] + jacobian * step[None]).T))
         s = np.sqrt(x ** 2 + SMOOTHING ** 2)
         below = depth > 0
-        slope = np.einsum("rk,rk->k", jacobian[:k], x / s) / problem.norm \
-            + 2 * problem.floor_scale * np.einsum("rk,rk->k", jacobian[k:], np.where(below, depth, 0.0))
-        curvature = np.einsum("rk,rk->k", jacobian[:k] ** 2, SMOOTHING ** 2 / s ** 3) / problem.norm \
-            + 2 * problem.floor_scale * np.einsum("rk,rk->k", jacobian[k:] ** 2, below)
+        slope = np.einsum("rk,rk->k", smooth_j, x / s) / problem.norm \
+            + 2 * problem.floor_scale * np.einsum("rk,rk->k", floor_j, np.where(below, depth, 0.0)) \
+            + 2 * np.einsum("rk,rk->k", pull_j, pull)
+        curvature = np.einsum("rk,rk->k", smooth_j ** 2, SMOOTHING ** 2 / s ** 3) / problem.norm \
+            + 2 * problem.floor_scale * np.einsum("rk,rk->k", floor_j ** 2, below) + 2 * np.einsum("rk->k", pull_j ** 2)
         newton = -slope / np.maximum(curvature, 1e-30)
         moved = np.zeros(len(step), bool)
         for length in (1.0, 0.5, 0.25):
