@@ -127,3 +127,20 @@ def test_adapt_smoothing_keeps_straight_lines_and_the_stance_weight_eases_throug
     np.testing.assert_allclose(swing, swing[::-1], atol=1e-12)  # leaves and lands alike
     first = stance_weight(np.concatenate((np.zeros(5, bool), np.ones(5, bool))))  # starts in the air
     assert np.all(np.diff(first[:6]) > 0) and first[5] == 1.0
+
+
+def test_adapt_measures_muscles_against_their_parts_peak_and_segments_against_the_skeletons():
+    from assimilate.engine.stages.adapt import PEAK_PERCENTILE, load_references
+    rng = np.random.default_rng(3)
+    part_of = np.array([3, 3, 7, 7, 7, 12])  # the root (pelvis), one more pelvis segment, two parts of three and one
+    tau = rng.exponential(size=(50, 6))
+    phi = rng.exponential(size=(50, 6)) * [1e6, 1.0, 2.0, 3.0, 4.0, 5.0]  # the root's residual is no load
+    scale_tau, scale_phi = load_references(tau, phi, part_of)
+    assert scale_tau[1] == pytest.approx(np.percentile(tau[:, 1], PEAK_PERCENTILE))  # the root left out
+    np.testing.assert_allclose(scale_tau[2:5], np.percentile(tau[:, 2:5].sum(axis=1), PEAK_PERCENTILE))
+    assert scale_tau[5] == pytest.approx(np.percentile(tau[:, 5], PEAK_PERCENTILE))
+    np.testing.assert_allclose(scale_phi, np.percentile(phi[:, 1:].sum(axis=1), PEAK_PERCENTILE) / 16)
+    # a part twice as loaded has twice the reference: its muscles are sized for it
+    doubled = tau.copy()
+    doubled[:, 5] *= 2
+    assert load_references(doubled, phi, part_of)[0][5] == pytest.approx(2 * scale_tau[5])
