@@ -144,3 +144,26 @@ def test_adapt_measures_muscles_against_their_parts_peak_and_segments_against_th
     doubled = tau.copy()
     doubled[:, 5] *= 2
     assert load_references(doubled, phi, part_of)[0][5] == pytest.approx(2 * scale_tau[5])
+
+
+def test_a_character_with_like_sides_moves_them_alike_and_one_with_a_weak_leg_does_not():
+    from assimilate.engine.parts import PART_NAMES
+    from assimilate.engine.stages.adapt import BOB, SURGE, VARIABLES, variable_groups
+    b = body()
+    pairs = [(PART_NAMES.index(p), PART_NAMES.index(p[:-2] + "_r")) for p in PART_NAMES if p.endswith("_l")]
+    strong = b.with_preset(b.preset.with_strengths(C_m={p: 2.0 for p in PART_NAMES}))
+    group = variable_groups(b, strong)
+    assert all(group[left] == group[right] for left, right in pairs)
+    assert len(set(group)) == VARIABLES - len(pairs) and group[BOB] != group[SURGE]
+    limping = b.with_preset(b.preset.with_strengths(C_m={"thigh_l": 0.5}))
+    group = variable_groups(b, limping)
+    thigh_l, thigh_r = PART_NAMES.index("thigh_l"), PART_NAMES.index("thigh_r")
+    assert group[thigh_l] != group[thigh_r]
+    assert all(group[left] == group[right] for left, right in pairs if left != thigh_l)
+    # adapted, the weak thigh gets its own amplitude; the like calves share one
+    motion = smooth_random(b, states=40, seed=2, amplitude=0.3)
+    adapted = adapt(Evaluator(b, FLOOR), Evaluator(limping, FLOOR), motion)
+    middle = adapted.amplitude[len(adapted.amplitude) // 2]
+    assert middle[thigh_l] != middle[thigh_r]
+    assert middle[PART_NAMES.index("calf_l")] == middle[PART_NAMES.index("calf_r")]
+    assert np.isfinite(adapted.motion.rotation).all()

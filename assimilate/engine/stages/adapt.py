@@ -18,6 +18,8 @@ Choices (docs/MODEL.md):
   can afford wider swings, a weak one narrower ones and a steadier walk. All ease in after I and
   out before G (0.3 s cosine ramps), so I and G stay exactly as they are, and so does the root's
   route (its smoothed ground path): the character still goes where M_T goes, when M_T does.
+  A limb part's left and right amplitudes are one variable when the character differs from the
+  standard alike on both sides (:func:`variable_groups`): two like legs are used alike.
 - The feet follow the body: each leg is solved analytically (hip, knee, ankle) so that its ankle
   and foot go to M_T's while the foot is down there (soles planted exactly where M_T plants them,
   wherever the hip now is, as far as the leg reaches), and through each swing ease from the
@@ -177,6 +179,28 @@ def load_references(target_tau: np.ndarray, target_phi: np.ndarray, part_of: np.
     skeleton = np.percentile(target_phi[:, 1:].sum(axis=1), PEAK_PERCENTILE) / parts
     tiny = 1e-9 * max(float(peak.max()), skeleton, 1e-30) + 1e-30
     return np.maximum(peak[part_of], tiny), np.full(len(part_of), max(skeleton, tiny))
+
+
+def variable_groups(standard: Body, character: Body) -> np.ndarray:
+    """``(VARIABLES,)`` the group of each variable: a limb part's left and right amplitudes are one
+    variable when the character differs from the standard alike on both sides (the same ratios of
+    C_m, C_b and mass), so a character with two like legs uses them alike; every other variable
+    is its own group. Groups are numbered in order of their first variable."""
+    part_of = _part_index(character)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a massless helper bone: no change to weigh
+        ratios = np.stack([np.where(s != 0, c / s, 1.0) for c, s in ((character.C_m, standard.C_m),
+                           (character.C_b, standard.C_b), (character.mass, standard.mass))], 1)
+    per_part = np.zeros((len(PART_NAMES), 3))
+    count = np.bincount(part_of, minlength=len(PART_NAMES))
+    np.add.at(per_part, part_of, ratios)
+    per_part /= np.maximum(count, 1)[:, None]
+    group = np.arange(VARIABLES)
+    for p, name in enumerate(PART_NAMES):
+        if name.endswith("_r"):
+            left = PART_NAMES.index(name[:-2] + "_l")
+            if np.allclose(per_part[p], per_part[left], rtol=1e-6, atol=0.0):
+                group[p] = group[left]
+    return np.unique(group, return_inverse=True)[1]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -494,7 +518,9 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     fraction ``tolerance`` of the objective.
     """
     problem = _problem(standard, character, motion)
-    T, dt, parts = motion.state_count, motion.dt, VARIABLES
+    group = variable_groups(standard.body, character.body)
+    terms_of = lambda x: problem.terms(np.atleast_2d(x)[:, group])  # noqa: E731  (group values -> terms)
+    T, dt, parts = motion.state_count, motion.dt, int(group.max()) + 1
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
     free = np.ones(parts, bool)
@@ -507,11 +533,11 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         probes = np.repeat(amplitude[None], len(index), axis=0)
         probes[np.arange(len(index)), index] += nudge
         if terms is None:
-            nudged = problem.terms(np.vstack((amplitude[None], probes)))
+            nudged = terms_of(np.vstack((amplitude[None], probes)))
             terms, nudged = nudged[0], nudged[1:]
             first = last = float(problem.value(terms))
         else:
-            nudged = problem.terms(probes)
+            nudged = terms_of(probes)
         jacobian = ((nudged - terms[None]) / nudge[:, None]).T  # (R, free parts)
         low = np.maximum(BOUNDS[0] - amplitude[index], -LARGEST_STEP)
         high = np.minimum(BOUNDS[1] - amplitude[index], LARGEST_STEP)
@@ -525,13 +551,13 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         def admissible(trial_terms):  # the objective, or inf where a sole point sinks deeper
             return np.where(problem.sinking(trial_terms) <= allowed, problem.value(trial_terms), np.inf)
 
-        trial_terms = problem.terms(trial)
+        trial_terms = terms_of(trial)
         values = admissible(trial_terms)
         if values.min() >= last:  # the parts interact through a kink: each part's own step instead
             alone = np.zeros((len(index), parts))
             alone[np.arange(len(index)), index] = _model_steps_alone(problem, terms, jacobian, low, high)
             trial = np.clip(amplitude[None] + alone, *BOUNDS)
-            trial_terms = problem.terms(trial)
+            trial_terms = terms_of(trial)
             values = admissible(trial_terms)
             free[index[values >= last]] = False
         best = int(np.argmin(values))
@@ -542,7 +568,8 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         if gain < tolerance * abs(last):
             break
     if terms is None:
-        first = last = float(problem.objective(amplitude[None])[0])
+        first = last = float(problem.value(terms_of(amplitude))[0])
+    amplitude = amplitude[group]
     adapted = problem.candidates(amplitude[None])
     per_state = 1.0 + (amplitude[None, :] - 1.0) * weight[:, None]
     return Adaptation(Motion(dt, adapted.root_position[0], adapted.rotation[0]), per_state[:, :len(PART_NAMES)],
