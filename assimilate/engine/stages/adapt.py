@@ -507,19 +507,23 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
           tolerance: float = TOLERANCE) -> Adaptation:
     """Adapt ``motion`` (made for ``standard.body``) to ``character.body``.
 
+    The search runs over the variable groups (:func:`variable_groups`: like sides share a value).
     Each iteration is a Gauss-Newton step (see the module docstring): one batch of motions, each
-    free part's amplitude nudged up, linearises the objective's terms; the model's best step is
+    free group's value nudged up, linearises the objective's terms; the model's best step is
     evaluated at full, half and quarter length in a second batch, and the best is taken when it
     lowers the objective without pushing a sole point more than :data:`SINK_TOLERANCE` deeper
-    below the floor than M_T has it (or than it already is). When none does, the model's best step of each free part alone is tried
-    instead (one batch); the best is taken if it helps, and the parts whose own step does not help
+    below the floor than M_T has it (or than it already is). When none does, the model's best step of each free group alone is tried
+    instead (one batch); the best is taken if it helps, and the groups whose own step does not help
     are held from then on (the objective is not smooth in them there: feet touch down or lift off).
     Stops after ``iterations``, when nothing helps, or when an iteration gains less than the
     fraction ``tolerance`` of the objective.
     """
     problem = _problem(standard, character, motion)
     group = variable_groups(standard.body, character.body)
-    terms_of = lambda x: problem.terms(np.atleast_2d(x)[:, group])  # noqa: E731  (group values -> terms)
+
+    def terms_of(values: np.ndarray) -> np.ndarray:  # (N, groups) or (groups,) -> the terms of their variables
+        return problem.terms(np.atleast_2d(values)[:, group])
+
     T, dt, parts = motion.state_count, motion.dt, int(group.max()) + 1
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
