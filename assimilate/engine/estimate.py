@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .body import GRAVITY
-from .kinematics import forward_kinematics
+from .kinematics import CHUNK_STATES, forward_kinematics
 from .motion import Motion
-from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes
+from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, _rotate_planes
 
 
 @dataclass(frozen=True)
@@ -37,19 +37,21 @@ class WorldStates:
 
 def world_states(body, motion: Motion) -> WorldStates:
     """Forward kinematics of ``motion`` (T states) as :class:`WorldStates` ``(T, ...)``."""
-    quat, matrix, position = forward_kinematics(body, motion)
-    com = position + np.einsum("...ij,...j->...i", matrix, body.com)
-    return WorldStates(quat, position, com)
+    quat, matrix, position = forward_kinematics(body, motion)  # views of component planes
+    planes = _rotate_planes(np.moveaxis(matrix, (-2, -1), (0, 1)), np.ascontiguousarray(body.com.T))
+    planes += np.moveaxis(position, -1, 0)
+    return WorldStates(quat, position, np.moveaxis(planes, 0, -1))
 
 
 def _world_inertia_planes(body, q: np.ndarray) -> np.ndarray:
     """``(6, ...)`` world inertia R I R^T (xx, yy, zz, xy, xz, yz) of quaternion planes ``(4, ..., B)``."""
     m = _qmatrix_planes(q)  # (3, 3, ..., B)
-    inertia = np.moveaxis(body.inertia, 0, -1)  # (3, 3, B)
-    mi = np.einsum("ij...,jk...->ik...", m, inertia[(slice(None), slice(None)) + (None,) * (m.ndim - 3)])
+    inertia = np.moveaxis(body.inertia, 0, -1)  # (3, 3, B): rows broadcast over the states
+    mi = [[m[i, 0] * inertia[0, k] + m[i, 1] * inertia[1, k] + m[i, 2] * inertia[2, k] for k in range(3)]
+          for i in range(3)]  # R I
     out = np.empty((6,) + m.shape[2:])
     for n, (i, k) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
-        out[n] = mi[i, 0] * m[k, 0] + mi[i, 1] * m[k, 1] + mi[i, 2] * m[k, 2]
+        out[n] = mi[i][0] * m[k, 0] + mi[i][1] * m[k, 1] + mi[i][2] * m[k, 2]
     return out
 
 
@@ -77,23 +79,37 @@ def identify_estimates(planes: dict, body, dt: float, start: WorldStates, goal: 
     """``(h_start, h_goal)``: h of the windows (I, I, S_k, S_k+1) for the states ``k_start`` and of
     (S_k-1, S_k, G, G) for ``k_goal`` (default: all of 1..T-2) of a sequence given by its
     :func:`sequence_planes`; I = ``start`` and G = ``goal`` (one state each) in the sequence's
-    frame. ``forces_only``: only the h_F part (a lower bound of h: h = h_N + h_F, both >= 0)."""
-    q, p, c, lever, iw, forward, mass = (planes[k] for k in ("q", "p", "c", "lever", "iw", "forward", "mass"))
-    parents = np.maximum(body.parents, 0)
-    T = q.shape[1]
+    frame. ``forces_only``: only the h_F part (a lower bound of h: h = h_N + h_F, both >= 0).
+
+    :data:`kinematics.CHUNK_STATES` candidates at a time, so that the products stay in cache."""
+    T = planes["q"].shape[1]
     k_start = np.arange(1, T - 1) if k_start is None else np.asarray(k_start)
     k_goal = np.arange(1, T - 1) if k_goal is None else np.asarray(k_goal)
 
-    def planes_of(state: WorldStates) -> tuple:
-        sq = np.moveaxis(state.quaternion[0], -1, 0)[:, None]  # (4, 1, B)
+    def planes_of(state: WorldStates) -> tuple:  # (4 or 3, 1, B) planes and the world inertia (6, 1, B)
+        sq = np.moveaxis(state.quaternion[0], -1, 0)[:, None]
         sp, sc = np.moveaxis(state.position[0], -1, 0)[:, None], np.moveaxis(state.com[0], -1, 0)[:, None]
-        return sq, sp, sc, sc - sp
+        return sq, sp, sc, sc - sp, _world_inertia_planes(body, sq)
+
+    ends = planes_of(start), planes_of(goal)
+    blocks = max(-(-len(k_start) // CHUNK_STATES), -(-len(k_goal) // CHUNK_STATES), 1)
+    parts = [_estimates(planes, body, dt, *ends, k_start[n * CHUNK_STATES:(n + 1) * CHUNK_STATES],
+                        k_goal[n * CHUNK_STATES:(n + 1) * CHUNK_STATES], forces_only) for n in range(blocks)]
+    return tuple(np.concatenate([part[side] for part in parts]) for side in (0, 1))
+
+
+def _estimates(planes: dict, body, dt: float, start: tuple, goal: tuple, k_start: np.ndarray, k_goal: np.ndarray,
+               forces_only: bool) -> tuple:
+    """:func:`identify_estimates` for the candidates ``k_start``, ``k_goal``; ``start``, ``goal``: I's
+    and G's planes (quaternion, joint origins, COM, COM lever, world inertia)."""
+    q, p, c, lever, iw, forward, mass = (planes[k] for k in ("q", "p", "c", "lever", "iw", "forward", "mass"))
+    parents = np.maximum(body.parents, 0)
 
     def finish(total):
         return total.sum(-1) * (0.5 / dt ** 2)
 
-    iq, ip, ic, il = planes_of(start)
-    gq, gp, gc, gl = planes_of(goal)
+    iq, ip, ic, il, i_iw = start
+    gq, gp, gc, gl, g_iw = goal
     # start windows (I, I, S_k, S_k+1)
     ck = c[:, k_start]
     acc_i, acc_s = (ck - ic) / dt ** 2, (c[:, k_start + 1] - 2.0 * ck + ic) / dt ** 2
@@ -125,11 +141,11 @@ def identify_estimates(planes: dict, body, dt: float, start: WorldStates, goal: 
 
     step = _qmul_planes(q[:, k_start], iq, conj_b=True)
     w1 = _qrotvec_planes(step, 1.0 / dt)
-    h_start += torques(step, w1, forward[:, k_start], _world_inertia_planes(body, iq), il, 0.5 * w1, w1 / dt,
+    h_start += torques(step, w1, forward[:, k_start], i_iw, il, 0.5 * w1, w1 / dt,
                        f_s, f_i, k_start)
     step = _qmul_planes(gq, q[:, k_goal], conj_b=True)
     w1 = _qrotvec_planes(step, 1.0 / dt)
-    h_goal += torques(step, forward[:, k_goal - 1], w1, _world_inertia_planes(body, gq), gl, 0.5 * w1, -w1 / dt,
+    h_goal += torques(step, forward[:, k_goal - 1], w1, g_iw, gl, 0.5 * w1, -w1 / dt,
                       f_s_goal, f_g, k_goal)
     return finish(h_start), finish(h_goal)
 
