@@ -69,9 +69,13 @@ def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_sourc
         if gap.states.state_count:
             assert gap.gap_cost_after < 0.01 * gap.gap_cost_before
     assert any(gap.states.state_count for gap in generation.complements)  # the 3 m goal needs M_C1
+    junctions = generation.composition.junctions
     for name, quality in generation.report["quality"].items():
         assert quality["junction_jump_ratio"] <= 1.0, name
-        assert np.isfinite(list(quality.values())).all()
+        per_junction = quality["junction_jump_ratios"]
+        assert [int(j) for j in per_junction] == junctions  # every junction, by its state in M_T
+        assert max(per_junction.values()) == quality["junction_jump_ratio"]
+        assert np.isfinite([v for k, v in quality.items() if k != "junction_jump_ratios"]).all()
 
 
 def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_them():

@@ -2,7 +2,8 @@
 
 - goal error: root distance (cm) and largest segment rotation difference (degrees) at the end;
 - junction jump: the change of joint angular velocity at every state where pieces meet, over the
-  source's own 95th percentile of that change (1 = as abrupt as the capture gets);
+  source's own 95th percentile of that change (1 = as abrupt as the capture gets): the largest,
+  and each junction's (keyed by its state in M_T), so that one can see which junction pops;
 - foot skate: horizontal slide of planted sole points, cm per state at the working rate;
 - penetration: deepest sole point below its planted height above the floor (cm);
 - residual: peak and RMS of the root force no ground contact explains (N);
@@ -45,7 +46,8 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
     relative = quat_multiply(quat_conjugate(goal.rotation[0]), motion.rotation[-1])
     joint_error = np.degrees(np.linalg.norm(quat_to_rotvec(relative), axis=-1).max())
     jumps = velocity_jumps(dyn)[inner]
-    junction_jump = max(float(jumps[j]) for j in junctions)
+    scale = max(source_jump_p95, 1e-12)
+    at_junctions = {int(j): float(jumps[j]) / scale for j in junctions}
     soles = dyn.soles[inner]
     planted = dyn.planted[inner]
     both = planted[1:] & planted[:-1]
@@ -56,7 +58,8 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
     return {
         "goal_root_error_cm": float(100 * root_error),
         "goal_joint_error_deg": float(joint_error),
-        "junction_jump_ratio": junction_jump / max(source_jump_p95, 1e-12),
+        "junction_jump_ratio": max(at_junctions.values()),
+        "junction_jump_ratios": {str(j): ratio for j, ratio in at_junctions.items()},  # state of M_T -> ratio
         "foot_skate_cm_per_frame": float(100 * slide[both].mean()) if both.any() else 0.0,
         "penetration_cm": float(100 * max(depth.max(), 0.0)),
         "residual_force_peak_N": float(residual.max()),
