@@ -130,7 +130,7 @@ def test_adapt_smoothing_keeps_straight_lines_and_the_stance_weight_eases_throug
 
 
 def test_adapt_measures_muscles_against_their_parts_peak_and_segments_against_the_skeletons():
-    from assimilate.engine.stages.adapt import PEAK_PERCENTILE, load_references
+    from assimilate.engine.stages.adapt import IDLE_SHARE, PEAK_PERCENTILE, load_references
     rng = np.random.default_rng(3)
     part_of = np.array([3, 3, 7, 7, 7, 12])  # the root (pelvis), one more pelvis segment, two parts of three and one
     tau = rng.exponential(size=(50, 6))
@@ -140,6 +140,11 @@ def test_adapt_measures_muscles_against_their_parts_peak_and_segments_against_th
     np.testing.assert_allclose(scale_tau[2:5], np.percentile(tau[:, 2:5].sum(axis=1), PEAK_PERCENTILE))
     assert scale_tau[5] == pytest.approx(np.percentile(tau[:, 5], PEAK_PERCENTILE))
     np.testing.assert_allclose(scale_phi, np.percentile(phi[:, 1:].sum(axis=1), PEAK_PERCENTILE) / 16)
+    # a part whose muscles do no work is measured against a small share of the body's peak, not its noise
+    idle = tau.copy()
+    idle[:, 5] = 0.0
+    body_peak = np.percentile(idle[:, 1:].sum(axis=1), PEAK_PERCENTILE)
+    assert load_references(idle, phi, part_of)[0][5] == pytest.approx(IDLE_SHARE * body_peak)
     # a part twice as loaded has twice the reference: its muscles are sized for it
     doubled = tau.copy()
     doubled[:, 5] *= 2
@@ -167,3 +172,20 @@ def test_a_character_with_like_sides_moves_them_alike_and_one_with_a_weak_leg_do
     assert middle[thigh_l] != middle[thigh_r]
     assert middle[PART_NAMES.index("calf_l")] == middle[PART_NAMES.index("calf_r")]
     assert np.isfinite(adapted.motion.rotation).all()
+
+
+def test_refine_never_bends_a_bone_the_source_never_rotates():
+    b = body()
+    s0, s1 = _slide(b, 0.3)
+    evaluator = Evaluator(b, FLOOR)
+    states, _, _ = C.search(evaluator, s0, s0, s1, s1, 2e5, C.Pace(0.04, np.full(b.segment_count, 0.05)))
+    free, _, _ = C._refine(evaluator, s0, s0, states, s1, s1)
+    bent = np.abs(free.rotation - states.rotation).max(axis=(0, 2)) > 0
+    assert bent[1:].any()  # left free, the refinement bends some joint: that one is now held
+    fixed = np.flatnonzero(bent[1:])[0] + 1
+    joint_step = np.full((10, b.segment_count, 3), 0.01)
+    joint_step[:, fixed] = 0.0  # a source that never rotates it (a capture's fixed helper bone)
+    pace = C.Pace.of(still(b, 11), joint_step)
+    assert not pace.moving[fixed] and pace.moving[np.arange(b.segment_count) != fixed].all()
+    held, _, _ = C._refine(evaluator, s0, s0, states, s1, s1, moving=pace.moving)
+    np.testing.assert_array_equal(held.rotation[:, fixed], states.rotation[:, fixed])

@@ -75,6 +75,7 @@ from .transitions import Evaluator
 
 SMOOTHING = 0.5        # of the normalised residual (a load over its reference): smooth near the optimum
 PEAK_PERCENTILE = 90   # a load's reference: this percentile over M_T's transitions (a peak that spikes do not decide)
+IDLE_SHARE = 1e-7      # of the body's peak muscle load: the least reference of a part's muscles (see load_references)
 PULL = 0.01            # weight of sum (a - 1)^2: a variable the loads do not care about stays as M_T has it
 FLOOR_WEIGHT = 1e3     # per m^2 of sole point below the floor (mean over states)
 BOUNDS = (0.25, 3.0)
@@ -169,6 +170,10 @@ def load_references(target_tau: np.ndarray, target_phi: np.ndarray, part_of: np.
     path: the body's weight and momentum pass through them from segment to segment to the ground,
     so they are measured together, each against an even share (over the 16 parts) of the peak of
     the whole skeleton's summed load. The root's residual is no load of either (left out).
+
+    A part whose muscles do no measurable work in M_T (the pelvis of a CMU skeleton, whose hip
+    joint bones the capture never rotates) is measured against :data:`IDLE_SHARE` of the body's
+    peak muscle load instead of its own peak, which is rounding noise.
     """
     parts = len(PART_NAMES)
     tau = target_tau.copy()
@@ -177,8 +182,8 @@ def load_references(target_tau: np.ndarray, target_phi: np.ndarray, part_of: np.
     np.add.at(per_part.T, part_of, tau.T)  # (T-1, 16) each part's summed muscle load
     peak = np.percentile(per_part, PEAK_PERCENTILE, axis=0)
     skeleton = np.percentile(target_phi[:, 1:].sum(axis=1), PEAK_PERCENTILE) / parts
-    tiny = 1e-9 * max(float(peak.max()), skeleton, 1e-30) + 1e-30
-    return np.maximum(peak[part_of], tiny), np.full(len(part_of), max(skeleton, tiny))
+    idle = IDLE_SHARE * np.percentile(per_part.sum(axis=1), PEAK_PERCENTILE) + 1e-30
+    return np.maximum(peak[part_of], idle), np.full(len(part_of), max(skeleton, 1e-30))
 
 
 def variable_groups(standard: Body, character: Body) -> np.ndarray:

@@ -50,6 +50,7 @@ PROBE_BATCHES = (6, 4, 3)  # PROBE_STEPS in batches of similar lengths, shortest
 REFINE_SCREEN = 0.99       # refine the segments carrying this share of the gradient's squared norm
 REFINE_STEPS = tuple(np.geomspace(3e-4, 0.1, 8))  # line search, m / rad along the unit direction
 REFINE_MIN_GAIN = 0.01     # stop sweeping when a sweep lowers the chain's g by less than this fraction
+PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
 
 
 class SearchBudgetError(StageError):
@@ -104,7 +105,13 @@ class Pace:
     def of(cls, motion: Motion, joint_step: np.ndarray) -> "Pace":
         root = np.linalg.norm(np.diff(motion.root_position, axis=-2), axis=-1)
         angle = np.linalg.norm(joint_step, axis=-1)  # (T-1, B)
-        return cls(max(float(np.percentile(root, 95)), 1e-3), np.maximum(np.percentile(angle, 95, axis=0), 1e-3))
+        return cls(max(float(np.percentile(root, 95)), PACE_FLOOR), np.maximum(np.percentile(angle, 95, axis=0), PACE_FLOOR))
+
+    @property
+    def moving(self) -> np.ndarray:
+        """``(B,)`` the joints the source moves; the others (a capture's fixed helper bones, such as
+        CMU's hip joints between pelvis and thigh) are bone offsets, not joints to bend."""
+        return self.joint > PACE_FLOOR
 
     def steps(self, a: Motion, b: Motion) -> np.ndarray:
         """``(N,)`` the fewest natural steps from each state of batch ``a (N, 1)`` to the single state b."""
@@ -270,7 +277,7 @@ def chain_cost(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motio
 
 
 def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
-           sweeps: int = 2, epsilon: float = 1e-3) -> Motion:
+           sweeps: int = 2, epsilon: float = 1e-3, moving: np.ndarray | None = None) -> Motion:
     """Steepest descent on the inserted states, one state at a time (block coordinates).
 
     A state's parameters are its root position (m) and its segment rotations (rad, as small
@@ -281,17 +288,19 @@ def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s
     - Only the parameters that carry the gradient are refined: a screening computes the full
       gradient at the state whose transitions cost most and keeps the root (position and
       rotation) and the segments that make up :data:`REFINE_SCREEN` of its squared norm with the
-      root's position (on the bundled walk the root position alone carries 98 %).
+      root's position (on the bundled walk the root position alone carries 98 %). Only segments
+      in ``moving`` (``(B,)``, default all; :attr:`Pace.moving`) are candidates: a bone the
+      source never rotates stays as it is, however much its rotation would lower g.
     - A state's cost is that of the transitions it changes, computed in its window of 7 states
       (3 on either side). States four apart share none of them, so the sweep visits every fourth
       state in one batch: states 0, 4, 8, ..., then 1, 5, 9, ... and so on.
     - Sweeps stop early when one lowers the chain's g by less than :data:`REFINE_MIN_GAIN`.
     """
-    return _refine(evaluator, before, s0, inserted, s1, after, sweeps=sweeps, epsilon=epsilon)[0]
+    return _refine(evaluator, before, s0, inserted, s1, after, sweeps=sweeps, epsilon=epsilon, moving=moving)[0]
 
 
 def _refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
-            sweeps: int = 2, epsilon: float = 1e-3) -> tuple:
+            sweeps: int = 2, epsilon: float = 1e-3, moving: np.ndarray | None = None) -> tuple:
     """:func:`refine`, returning ``(refined states, chain cost before, chain cost after)``."""
     k = inserted.state_count
     cost = chain_cost(evaluator, before, s0, inserted, s1, after)
@@ -344,6 +353,8 @@ def _refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, 
     worst = 2 + int(np.argmax([g[max(m - 2, 1):m + 2].sum() for m in range(2, 2 + k)]))
     values = costs_of([(worst, *probes(np.arange(B)))])[0]
     gradient = (values[1:] - values[0]) / epsilon
+    if moving is not None:  # a bone the source never rotates is no candidate
+        gradient[3:].reshape(B, 3)[~np.asarray(moving, bool)] = 0.0
     total = float(np.sum(gradient ** 2))
     segments = np.array([0])
     if np.isfinite(total) and total > 0:
@@ -403,7 +414,8 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
     scale = max(1.0, uniform / float(pace.steps(_batched(s0, 1), s1)[0]))
     states, expanded, path_cost = search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
                                          steps_scale=scale, weight=SEARCH_WEIGHT, max_inserted=max(8, 2 * uniform))
-    refined, searched_cost, refined_cost = _refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps)
+    refined, searched_cost, refined_cost = _refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps,
+                                                   moving=pace.moving)
     if refined_cost <= searched_cost:
         states, searched_cost = refined, refined_cost
     return Complement(states, expanded, path_cost, cost_before, searched_cost)
