@@ -189,3 +189,28 @@ def test_refine_never_bends_a_bone_the_source_never_rotates():
     assert not pace.moving[fixed] and pace.moving[np.arange(b.segment_count) != fixed].all()
     held, _, _ = C._refine(evaluator, s0, s0, states, s1, s1, moving=pace.moving)
     np.testing.assert_array_equal(held.rotation[:, fixed], states.rotation[:, fixed])
+
+
+def test_a_stronger_part_never_moves_less_and_a_weaker_one_never_more():
+    from assimilate.engine.parts import PART_NAMES
+    from assimilate.engine.stages.adapt import BOB, BOUNDS, variable_bounds
+    b = body()
+    strong = b.with_preset(b.preset.with_strengths(C_m={p: 2.0 for p in PART_NAMES}))
+    low, high = variable_bounds(b, strong)
+    np.testing.assert_array_equal(low, 1.0)
+    np.testing.assert_array_equal(high, BOUNDS[1])
+    weak = b.with_preset(b.preset.with_strengths(C_b={p: 0.5 for p in PART_NAMES}))
+    low, high = variable_bounds(b, weak)
+    np.testing.assert_array_equal(low, BOUNDS[0])
+    np.testing.assert_array_equal(high, 1.0)
+    mixed = b.with_preset(b.preset.with_strengths(C_m={"thigh_l": 2.0}, C_b={"thigh_l": 0.5, "calf_l": 0.5}))
+    low, high = variable_bounds(b, mixed)
+    thigh, calf, head = (PART_NAMES.index(p) for p in ("thigh_l", "calf_l", "head"))
+    assert (low[thigh], high[thigh]) == BOUNDS  # stronger muscles, weaker bones: free both ways
+    assert (low[calf], high[calf]) == (BOUNDS[0], 1.0)
+    assert (low[head], high[head]) == BOUNDS  # as the standard's: free
+    assert (low[BOB], high[BOB]) == BOUNDS  # the whole body is mixed
+    # adapted, the strong character moves no part less than M_T does
+    motion = smooth_random(b, states=40, seed=2, amplitude=0.3)
+    adapted = adapt(Evaluator(b, FLOOR), Evaluator(strong, FLOOR), motion)
+    assert adapted.amplitude.min() >= 1.0 and adapted.bob.min() >= 1.0 and adapted.surge.min() >= 1.0

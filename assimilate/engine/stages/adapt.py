@@ -79,6 +79,7 @@ IDLE_SHARE = 1e-7      # of the body's peak muscle load: the least reference of 
 PULL = 0.01            # weight of sum (a - 1)^2: a variable the loads do not care about stays as M_T has it
 FLOOR_WEIGHT = 1e3     # per m^2 of sole point below the floor (mean over states)
 BOUNDS = (0.25, 3.0)
+SAME = 1e-3            # ratios of C_m, C_b or mass this close count as equal (presets round mass shares)
 RAMP_SECONDS = 0.3     # amplitudes ease in after I and out before G
 NUDGE = 0.05           # amplitude change of the forward differences that linearise the terms
 LARGEST_STEP = 0.3     # largest change of one amplitude in one iteration
@@ -203,9 +204,31 @@ def variable_groups(standard: Body, character: Body) -> np.ndarray:
     for p, name in enumerate(PART_NAMES):
         if name.endswith("_r"):
             left = PART_NAMES.index(name[:-2] + "_l")
-            if np.allclose(per_part[p], per_part[left], rtol=1e-6, atol=0.0):
+            if np.all(np.abs(per_part[p] - per_part[left]) <= SAME * np.abs(per_part[left])):
                 group[p] = group[left]
     return np.unique(group, return_inverse=True)[1]
+
+
+def variable_bounds(standard: Body, character: Body) -> tuple:
+    """``(low, high)``, each ``(VARIABLES,)``: the range of each variable. A part stronger than the
+    standard's (C_m and C_b no lower, mass no higher, one of them strictly) never moves less than
+    M_T has it move (low 1); a weaker one never moves more (high 1); the others range over
+    :data:`BOUNDS`. The bob and the surge follow the whole body."""
+    part_of = _part_index(character)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.stack([np.where(s != 0, c / s, 1.0) for c, s in ((character.C_m, standard.C_m),
+                       (character.C_b, standard.C_b), (standard.mass, character.mass))], 1)  # > 1: stronger
+    low, high = np.full(VARIABLES, BOUNDS[0]), np.full(VARIABLES, BOUNDS[1])
+    covers = [part_of == p for p in range(len(PART_NAMES))] + [np.ones(len(part_of), bool)] * 2
+    for v, segments in enumerate(covers):
+        ratios = up[segments]
+        if not ratios.size or np.all(np.abs(ratios - 1.0) <= SAME):
+            continue
+        if ratios.min() >= 1.0 - SAME:
+            low[v] = 1.0
+        elif ratios.max() <= 1.0 + SAME:
+            high[v] = 1.0
+    return low, high
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -530,6 +553,8 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         return problem.terms(np.atleast_2d(values)[:, group])
 
     T, dt, parts = motion.state_count, motion.dt, int(group.max()) + 1
+    first_of = np.unique(group, return_index=True)[1]  # each group's first variable (its bounds)
+    floor, ceiling = (bound[first_of] for bound in variable_bounds(standard.body, character.body))
     weight = ramp(T, dt)
     amplitude = np.ones(parts)
     free = np.ones(parts, bool)
@@ -538,7 +563,7 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         if not free.any():
             break
         index = np.flatnonzero(free)
-        nudge = np.where(amplitude[index] + NUDGE <= BOUNDS[1], NUDGE, -NUDGE)
+        nudge = np.where(amplitude[index] + NUDGE <= ceiling[index], NUDGE, -NUDGE)
         probes = np.repeat(amplitude[None], len(index), axis=0)
         probes[np.arange(len(index)), index] += nudge
         if terms is None:
@@ -548,13 +573,13 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         else:
             nudged = terms_of(probes)
         jacobian = ((nudged - terms[None]) / nudge[:, None]).T  # (R, free parts)
-        low = np.maximum(BOUNDS[0] - amplitude[index], -LARGEST_STEP)
-        high = np.minimum(BOUNDS[1] - amplitude[index], LARGEST_STEP)
+        low = np.maximum(floor[index] - amplitude[index], -LARGEST_STEP)
+        high = np.minimum(ceiling[index] - amplitude[index], LARGEST_STEP)
         step = np.zeros(parts)
         step[index] = _model_step(problem, terms, jacobian, low, high)
         if not np.any(step):
             break
-        trial = np.clip(amplitude[None] + np.array(TRIAL_LENGTHS)[:, None] * step[None], *BOUNDS)
+        trial = np.clip(amplitude[None] + np.array(TRIAL_LENGTHS)[:, None] * step[None], floor, ceiling)
         allowed = max(float(problem.sinking(terms)), SINK_TOLERANCE)
 
         def admissible(trial_terms):  # the objective, or inf where a sole point sinks deeper
@@ -565,7 +590,7 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
         if values.min() >= last:  # the parts interact through a kink: each part's own step instead
             alone = np.zeros((len(index), parts))
             alone[np.arange(len(index)), index] = _model_steps_alone(problem, terms, jacobian, low, high)
-            trial = np.clip(amplitude[None] + alone, *BOUNDS)
+            trial = np.clip(amplitude[None] + alone, floor, ceiling)
             trial_terms = terms_of(trial)
             values = admissible(trial_terms)
             free[index[values >= last]] = False
