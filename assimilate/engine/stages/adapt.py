@@ -20,6 +20,8 @@ Choices (docs/MODEL.md):
   route (its smoothed ground path): the character still goes where M_T goes, when M_T does.
   A limb part's left and right amplitudes are one variable when the character differs from the
   standard alike on both sides (:func:`variable_groups`): two like legs are used alike.
+  A part stronger than the standard's never moves less than M_T has it move, a weaker one never
+  more (:func:`variable_bounds`): the objective cannot trade one part against another.
 - The feet follow the body: each leg is solved analytically (hip, knee, ankle) so that its ankle
   and foot go to M_T's while the foot is down there (soles planted exactly where M_T plants them,
   wherever the hip now is, as far as the leg reaches), and through each swing ease from the
@@ -43,7 +45,8 @@ Choices (docs/MODEL.md):
   loads do not care about (a foot's rotation in the air) where M_T has it. Sole points are kept
   from sinking deeper into the floor than in M_T: a soft term in the objective, and no step may
   push one more than 1.5 mm deeper.
-- Optimiser: Gauss-Newton steps within bounds (amplitudes 0.25-3, at most 0.3 per step). Each
+- Optimiser: Gauss-Newton steps within bounds (amplitudes 0.25-3 or the part's one-sided bound, at
+  most 0.3 per step). Each
   iteration linearises every term of the objective (each muscle's and segment's normalised load
   in every transition, each sole point's depth in every state) in the amplitudes from one batch
   of forward-nudged motions (one part each, 0.05), minimises the objective on that linear model
