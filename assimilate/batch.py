@@ -234,6 +234,7 @@ def run_task(task: dict) -> dict:
     clock = time.perf_counter()
     repo = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [repo, os.environ.get("PYTHONPATH")])))
+    env.setdefault("ASSIMILATE_WORKERS", "1")  # the batch shares the cores among clips, not within one
     with tempfile.TemporaryDirectory(prefix="assimilate-task-") as scratch:
         result_path = Path(scratch) / "result.json"
         env[TASK_ENV] = json.dumps({**task, "result": str(result_path)})

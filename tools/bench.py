@@ -9,14 +9,19 @@ Prints readable lines, then ends with exactly one JSON line of figures:
 
     id_us_per_frame     {"100": us, "1000": us, "10000": us, "100000": us}: median microseconds per
                         frame of the whole per-clip pipeline, inverse_dynamics(body, motion) with its
-                        contact model fitted to the clip, plus transition_costs(...).
+                        contact model fitted to the clip, plus transition_costs(...), as the engine
+                        runs it (clips of dynamics.PARALLEL_STATES frames or more with a second process,
+                        see engine/workers.py).
+    id_us_per_frame_one_process  the same for those clips with ASSIMILATE_WORKERS=1, timed in
+                        alternation with the above.
     transitions_per_s   candidate transitions per second (median) when the search evaluates a
                         batch of N short motions (N, T, B, 4) in one call with a fixed ContactModel();
                         one candidate = one short motion. transition_costs_per_s counts every
                         (T-1) transition of each short motion instead.
     peak_mb_100k        peak memory (MB) of the 100k-frame pipeline: ru_maxrss of a child process
                         that runs it minus that of a child that only imports the engine and builds
-                        the motion.
+                        the motion (ru_maxrss is per process: the worker process that computes part of
+                        the chunks is not added; the shared buffers it writes are in the caller's figure).
     stages_s            the paper's experiment on the bundled walk (CMU 131_01, I = its first state,
                         G = 3 m ahead; inputs in tools/bench_data/experiment_131_01.npz, made by
                         tools/make_bench_data.py): median seconds of identify + complement + compose
@@ -48,7 +53,8 @@ sys.path.insert(0, REPO)
 from assimilate.engine.body import standard_body  # noqa: E402
 from assimilate.engine.contact import ContactModel  # noqa: E402
 from assimilate.engine.costs import transition_costs  # noqa: E402
-from assimilate.engine.dynamics import inverse_dynamics  # noqa: E402
+from assimilate.engine import workers  # noqa: E402
+from assimilate.engine.dynamics import PARALLEL_STATES, inverse_dynamics  # noqa: E402
 from assimilate.engine.motion import Motion  # noqa: E402
 from assimilate.engine.parts import standard_preset  # noqa: E402
 from assimilate.engine.rotations import rotvec_to_quat  # noqa: E402
@@ -140,22 +146,45 @@ def section_environment(body, args) -> dict:
 
 def section_inverse_dynamics(body, args) -> dict:
     print("\ninverse_dynamics(body, motion) + transition_costs(dyn), contact model fitted to the clip:")
-    figures = {}
+    print(f"  (clips of {PARALLEL_STATES} frames or more share their chunks with a second process: "
+          f"{workers.count()} processes here; the same code in one process is timed alongside)")
+    figures, one_process = {}, {}
     for frames in args.frames:
         motion = smooth_random(body, frames, seed=1)
         repeats = args.repeats if frames <= 10000 else args.repeats_long
-        times = timed(lambda: pipeline(body, motion), repeats) / frames * 1e6
+        shared = frames >= PARALLEL_STATES and workers.count() > 1
+        default = workers.count()
+
+        def run(processes):
+            workers.set_count(processes)
+            try:
+                return timed(lambda: pipeline(body, motion), 1, warmup=0)[0]
+            finally:
+                workers.set_count(default)
+
+        run(default), shared and run(1)  # warm-up (and the worker process started)
+        times, alone = [], []
+        for _ in range(repeats):  # alternating, so that both see the same moments of a noisy machine
+            times.append(run(default))
+            if shared:
+                alone.append(run(1))
+        times = np.array(times) / frames * 1e6
         figures[str(frames)] = round(float(np.median(times)), 3)
-        print(f"  {frames:>7} frames: median {np.median(times):8.2f} us/frame  "
-              f"(min {times.min():.2f}, max {times.max():.2f}; {repeats} runs, "
-              f"{np.median(times) * frames * 1e-6:.3f} s/clip)")
+        line = (f"  {frames:>7} frames: median {np.median(times):8.2f} us/frame  "
+                f"(min {times.min():.2f}, max {times.max():.2f}; {repeats} runs, "
+                f"{np.median(times) * frames * 1e-6:.3f} s/clip)")
+        if shared:
+            alone = np.array(alone) / frames * 1e6
+            one_process[str(frames)] = round(float(np.median(alone)), 3)
+            line += f"; one process {np.median(alone):.2f}"
+        print(line)
     if "10000" in figures:
         at_10k = figures["10000"]
         ratio = at_10k / TARGET_US_PER_FRAME_10K
         print(f"  target <= {TARGET_US_PER_FRAME_10K:g} us/frame at 10k frames on 2 cores: {at_10k:.3f} "
               f"-> ratio {ratio:.2f} ({'met' if ratio <= 1 else 'NOT met'}); "
               f"vs Pinocchio from Python ~{PINOCCHIO_US_PER_FRAME:g} us/frame: {at_10k / PINOCCHIO_US_PER_FRAME:.2f}x")
-    return {"id_us_per_frame": figures}
+    return {"id_us_per_frame": figures, "id_us_per_frame_one_process": one_process}
 
 
 def section_transitions(body, args) -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import bpy
 
+from ..engine import workers
 from . import cli_command, library_ops, operators, panel, properties, user_presets
 
 CLASSES = properties.CLASSES + operators.CLASSES + panel.CLASSES
@@ -26,6 +27,7 @@ def _import_menu(self, context):
 
 def register() -> None:
     user_presets.PACKAGE[0] = extension_package()
+    workers.set_count(1)  # inside Blender the engine starts no process of its own
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     properties.register_properties()

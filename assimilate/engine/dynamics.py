@@ -24,12 +24,13 @@ feet f in b's subtree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
-from . import contact
+from . import contact, workers
 from .body import GRAVITY, Body
-from .kinematics import CHUNK_STATES, Kinematics, _chunks, _components_last, _kinematics, _put
+from .kinematics import CHUNK_STATES, Kinematics, _chunks, _components_last, _kept_shapes, _kinematics, _put
 from .motion import Motion
 from .rotations import _cross_planes, _rotate_planes
 
@@ -147,6 +148,81 @@ def _planes_of(kin: Kinematics, names, where=(Ellipsis,)) -> dict:
     return out
 
 
+PARALLEL_STATES = 4096  # a single motion this long shares its chunks with a second process (workers)
+WORKER_SHARE = 0.45     # of its states: the worker also unpickles the motion
+
+
+def _result_shapes(body: Body, count: int, T: int) -> dict:
+    """Shapes of the per-chunk results: planes ``(3, M, T, B)``, totals ``(3, M, T)``, soles ``(M, T, 2, 3, 3)``."""
+    B = body.segment_count
+    shapes = {name: (3, count, T, B) for name in ("segment_force", "segment_torque", "joint_force", "joint_torque")}
+    shapes.update(total_force=(3, count, T), total_moment=(3, count, T), soles=(count, T, 2, 3, 3))
+    return shapes
+
+
+def _visit(constants: _Constants, body: Body, out: dict, chunk: dict, where: tuple, keep: slice) -> None:
+    """Everything that does not need the contacts, on one chunk of planes (see the module docstring),
+    written into ``out`` (:func:`_result_shapes`) at ``where``."""
+    seg = body.sole_segment
+    rotation, position, com = chunk["rotation"], chunk["position"], chunk["com_position"]
+    force = constants.mass * (chunk["com_acceleration"] - GRAVITY[:, None, None, None])
+    torque_com = _torque_planes(constants, rotation, chunk["angular_velocity"], chunk["angular_acceleration"])
+    moment_origin = torque_com + _cross_planes(com, force)
+    joint_force = _subtree_planes(constants, force)
+    joint_torque = _subtree_planes(constants, moment_origin)
+    total_moment = joint_torque[..., 0].copy()  # the root's subtree is the whole body
+    joint_torque -= _cross_planes(position, joint_force)
+    segment_torque = torque_com + _cross_planes(com - position, force)
+    for name, planes in (("segment_force", force), ("segment_torque", segment_torque),
+                         ("joint_force", joint_force), ("joint_torque", joint_torque),
+                         ("total_force", joint_force[..., 0]), ("total_moment", total_moment)):
+        _put(out[name], where, planes, keep, segments=not name.startswith("total_"))
+    # sole points: (3, m, t, 2, 3) planes
+    soles = position[..., seg] + _rotate_planes(rotation[..., seg], np.moveaxis(body.sole_point, -1, 0))
+    for c in range(3):
+        out["soles"][where + (Ellipsis, c)] = soles[c, :, keep]
+
+
+def _chunk_phase(body: Body, constants: _Constants, motion: Motion, count: int, T: int) -> tuple:
+    """``(kinematics, per-chunk results)`` of a motion: one process, or two for a single long motion.
+
+    With two, the worker process computes the later half of the chunks into shared buffers
+    (:mod:`workers`, kept from call to call so that their memory is touched once), this process the
+    first half into the results, and the worker's states are copied over when it is done.
+    """
+    shapes = _result_shapes(body, count, T)
+    out = {name: np.empty(shape) for name, shape in shapes.items()}
+    visit = partial(_visit, constants, body, out)
+    if count != 1 or T < PARALLEL_STATES or workers.count() < 2:
+        return _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS), out
+    shapes.update(_kept_shapes(KEPT_KINEMATICS, count, T, body.segment_count))
+    kept = {name: np.empty(shapes[name]) for name in KEPT_KINEMATICS}
+    shared = {name: workers.shared_buffer(name, shape) for name, shape in shapes.items()}
+    split = CHUNK_STATES * int(np.ceil((1.0 - WORKER_SHARE) * T / CHUNK_STATES))  # at a chunk boundary
+    later = workers.submit(_fill_later_chunks, body, motion, (split, T),
+                           {name: (path, shapes[name]) for name, (_, path) in shared.items()})
+    kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS, kept=kept, span=(0, split))
+    later.result()
+    for name, (buffer, _) in shared.items():  # the worker's states and steps
+        _copy_states(kept[name] if name in kept else out[name], buffer, name, slice(split, None))
+    return kin, out
+
+
+def _copy_states(target: np.ndarray, source: np.ndarray, name: str, states: slice) -> None:
+    """``target[..., states, ...] = source[...]`` along the states axis of a result named ``name``."""
+    axis = 1 if name == "soles" else target.ndim - (1 if name.startswith("total_") else 2)
+    index = (slice(None),) * axis + (states,)
+    target[index] = source[index]
+
+
+def _fill_later_chunks(body: Body, motion: Motion, span: tuple, paths: dict) -> None:
+    """In the worker process: the chunks of ``span`` into the shared arrays at ``paths``."""
+    arrays = {name: workers.open_shared(path, shape) for name, (path, shape) in paths.items()}
+    kept = {name: arrays.pop(name) for name in KEPT_KINEMATICS}
+    _kinematics(body, motion, partial(_visit, _Constants(body), body, arrays), keep_fields=KEPT_KINEMATICS,
+                kept=kept, span=span)
+
+
 def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: contact.ContactModel | None = None,
                      planted: np.ndarray | None = None) -> Dynamics:
     """Joint forces and torques, ground reaction and residual for a motion.
@@ -160,49 +236,19 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
             of detecting them: for variations of a motion whose feet keep its contacts (adapt).
     """
     constants = _Constants(body)
-    seg = body.sole_segment
-    out = {}
-
-    def visit(chunk: dict, where: tuple, keep: slice) -> None:
-        """Everything that does not need the contacts, on one chunk of planes (see the module docstring)."""
-        if not out:  # first chunk: allocate the results, planes (3, M, T, B) (totals (3, M, T))
-            count, T = kin_shape
-            B = body.segment_count
-            for name in ("segment_force", "segment_torque", "joint_force", "joint_torque"):
-                out[name] = np.empty((3, count, T, B))
-            out["total_force"], out["total_moment"] = np.empty((3, count, T)), np.empty((3, count, T))
-            out["soles"] = np.empty((count, T, 2, 3, 3))
-        rotation, position, com = chunk["rotation"], chunk["position"], chunk["com_position"]
-        force = constants.mass * (chunk["com_acceleration"] - GRAVITY[:, None, None, None])
-        torque_com = _torque_planes(constants, rotation, chunk["angular_velocity"], chunk["angular_acceleration"])
-        moment_origin = torque_com + _cross_planes(com, force)
-        joint_force = _subtree_planes(constants, force)
-        joint_torque = _subtree_planes(constants, moment_origin)
-        total_moment = joint_torque[..., 0].copy()  # the root's subtree is the whole body
-        joint_torque -= _cross_planes(position, joint_force)
-        segment_torque = torque_com + _cross_planes(com - position, force)
-        for name, planes in (("segment_force", force), ("segment_torque", segment_torque),
-                             ("joint_force", joint_force), ("joint_torque", joint_torque),
-                             ("total_force", joint_force[..., 0]), ("total_moment", total_moment)):
-            _put(out[name], where, planes, keep, segments=not name.startswith("total_"))
-        # sole points: (3, m, t, 2, 3) planes
-        soles = position[..., seg] + _rotate_planes(rotation[..., seg], np.moveaxis(body.sole_point, -1, 0))
-        for c in range(3):
-            out["soles"][where + (Ellipsis, c)] = soles[c, :, keep]
-
     if isinstance(motion, Kinematics):
         kin = motion
         count, T = int(np.prod(kin.position.shape[:-3], dtype=int)), kin.position.shape[-3]
-        kin_shape = (count, T)
+        out = {name: np.empty(shape) for name, shape in _result_shapes(body, count, T).items()}
         names = ("rotation", "position", "com_position", "com_acceleration", "angular_velocity",
                  "angular_acceleration")
         for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
-            visit(_planes_of(kin, names, (slice(m0, m1), slice(w0, w1))), (slice(m0, m1), slice(s0, s1)), slice(None))
+            _visit(constants, body, out, _planes_of(kin, names, (slice(m0, m1), slice(w0, w1))),
+                   (slice(m0, m1), slice(s0, s1)), slice(None))
     else:
-        kin_shape = (int(np.prod(np.shape(motion.rotation)[:-3], dtype=int)), motion.state_count)
-        kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS)
+        count, T = int(np.prod(np.shape(motion.rotation)[:-3], dtype=int)), motion.state_count
+        kin, out = _chunk_phase(body, constants, motion, count, T)
     batch = kin.position.shape[:-3]
-    count, T = kin_shape
     soles = out["soles"].reshape(batch + out["soles"].shape[1:])
     total_force, total_moment = (_components_last(out[name], batch, segments=False)
                                  for name in ("total_force", "total_moment"))

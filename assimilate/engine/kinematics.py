@@ -204,9 +204,19 @@ def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
     return quat, matrix, np.ascontiguousarray(np.moveaxis(position, 1, -1))
 
 
-def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> Kinematics:
+def _kept_shapes(keep_fields, count: int, T: int, B: int) -> dict:
+    """Shapes of the planes :func:`_kinematics` keeps: ``(C..., M, T or T-1[, B])``."""
+    leads = {"rotation": (3, 3), "quaternion": (4,), "root_velocity": (3,), "root_acceleration": (3,)}
+    return {name: leads.get(name, (3,)) + (count, T - 1 if name in ("joint_step", "position_step") else T)
+            + (() if name.startswith("root_") else (B,)) for name in keep_fields}
+
+
+def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS, kept=None, span=None) -> Kinematics:
     """:func:`kinematics`, calling ``visit(chunk, where, keep)`` on every chunk's planes, keeping only
     ``keep_fields`` (the others are computed again if they are read).
+
+    ``kept``: the planes to write them into (``_kept_shapes``; default: new arrays); ``span``: only
+    the chunks that start in these states (two processes share a long clip this way).
 
     ``chunk`` maps Kinematics field names to the window's component planes (``(C, m, t, B)``,
     rotation ``(3, 3, m, t, B)``), ``where`` is the (motions, states) slice of the results it fills
@@ -218,12 +228,11 @@ def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS) -> K
     tree = _Tree(body)
     rotation_in, root_in, batch, count = _flat_motion(motion)
     T, B = motion.state_count, body.segment_count
-    leads = {"rotation": (3, 3), "quaternion": (4,), "root_velocity": (3,), "root_acceleration": (3,)}
-    kept = {}
-    for name in keep_fields:
-        states = T - 1 if name in ("joint_step", "position_step") else T
-        kept[name] = np.empty(leads.get(name, (3,)) + (count, states) + (() if name.startswith("root_") else (B,)))
+    if kept is None:
+        kept = {name: np.empty(shape) for name, shape in _kept_shapes(keep_fields, count, T, B).items()}
     for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=1):
+        if span is not None and not span[0] <= s0 < span[1]:
+            continue
         where, keep = (slice(m0, m1), slice(s0, s1)), slice(s0 - w0, s1 - w0)
         steps_where, kept_steps = (where[0], slice(s0, min(s1, T - 1))), slice(s0 - w0, min(s1, T - 1) - w0)
         chunk = {}
