@@ -186,25 +186,33 @@ def _visit(constants: _Constants, body: Body, out: dict, chunk: dict, where: tup
 def _chunk_phase(body: Body, constants: _Constants, motion: Motion, count: int, T: int) -> tuple:
     """``(kinematics, per-chunk results)`` of a motion: one process, or two for a single long motion.
 
-    With two, the worker process computes the later half of the chunks into shared buffers
-    (:mod:`workers`, kept from call to call so that their memory is touched once), this process the
-    first half into the results, and the worker's states are copied over when it is done.
+    With two, the worker process computes the later chunks (:data:`WORKER_SHARE` of the states)
+    into shared buffers (:mod:`workers`, kept from call to call so that their memory is touched
+    once), this process the others into the results, and the worker's states are copied over when
+    it is done. One call at a time uses the worker (a second thread's call meanwhile runs alone).
     """
     shapes = _result_shapes(body, count, T)
     out = {name: np.empty(shape) for name, shape in shapes.items()}
     visit = partial(_visit, constants, body, out)
-    if count != 1 or T < PARALLEL_STATES or workers.count() < 2:
+    if count != 1 or T < PARALLEL_STATES or workers.count() < 2 or not workers.LOCK.acquire(blocking=False):
         return _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS), out
-    shapes.update(_kept_shapes(KEPT_KINEMATICS, count, T, body.segment_count))
-    kept = {name: np.empty(shapes[name]) for name in KEPT_KINEMATICS}
-    shared = {name: workers.shared_buffer(name, shape) for name, shape in shapes.items()}
-    split = CHUNK_STATES * int(np.ceil((1.0 - WORKER_SHARE) * T / CHUNK_STATES))  # at a chunk boundary
-    later = workers.submit(_fill_later_chunks, body, motion, (split, T),
-                           {name: (path, shapes[name]) for name, (_, path) in shared.items()})
-    kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS, kept=kept, span=(0, split))
-    later.result()
-    for name, (buffer, _) in shared.items():  # the worker's states and steps
-        _copy_states(kept[name] if name in kept else out[name], buffer, name, slice(split, None))
+    try:
+        shapes.update(_kept_shapes(KEPT_KINEMATICS, count, T, body.segment_count))
+        kept = {name: np.empty(shapes[name]) for name in KEPT_KINEMATICS}
+        shared = {name: workers.shared_buffer(name, shape) for name, shape in shapes.items()}
+        split = CHUNK_STATES * int(np.ceil((1.0 - WORKER_SHARE) * T / CHUNK_STATES))  # at a chunk boundary
+        later = workers.submit(_fill_later_chunks, body, motion, (split, T),
+                               {name: (path, shapes[name]) for name, (_, path) in shared.items()})
+        try:
+            kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS, kept=kept, span=(0, split))
+        finally:
+            done = later.exception()  # waits: the buffers are not handed on while the worker writes them
+        if done is not None:
+            raise done
+        for name, (buffer, _) in shared.items():  # the worker's states and steps
+            _copy_states(kept[name] if name in kept else out[name], buffer, name, slice(split, None))
+    finally:
+        workers.LOCK.release()
     return kin, out
 
 

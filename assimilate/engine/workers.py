@@ -21,10 +21,12 @@ import multiprocessing
 import os
 import sys
 import tempfile
+import threading
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+LOCK = threading.Lock()  # held by the one call that uses the worker and the shared buffers
 _count: int | None = None
 _pool: ProcessPoolExecutor | None = None
 
