@@ -190,18 +190,23 @@ def load_references(target_tau: np.ndarray, target_phi: np.ndarray, part_of: np.
     return np.maximum(peak[part_of], idle), np.full(len(part_of), max(skeleton, 1e-30))
 
 
+def _strength_ratios(standard: Body, character: Body) -> np.ndarray:
+    """``(B, 3)`` per segment: C_m' / C_m, C_b' / C_b and m / m' of the character against the
+    standard, each above 1 where the character is the stronger (a massless helper bone: 1)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.stack([np.where(s != 0, c / s, 1.0) for c, s in ((character.C_m, standard.C_m),
+                         (character.C_b, standard.C_b), (standard.mass, character.mass))], 1)
+
+
 def variable_groups(standard: Body, character: Body) -> np.ndarray:
     """``(VARIABLES,)`` the group of each variable: a limb part's left and right amplitudes are one
     variable when the character differs from the standard alike on both sides (the same ratios of
     C_m, C_b and mass), so a character with two like legs uses them alike; every other variable
     is its own group. Groups are numbered in order of their first variable."""
     part_of = _part_index(character)
-    with np.errstate(divide="ignore", invalid="ignore"):  # a massless helper bone: no change to weigh
-        ratios = np.stack([np.where(s != 0, c / s, 1.0) for c, s in ((character.C_m, standard.C_m),
-                           (character.C_b, standard.C_b), (character.mass, standard.mass))], 1)
     per_part = np.zeros((len(PART_NAMES), 3))
     count = np.bincount(part_of, minlength=len(PART_NAMES))
-    np.add.at(per_part, part_of, ratios)
+    np.add.at(per_part, part_of, _strength_ratios(standard, character))
     per_part /= np.maximum(count, 1)[:, None]
     group = np.arange(VARIABLES)
     for p, name in enumerate(PART_NAMES):
@@ -218,9 +223,7 @@ def variable_bounds(standard: Body, character: Body) -> tuple:
     M_T has it move (low 1); a weaker one never moves more (high 1); the others range over
     :data:`BOUNDS`. The bob and the surge follow the whole body."""
     part_of = _part_index(character)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.stack([np.where(s != 0, c / s, 1.0) for c, s in ((character.C_m, standard.C_m),
-                       (character.C_b, standard.C_b), (standard.mass, character.mass))], 1)  # > 1: stronger
+    up = _strength_ratios(standard, character)
     low, high = np.full(VARIABLES, BOUNDS[0]), np.full(VARIABLES, BOUNDS[1])
     covers = [part_of == p for p in range(len(PART_NAMES))] + [np.ones(len(part_of), bool)] * 2
     for v, segments in enumerate(covers):

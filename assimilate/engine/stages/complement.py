@@ -105,7 +105,8 @@ class Pace:
     def of(cls, motion: Motion, joint_step: np.ndarray) -> "Pace":
         root = np.linalg.norm(np.diff(motion.root_position, axis=-2), axis=-1)
         angle = np.linalg.norm(joint_step, axis=-1)  # (T-1, B)
-        return cls(max(float(np.percentile(root, 95)), PACE_FLOOR), np.maximum(np.percentile(angle, 95, axis=0), PACE_FLOOR))
+        return cls(max(float(np.percentile(root, 95)), PACE_FLOOR),
+                   np.maximum(np.percentile(angle, 95, axis=0), PACE_FLOOR))
 
     @property
     def moving(self) -> np.ndarray:
