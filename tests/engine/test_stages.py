@@ -4,6 +4,7 @@ import pytest
 
 from assimilate.engine.contact import ContactModel
 from assimilate.engine.motion import Motion
+from assimilate.engine.rotations import rotvec_to_quat
 from assimilate.engine.stages import complement as C
 from assimilate.engine.stages.adapt import adapt
 from assimilate.engine.stages.compose import compose
@@ -214,3 +215,44 @@ def test_a_stronger_part_never_moves_less_and_a_weaker_one_never_more():
     motion = smooth_random(b, states=40, seed=2, amplitude=0.3)
     adapted = adapt(Evaluator(b, FLOOR), Evaluator(strong, FLOOR), motion)
     assert adapted.amplitude.min() >= 1.0 and adapted.bob.min() >= 1.0 and adapted.surge.min() >= 1.0
+
+
+def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.rotations import matrix_to_quat, quat_rotate
+    from assimilate.engine.stages.adapt import _knee_flexion, _legs, _solve_legs
+    b = body()
+    motion = still(b, 10)
+    calf = next(s for s in range(b.segment_count) if b.host_part[s] == "calf_l" and b.host_part[b.parents[s]] == "thigh_l")
+    rotation = motion.rotation.copy()
+    rotation[:5, calf] = rotvec_to_quat(np.array([0.6, 0.0, 0.0]))     # bent: this says which way the knee bends
+    rotation[5:, calf] = rotvec_to_quat(np.array([-0.023, 0.0, 0.0]))  # overextended by 1.3 degrees, as captures are
+    motion = Motion(motion.dt, motion.root_position, rotation)
+    quat, frames, position = forward_kinematics(b, motion)
+    legs = [leg for leg in _legs(b, frames, position) if leg.calf == calf]
+    assert len(legs) == 1
+    leg = legs[0]
+
+    def flexion(quat, position):  # degrees, > 0 the way the knee bends
+        v, u = position[..., leg.calf, :] - position[..., leg.thigh, :], position[..., leg.foot, :] - position[..., leg.calf, :]
+        hinge = quat_rotate(quat[..., b.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
+        return np.degrees(np.arctan2(np.sum(np.cross(v, u) * hinge, -1), np.sum(v * u, -1)))
+
+    assert np.all(flexion(quat, position)[5:] < -1.0)
+    target = {0: (position[:, leg.foot], quat[:, leg.foot], rotation[:, leg.toes])}
+    for drop in (0.0, 0.03):  # the hip as it is, and lower: the leg must bend about 20 degrees more
+        lowered = Motion(motion.dt, motion.root_position - [0.0, 0.0, drop], rotation)
+        q, _, p = forward_kinematics(b, lowered)
+        solved = _solve_legs(b, [leg], matrix_to_quat(b.rest_rotation), rotation[None], q[None], p[None],
+                             target, {0: np.ones(10)})[0]
+        q, _, p = forward_kinematics(b, Motion(motion.dt, lowered.root_position, solved))
+        np.testing.assert_allclose(p[:, leg.foot], position[:, leg.foot], atol=1e-6)  # the ankle where it was
+        bent = flexion(q, p)[5:]
+        if drop == 0.0:
+            np.testing.assert_allclose(bent, flexion(quat, position)[5:], atol=1e-6)  # nothing to change
+        else:
+            assert np.all(bent > 15.0)  # forward, not overextended by as much
+    # the flexion chosen is continuous in how far the knee must bend (no jump through straight)
+    needed = np.linspace(0.0, 0.5, 501)
+    chosen = _knee_flexion(needed, np.full_like(needed, -0.023))
+    assert np.max(np.abs(np.diff(chosen))) < 0.01 and chosen[0] == 0.0 and chosen[-1] > 0.49

@@ -26,9 +26,10 @@ Choices (docs/MODEL.md):
   and foot go to M_T's while the foot is down there (soles planted exactly where M_T plants them,
   wherever the hip now is, as far as the leg reaches), and through each swing ease from the
   scaled leg's own path (halfway) back to the next foothold (a cosine over the whole swing): the
-  knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed,
-  then the leg turns about the hip by the least rotation onto the point; the toes go with the
-  foot. A leg's amplitudes therefore shape its swing; its stance follows the pelvis, the bob and
+  knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed
+  (always the way the knee bends: a captured knee overextended by a degree that must bend bends
+  forward, see :func:`_knee_flexion`), then the leg turns about the hip by the least rotation onto
+  the point; the toes go with the foot. A leg's amplitudes therefore shape its swing; its stance follows the pelvis, the bob and
   the surge. The feet keep M_T's contacts too: the ground reaction of every candidate is shared
   among the sole points M_T has planted (detecting them again would switch a contact on and off
   with every millimetre the IK leaves, and make the objective jump).
@@ -281,6 +282,20 @@ def _legs(body: Body, rotation_frames: np.ndarray, position: np.ndarray) -> list
     return legs
 
 
+def _knee_flexion(needed: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """The knee's new flexion (rad; 0 straight, > 0 bent the way the knee bends), given how far it
+    must be from straight to put hip and ankle as far apart as needed (``needed`` >= 0, either
+    way) and its flexion now (``current``). A bent knee bends to ``needed``. A knee overextended
+    now by h (captures have a degree or two) stays overextended while the leg must be no shorter
+    (``-needed``: as it is where the distance is unchanged), and where the leg must shorten it bends
+    forward through straight, reaching ``needed`` at 3 h (between, hip and ankle are up to a fraction
+    of a millimetre off). Taking the smaller turn instead folds it the wrong way by as much as it
+    should bend."""
+    over = np.maximum(-current, 0.0)
+    through = np.minimum(-over + 2.0 * (needed - over), needed)  # continuous: -h at h, needed from 3 h
+    return np.where(needed <= over, -needed, through)
+
+
 def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
                 position: np.ndarray, target: dict, weight: dict) -> np.ndarray:
     """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
@@ -303,7 +318,9 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
         v, u = knee - hip, ankle - knee
         hinge = quat_rotate(quat[..., parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
         hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
-        n = _unit(np.cross(v, u) + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
+        plane = np.cross(v, u)  # turned to the side the knee bends to, even where it is overextended
+        plane *= np.where(np.sum(plane * hinge, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+        n = _unit(plane + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
                   * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
         along = np.sum(n * u, axis=-1, keepdims=True) * n
         across = u - along
@@ -313,9 +330,7 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
             - np.sum(v * along, axis=-1)
         size = np.maximum(np.hypot(a, b), 1e-12)
         phase, spread = np.arctan2(b, a), np.arccos(np.clip(wanted / size, -1.0, 1.0))
-        roots = np.stack((phase + spread, phase - spread))
-        roots = (roots + np.pi) % (2 * np.pi) - np.pi
-        angle = np.where(np.abs(roots[0]) <= np.abs(roots[1]), roots[0], roots[1])
+        angle = (_knee_flexion(spread, -phase) + phase + np.pi) % (2 * np.pi) - np.pi
         bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
         bent = knee + quat_rotate(bend, u)
         # the leg about the hip: the least rotation taking the bent ankle onto the aim
