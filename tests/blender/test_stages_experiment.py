@@ -15,7 +15,7 @@ from assimilate.blender.clips import analyse_bvh  # noqa: E402
 from assimilate.engine.contact import sole_positions  # noqa: E402
 from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.parts import load_preset  # noqa: E402
-from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_to_rotvec  # noqa: E402
+from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
 from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator  # noqa: E402
@@ -96,20 +96,9 @@ def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_th
         assert np.degrees(np.linalg.norm(turned, axis=-1)).max() > 2.0, name  # the body did change
 
 
-def knee_flexion(body, motion, legs):
-    """``(legs, T)`` degrees each knee is bent the way it bends (< 0: overextended)."""
-    quat, _, position = forward_kinematics(body, motion)
-    out = []
-    for leg in legs:
-        v, u = position[:, leg.calf] - position[:, leg.thigh], position[:, leg.foot] - position[:, leg.calf]
-        hinge = quat_rotate(quat[:, body.parents[leg.calf]], np.broadcast_to(leg.hinge, v.shape))
-        out.append(np.degrees(np.arctan2(np.sum(np.cross(v, u) * hinge, -1), np.sum(v * u, -1))))
-    return np.array(out)
-
-
 @pytest.mark.parametrize("path", [WALK, "12_01_walk.bvh"])
 def test_adapted_knees_never_fold_further_back_than_the_capture(path):
-    from assimilate.engine.stages.adapt import _legs
+    from assimilate.engine.stages.adapt import _legs, knee_flexion
     if isinstance(path, str):
         path = require_clip("cmu", path)
     analysis, _, _, generation = experiment(path, offset=(0.0, 3.0 if path == WALK else 2.0, 0.0))
@@ -117,9 +106,13 @@ def test_adapted_knees_never_fold_further_back_than_the_capture(path):
     _, frames, position = forward_kinematics(body, standard)
     legs = _legs(body, frames, position)
     assert len(legs) == 2
-    captured = np.minimum(knee_flexion(body, standard, legs), 0.0)  # (2, T) the capture's own overextension
+    def flexion(motion):  # (2, T) degrees
+        quat, _, position = forward_kinematics(body, motion)
+        return np.degrees(knee_flexion(body, legs, quat, position))
+
+    captured = np.minimum(flexion(standard), 0.0)  # the capture's own overextension
     for name in ("strong-muscles", "weak-segments"):
-        assert np.all(knee_flexion(body, generation.adapted[name], legs) > captured - 0.5), name
+        assert np.all(flexion(generation.adapted[name]) > captured - 0.5), name
 
 
 def test_the_report_says_what_adapt_changed_and_weak_segments_walk_steadier():

@@ -219,8 +219,8 @@ def test_a_stronger_part_never_moves_less_and_a_weaker_one_never_more():
 
 def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     from assimilate.engine.kinematics import forward_kinematics
-    from assimilate.engine.rotations import matrix_to_quat, quat_rotate
-    from assimilate.engine.stages.adapt import _knee_flexion, _legs, _solve_legs
+    from assimilate.engine.rotations import matrix_to_quat
+    from assimilate.engine.stages.adapt import _knee_flexion, _legs, _solve_legs, knee_flexion
     b = body()
     motion = still(b, 10)
     calf = next(s for s in range(b.segment_count) if b.host_part[s] == "calf_l" and b.host_part[b.parents[s]] == "thigh_l")
@@ -234,9 +234,7 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     leg = legs[0]
 
     def flexion(quat, position):  # degrees, > 0 the way the knee bends
-        v, u = position[..., leg.calf, :] - position[..., leg.thigh, :], position[..., leg.foot, :] - position[..., leg.calf, :]
-        hinge = quat_rotate(quat[..., b.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
-        return np.degrees(np.arctan2(np.sum(np.cross(v, u) * hinge, -1), np.sum(v * u, -1)))
+        return np.degrees(knee_flexion(b, [leg], quat, position)[0])
 
     assert np.all(flexion(quat, position)[5:] < -1.0)
     target = {0: (position[:, leg.foot], quat[:, leg.foot], rotation[:, leg.toes])}

@@ -282,6 +282,18 @@ def _legs(body: Body, rotation_frames: np.ndarray, position: np.ndarray) -> list
     return legs
 
 
+def knee_flexion(body: Body, legs: list, quat: np.ndarray, position: np.ndarray) -> np.ndarray:
+    """``(len(legs), ..., T)`` rad: how far each leg's knee is bent the way it bends (< 0:
+    overextended), from world quaternions and joint origins ``(..., T, B, 4 | 3)``."""
+    out = []
+    for leg in legs:
+        v, u = position[..., leg.calf, :] - position[..., leg.thigh, :], \
+            position[..., leg.foot, :] - position[..., leg.calf, :]
+        hinge = quat_rotate(quat[..., body.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
+        out.append(np.arctan2(np.sum(np.cross(v, u) * hinge, -1), np.sum(v * u, -1)))
+    return np.array(out)
+
+
 def _knee_flexion(needed: np.ndarray, current: np.ndarray) -> np.ndarray:
     """The knee's new flexion (rad; 0 straight, > 0 bent the way the knee bends), given how far it
     must be from straight to put hip and ankle as far apart as needed (``needed`` >= 0, either
