@@ -29,10 +29,11 @@ Choices (docs/MODEL.md):
   knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed
   (always the way the knee bends: a captured knee overextended by a degree that must bend bends
   forward, see :func:`_knee_flexion`), then the leg turns about the hip by the least rotation onto
-  the point; the toes go with the foot. A leg's amplitudes therefore shape its swing; its stance follows the pelvis, the bob and
-  the surge. The feet keep M_T's contacts too: the ground reaction of every candidate is shared
-  among the sole points M_T has planted (detecting them again would switch a contact on and off
-  with every millimetre the IK leaves, and make the objective jump).
+  the point; the toes go with the foot. A leg's amplitudes therefore shape its swing; its stance
+  follows the pelvis, the bob and the surge. The feet keep M_T's contacts too: the ground
+  reaction of every candidate is shared among the sole points M_T has planted (detecting them
+  again would switch a contact on and off with every millimetre the IK leaves, and make the
+  objective jump).
   Solving for all states together (rather than state after state) keeps neighbouring states
   consistent: scaling one state alone would only make its accelerations jump.
 - The terms are made dimensionless by reference loads (:func:`load_references`): a muscle's
@@ -342,6 +343,7 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
             - np.sum(v * along, axis=-1)
         size = np.maximum(np.hypot(a, b), 1e-12)
         phase, spread = np.arctan2(b, a), np.arccos(np.clip(wanted / size, -1.0, 1.0))
+        # the knee is straight at a turn of `phase`, so its flexion now is -phase
         angle = (_knee_flexion(spread, -phase) + phase + np.pi) % (2 * np.pi) - np.pi
         bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
         bent = knee + quat_rotate(bend, u)
@@ -573,9 +575,10 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     free group's value nudged up, linearises the objective's terms; the model's best step is
     evaluated at full, half and quarter length in a second batch, and the best is taken when it
     lowers the objective without pushing a sole point more than :data:`SINK_TOLERANCE` deeper
-    below the floor than M_T has it (or than it already is). When none does, the model's best step of each free group alone is tried
-    instead (one batch); the best is taken if it helps, and the groups whose own step does not help
-    are held from then on (the objective is not smooth in them there: feet touch down or lift off).
+    below the floor than M_T has it (or than it already is). When none does, the model's best
+    step of each free group alone is tried instead (one batch); the best is taken if it helps,
+    and the groups whose own step does not help are held from then on (the objective is not
+    smooth in them there: feet touch down or lift off).
     Stops after ``iterations``, when nothing helps, or when an iteration gains less than the
     fraction ``tolerance`` of the objective.
     """
