@@ -220,10 +220,11 @@ def test_a_stronger_part_never_moves_less_and_a_weaker_one_never_more():
 def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.rotations import matrix_to_quat
-    from assimilate.engine.stages.adapt import _knee_flexion, _legs, _solve_legs, knee_flexion
+    from assimilate.engine.stages.adapt import _flexion_to_take, _legs, _solve_legs, knee_flexion
     b = body()
     motion = still(b, 10)
-    calf = next(s for s in range(b.segment_count) if b.host_part[s] == "calf_l" and b.host_part[b.parents[s]] == "thigh_l")
+    calf = next(s for s in range(b.segment_count)
+                if b.host_part[s] == "calf_l" and b.host_part[b.parents[s]] == "thigh_l")
     rotation = motion.rotation.copy()
     rotation[:5, calf] = rotvec_to_quat(np.array([0.6, 0.0, 0.0]))     # bent: this says which way the knee bends
     rotation[5:, calf] = rotvec_to_quat(np.array([-0.023, 0.0, 0.0]))  # overextended by 1.3 degrees, as captures are
@@ -252,5 +253,5 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
             assert np.all(bent > 15.0)  # forward, not overextended by as much
     # the flexion chosen is continuous in how far the knee must bend (no jump through straight)
     needed = np.linspace(0.0, 0.5, 501)
-    chosen = _knee_flexion(needed, np.full_like(needed, -0.023))
+    chosen = _flexion_to_take(needed, np.full_like(needed, -0.023))
     assert np.max(np.abs(np.diff(chosen))) < 0.01 and chosen[0] == 0.0 and chosen[-1] > 0.49

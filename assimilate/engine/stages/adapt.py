@@ -28,7 +28,7 @@ Choices (docs/MODEL.md):
   scaled leg's own path (halfway) back to the next foothold (a cosine over the whole swing): the
   knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed
   (always the way the knee bends: a captured knee overextended by a degree that must bend bends
-  forward, see :func:`_knee_flexion`), then the leg turns about the hip by the least rotation onto
+  forward, see :func:`_flexion_to_take`), then the leg turns about the hip by the least rotation onto
   the point; the toes go with the foot. A leg's amplitudes therefore shape its swing; its stance
   follows the pelvis, the bob and the surge. The feet keep M_T's contacts too: the ground
   reaction of every candidate is shared among the sole points M_T has planted (detecting them
@@ -295,7 +295,7 @@ def knee_flexion(body: Body, legs: list, quat: np.ndarray, position: np.ndarray)
     return np.array(out)
 
 
-def _knee_flexion(needed: np.ndarray, current: np.ndarray) -> np.ndarray:
+def _flexion_to_take(needed: np.ndarray, current: np.ndarray) -> np.ndarray:
     """The knee's new flexion (rad; 0 straight, > 0 bent the way the knee bends), given how far it
     must be from straight to put hip and ankle as far apart as needed (``needed`` >= 0, either
     way) and its flexion now (``current``). A bent knee bends to ``needed``. A knee overextended
@@ -344,7 +344,7 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
         size = np.maximum(np.hypot(a, b), 1e-12)
         phase, spread = np.arctan2(b, a), np.arccos(np.clip(wanted / size, -1.0, 1.0))
         # the knee is straight at a turn of `phase`, so its flexion now is -phase
-        angle = (_knee_flexion(spread, -phase) + phase + np.pi) % (2 * np.pi) - np.pi
+        angle = (_flexion_to_take(spread, -phase) + phase + np.pi) % (2 * np.pi) - np.pi
         bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
         bent = knee + quat_rotate(bend, u)
         # the leg about the hip: the least rotation taking the bent ankle onto the aim
