@@ -99,10 +99,10 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
     """Read the library (through its cache), rank it for the reference: ``(candidates, library, skipped)``."""
     from .blender import library as blender_library
     from .blender.bvh import new_empty_scene
-    from .cli import UsageError, _options, _parse_vector, _preset, _require_bpy
+    from .cli import UsageError, _options, _parse_goal_offset, _preset, _require_bpy
     from .engine import library as engine_library
 
-    offset = _parse_vector(args.goal_offset, "--goal-offset")
+    offset = _parse_goal_offset(args.goal_offset)
     _require_bpy()
     options, preset = _options(args), _preset(args)
     files = blender_library.library_files(args.library)
@@ -383,10 +383,10 @@ def summary_rows(results: list) -> list:
 
 
 def command_batch(args) -> int:
-    from .cli import UsageError, _characters, _options, _parse_vector, _require_bpy
+    from .cli import UsageError, _characters, _options, _parse_goal_offset, _require_bpy
     from .blender.library import library_files
 
-    offset = _parse_vector(args.goal_offset, "--goal-offset")
+    offset = _parse_goal_offset(args.goal_offset)
     if args.workers < 0:
         raise UsageError(f"--workers must be 0 or more, got {args.workers}")
     if args.rank_top is not None and (args.rank_top < 1 or args.start is None):

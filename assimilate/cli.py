@@ -127,13 +127,21 @@ def command_dynamics(args) -> int:
 PAPER_PRESETS = ("standard", "strong-muscles", "weak-segments")
 
 
-def _parse_vector(text: str, what: str) -> np.ndarray:
+def _parse_goal_offset(text: str) -> np.ndarray:
+    """``--goal-offset X,Y,Z`` as ``(3,)`` m, refused (UsageError) unless it is three finite numbers
+    that keep G on the floor (the engine's check, before anything is read)."""
+    from .engine.stages.experiment import check_goal_offset
+
     try:
         values = np.array([float(v) for v in text.split(",")])
     except ValueError:
-        raise UsageError(f"{what} takes three numbers X,Y,Z in metres, got '{text}'") from None
+        raise UsageError(f"--goal-offset takes three numbers X,Y,Z in metres, got '{text}'") from None
     if values.shape != (3,) or not np.isfinite(values).all():
-        raise UsageError(f"{what} takes three finite numbers X,Y,Z in metres, got '{text}'")
+        raise UsageError(f"--goal-offset takes three finite numbers X,Y,Z in metres, got '{text}'")
+    try:
+        check_goal_offset(values)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
     return values
 
 
@@ -186,7 +194,7 @@ def _output_path(path: str, suffix: str, what: str) -> Path:
 
 def command_run(args) -> int:
     # Everything the user gave is checked before anything is imported or written.
-    offset = _parse_vector(args.goal_offset, "--goal-offset")
+    offset = _parse_goal_offset(args.goal_offset)
     characters = _characters(args)
     if args.start not in (None, "rest"):
         raise UsageError(f"--start takes 'rest', got '{args.start}'")

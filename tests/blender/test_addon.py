@@ -335,6 +335,8 @@ def test_bad_input_is_cancelled_with_a_message_and_nothing_changes(walk):
 
     s.goal_offset = (0.0, 25.0, 0.0)  # far beyond the walk
     _cancelled("generate", "from anywhere the source goes")
+    s.goal_offset = (0.0, 0.0, 3.0)  # "3 m ahead" typed as Y-up
+    _cancelled("generate", "3 m above the floor")
     s.goal_offset = (0.0, 3.0, 0.0)
 
     broken = source.copy()  # an action with a NaN key

@@ -156,3 +156,12 @@ def test_an_empty_library_is_refused(tmp_path):
     result = run("batch", "--library", tmp_path / "lib", "--out", tmp_path / "out")
     assert result.returncode == 2 and "has no .bvh files" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["batch", "rank"])
+def test_a_goal_offset_off_the_floor_is_refused_before_anything_is_read(tmp_path, command):
+    (tmp_path / "lib").mkdir()
+    extra = ["--out", tmp_path / "out"] if command == "batch" else ["--start", "walk.bvh"]
+    result = run(command, "--library", tmp_path / "lib", "--goal-offset", "0,0,3", *extra)
+    assert result.returncode == 2 and "3 m above the floor" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "out").exists()

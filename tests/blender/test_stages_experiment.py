@@ -214,6 +214,7 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
     (["--cb", "thigh_l=0"], "must be a finite number > 0"),
     (["--cm", "thigh_l=nan"], "must be a finite number > 0"),
     (["--goal-offset", "3"], "three"),
+    (["--goal-offset", "0,0,3"], "3 m above the floor"),
 ])
 def test_bad_input_to_run_gets_one_line_exit_2_and_writes_nothing(tmp_path, args, words):
     out = tmp_path / "x.blend"

@@ -8,9 +8,9 @@ import pytest
 
 from assimilate.engine import library
 from assimilate.engine.body import Body
-from assimilate.engine.contact import ContactModel
+from assimilate.engine.contact import ContactModel, sole_positions
 from assimilate.engine.estimate import world_states
-from assimilate.engine.kinematics import kinematics
+from assimilate.engine.kinematics import forward_kinematics, kinematics
 from assimilate.engine.motion import Motion
 from assimilate.engine.stages.experiment import goal_from_offset, level_and_place
 from assimilate.engine.stages.identify import identify
@@ -62,6 +62,11 @@ def test_identify_costs_equal_identify_on_the_placed_source():
                                             rel=1e-9)
 
 
+def lowest_sole(b, state):
+    _, frames, position = forward_kinematics(b, state)
+    return float(sole_positions(b, position, frames)[0, ..., 2].min())
+
+
 def test_the_clip_that_holds_i_and_g_ranks_first_and_says_why():
     b = body()
     level = ContactModel(floor=0.04)  # on a sloped floor G (levelled at I) is not the placed state 60
@@ -72,7 +77,8 @@ def test_the_clip_that_holds_i_and_g_ranks_first_and_says_why():
     offset = goal_pose.root_position[0] - start.root_position[0]  # G = the clip's own state 60, at rest
     yaw = library._heading(source.body, world_states(source.body, start).position[0])
     right, forward = np.array([np.sin(yaw), -np.cos(yaw)]), np.array([np.cos(yaw), np.sin(yaw)])
-    local = (float(offset[:2] @ right), float(offset[:2] @ forward), float(offset[2]))
+    rise = lowest_sole(source.body, goal_pose) - lowest_sole(source.body, start)  # up lifts G's soles over I's
+    local = (float(offset[:2] @ right), float(offset[:2] @ forward), rise)
     ranked = library.rank(clips, start, local, goal_pose)
     assert [c.rank for c in ranked] == [1, 2, 3]
     best = ranked[0]

@@ -13,7 +13,7 @@ from assimilate.engine.stages.identify import StageError, identify
 from assimilate.engine.stages.states import heading, join, offset_in_world, take, turn_and_move
 from assimilate.engine.stages.transitions import Evaluator
 
-from synthetic import body, smooth_random, still
+from synthetic import body, smooth_random, still, with_rotation
 
 FLOOR = ContactModel()
 
@@ -106,9 +106,33 @@ def test_goal_offset_is_relative_to_where_the_start_faces():
     np.testing.assert_allclose(goal.root_position[0] - start.root_position[0], [0.0, -3.0, 0.0], atol=1e-12)
     turned = turn_and_move(b, start, np.pi / 2, start.root_position[0], np.zeros(3))  # now faces +X
     assert heading(b, turned)[0] == pytest.approx(0.0, abs=1e-12)
-    right = goal_from_offset(b, turned, (1.0, 0.0, 0.5))
-    np.testing.assert_allclose(right.root_position[0] - turned.root_position[0], [0.0, -1.0, 0.5], atol=1e-12)
+    right = goal_from_offset(b, turned, (1.0, 0.0, 0.04))
+    np.testing.assert_allclose(right.root_position[0] - turned.root_position[0], [0.0, -1.0, 0.04], atol=1e-12)
     np.testing.assert_allclose(offset_in_world(0.0, (0, 1, 0)), [1, 0, 0], atol=1e-12)
+
+
+def _lowest_sole(b, state):
+    from assimilate.engine.contact import sole_positions
+    from assimilate.engine.kinematics import forward_kinematics
+    _, frames, position = forward_kinematics(b, state)
+    return sole_positions(b, position, frames)[0, ..., 2].min()
+
+
+def test_a_goal_pose_stands_on_the_floor_where_the_start_does_and_an_offset_cannot_lift_it_off():
+    b = body()
+    start = still(b, 1)
+    crouch = start
+    for part in ("calf_l", "calf_r"):  # knees bent 70 degrees: the feet come up towards the root
+        crouch = with_rotation(crouch, b.segment_class.index(part), [np.radians(70.0), 0.0, 0.0])
+    assert _lowest_sole(b, crouch) - _lowest_sole(b, start) > 0.05  # placed naively, it would float
+    for up in (0.0, 0.03):
+        goal = goal_from_offset(b, start, (0.0, 2.0, up), crouch)
+        assert _lowest_sole(b, goal) == pytest.approx(_lowest_sole(b, start) + up, abs=1e-12)
+        np.testing.assert_array_equal(goal.rotation, crouch.rotation)
+    with pytest.raises(StageError, match="3 m above the floor"):
+        goal_from_offset(b, start, (0.0, 0.0, 3.0))  # a Y-up habit: "3 m ahead" typed as Z
+    with pytest.raises(StageError, match="0.2 m below the floor"):
+        goal_from_offset(b, start, (0.0, 2.0, -0.2))
 
 
 def test_adapt_smoothing_keeps_straight_lines_and_the_stance_weight_eases_through_each_swing():

@@ -13,18 +13,21 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..body import Body
-from ..contact import ContactModel
+from ..contact import ContactModel, sole_positions
 from ..costs import transition_costs
+from ..kinematics import forward_kinematics
 from ..motion import Motion
 from .adapt import adapt
 from .complement import DEFAULT_BUDGET, Pace, complement
 from .compose import Composition, compose
 from .identify import Identification, StageError, identify
 from .quality import quality, range_of_motion, velocity_jumps
-from .states import heading, take, turn_and_move
+from .states import heading, offset_in_world, take, turn_and_move
 from .transitions import Evaluator, hold_ends, natural_threshold
 
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
+GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it stands on the floor;
+                   # a sole point this high still bears weight: ContactModel.height_off)
 
 
 STAGES = ("identify", "complement", "compose", "adapt")
@@ -156,9 +159,6 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
 
 def rest_state(body: Body, contact: ContactModel, at: np.ndarray) -> Motion:
     """The rest pose as a state: root above ``at`` (3,) horizontally, soles on the floor."""
-    from ..contact import sole_positions
-    from ..kinematics import forward_kinematics
-
     rotation = np.zeros((1, body.segment_count, 4))
     rotation[..., 0] = 1.0
     state = Motion(1.0, np.array([[at[0], at[1], 0.0]]), rotation)
@@ -168,12 +168,30 @@ def rest_state(body: Body, contact: ContactModel, at: np.ndarray) -> Motion:
     return Motion(1.0, state.root_position + [0.0, 0.0, lift], rotation)
 
 
+def check_goal_offset(offset) -> None:
+    """Refuse (:class:`StageError`) an offset ``(right, forward, up)`` m whose up would hold G off the
+    floor: G is held at rest, so it stands on the floor (which is level, see the module docstring)."""
+    up = float(offset[2])
+    if abs(up) > GOAL_LIFT:
+        raise StageError(f"a goal offset of {up:g} m up would hold G {abs(up):g} m {'above' if up > 0 else 'below'} "
+                         f"the floor, but G stands at rest on it: keep up within {GOAL_LIFT:g} m (the offset is "
+                         f"right, forward, up: 3 m ahead is 0,3,0)")
+
+
+def _root_above_soles(body: Body, state: Motion) -> float:
+    """m: how high the root of ``state``'s first state is above its lowest sole point."""
+    _, frames, position = forward_kinematics(body, take(state, 0))
+    return float(state.root_position[0, 2] - sole_positions(body, position, frames)[0, ..., 2].min())
+
+
 def goal_from_offset(body: Body, start: Motion, offset, pose: Motion | None = None) -> Motion:
     """G: ``pose`` (default: I's) with its root at I's moved by ``offset`` = (right, forward, up) m,
-    relative to the direction I faces."""
-    from .states import offset_in_world
-
+    relative to the direction I faces, and raised or lowered so that its lowest sole point is where
+    I's is (plus the up): a crouching or tiptoeing pose stands on the floor as I does. An up beyond
+    :data:`GOAL_LIFT` is refused (:func:`check_goal_offset`)."""
+    check_goal_offset(offset)
     pose = start if pose is None else pose
     yaw = float(heading(body, take(start, 0))[0])
     root = start.root_position[:1] + offset_in_world(yaw, offset)
+    root[0, 2] += _root_above_soles(body, pose) - _root_above_soles(body, start)
     return Motion(start.dt, root, pose.rotation[:1].copy())
