@@ -1,5 +1,5 @@
 # Assimilate developer entry points.  Environments: tools/testenv.py (pins in tools/requirements/).
-#   make test                 all envs (engine + blender-4.2/5.0/5.2); ARGS="-k foo -x" goes to pytest
+#   make test                 all envs (engine + blender-4.2/4.5/5.0/5.1/5.2); ARGS="-k foo -x" goes to pytest
 #   make test ENVS=engine     only some envs (space separated)
 #   make demo / bench / extension / clean / distclean
 

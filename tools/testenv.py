@@ -48,7 +48,9 @@ SCHEMA = "assimilate-testenv-1"  # bump to force every env to be re-synced
 ENVS: dict[str, tuple[str, list[str]]] = {
     "engine": ("3.11", ["tests/engine"]),
     "blender-4.2": ("3.11", ["tests"]),
+    "blender-4.5": ("3.11", ["tests"]),
     "blender-5.0": ("3.11", ["tests"]),
+    "blender-5.1": ("3.13", ["tests"]),
     "blender-5.2": ("3.13", ["tests"]),
 }
 # Modules whose import is checked (and versions printed) after installing.
