@@ -130,7 +130,7 @@ PAPER_PRESETS = ("standard", "strong-muscles", "weak-segments")
 def _parse_goal_offset(text: str) -> np.ndarray:
     """``--goal-offset X,Y,Z`` as ``(3,)`` m, refused (UsageError) unless it is three finite numbers
     that keep G on the floor (the engine's check, before anything is read)."""
-    from .engine.stages.experiment import check_goal_offset
+    from .engine.stages.experiment import check_goal_offset  # here: the stages import scipy (about 1 s)
 
     try:
         values = np.array([float(v) for v in text.split(",")])
@@ -280,6 +280,8 @@ def _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last)
 
 
 def _print_run(report: dict, out: Path, report_path: Path) -> None:
+    from .engine.stages.adapt import summary_lines
+
     ident, lengths, seconds = report["identify"], report["lengths"], report["seconds"]
     print(f"identify   S* = frame {ident['s_star']:.0f}, S** = frame {ident['s_star_star']:.0f}: "
           f"M_R {lengths['M_R']} states of the source's {lengths['M_S']}")
@@ -295,6 +297,8 @@ def _print_run(report: dict, out: Path, report_path: Path) -> None:
         print(f"quality    {name:15s} goal {q['goal_root_error_cm']:.2f} cm / {q['goal_joint_error_deg']:.2f} deg, "
               f"junction jump {q['junction_jump_ratio']:.2f} x source p95, skate {q['foot_skate_cm_per_frame']:.2f} "
               f"cm/state, penetration {q['penetration_cm']:.1f} cm, residual peak {q['residual_force_peak_N']:.0f} N")
+    for name, summary in report.get("adaptation", {}).items():
+        print(f"adapt      {name:15s} " + "; ".join(summary_lines(summary)))
     print(f"wrote      {out} and {report_path}")
 
 

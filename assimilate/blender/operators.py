@@ -141,6 +141,8 @@ def figures(run, stage: str, seconds: float, character: str) -> dict:
     if report.get("quality"):
         out["goal_error"] = {name: [float(q["goal_root_error_cm"]), float(q["goal_joint_error_deg"])]
                              for name, q in report["quality"].items()}
+    if report.get("adaptation"):
+        out["adaptation"] = report["adaptation"]  # what adapt chose per character (plain floats)
     return out
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import bpy
 
+from ..engine.stages.adapt import summary_lines
 from . import library_ops, properties, user_presets
 
 
@@ -96,6 +97,11 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
                 box.label(text=f"h/g {fig['h_over_g']:.3f}")
             for name, (cm, deg) in fig.get("goal_error", {}).items():
                 box.label(text=f"Goal error {name}: {cm:.2f} cm / {deg:.2f} deg")
+            for name, summary in fig.get("adaptation", {}).items():
+                first, *rest = summary_lines(summary)
+                box.label(text=f"Adapt {name}: {first}")
+                for line in rest:
+                    box.label(text=f"    {line}")
 
 
 CLASSES = (ASSIMILATE_UL_parts, VIEW3D_PT_assimilate)

@@ -445,3 +445,14 @@ def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
     assert ("list", "parts") in log
     labels = " ".join(x for kind, x in log if kind == "label")
     assert "S* frame" in labels and "M_R" in labels and "Seconds" in labels
+    assert "Adapt" not in labels  # identify adapts nothing
+
+    assert bpy.ops.assimilate.preset_load(name="strong-muscles") == {"FINISHED"}
+    assert bpy.ops.assimilate.adapt() == {"FINISHED"}
+    log.clear()
+    VIEW3D_PT_assimilate.draw(fake, bpy.context)
+    labels = [x for kind, x in log if kind == "label"]
+    chose = json.loads(armature(walk[0]).assimilate.last_report)["adaptation"]["strong-muscles"]
+    assert f"Adapt strong-muscles: objective {chose['objective_before']:.3f} -> {chose['objective_after']:.3f}" in labels
+    assert any(f"upperarm {chose['amplitude']['upperarm_l']:.2f}" in x for x in labels)
+    assert any(x.strip().startswith("root bob") for x in labels)

@@ -171,6 +171,11 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
     result = run("--out", out, "--report", report_path, "--bvh", bvh)
     assert result.returncode == 0, result.stderr
     report = json.loads(report_path.read_text())
+    for name in ("strong-muscles", "weak-segments"):  # what adapt chose, a line each
+        chose = report["adaptation"][name]
+        line = next(x for x in result.stdout.splitlines() if x.split()[:2] == ["adapt", name])
+        assert f"objective {chose['objective_before']:.3f} -> {chose['objective_after']:.3f}" in line
+        assert f"bob {chose['bob']:.2f}" in line and "legs thigh" in line
     for key in ("s_star", "s_star_star"):
         assert key in report["identify"]
     for key in ("M_R", "M_C0", "M_C1", "M_T"):

@@ -279,3 +279,17 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     needed = np.linspace(0.0, 0.5, 501)
     chosen = _flexion_to_take(needed, np.full_like(needed, -0.023))
     assert np.max(np.abs(np.diff(chosen))) < 0.01 and chosen[0] == 0.0 and chosen[-1] > 0.49
+
+
+def test_the_adaptation_summary_reads_part_by_part_with_sides_apart_only_where_they_differ():
+    from assimilate.engine.parts import PART_NAMES
+    from assimilate.engine.stages.adapt import summary_lines
+    amplitude = dict.fromkeys(PART_NAMES, 1.0)
+    amplitude.update(head=1.258, upperarm_l=1.12, upperarm_r=1.121, thigh_l=0.91, thigh_r=1.0)
+    lines = summary_lines({"objective_before": 0.2064, "objective_after": 0.1694, "amplitude": amplitude,
+                           "bob": 1.06, "surge": 0.866})
+    assert lines == ["objective 0.206 -> 0.169",
+                     "trunk head 1.26, thoracic 1.00, lumbar 1.00, pelvis 1.00",
+                     "arms upperarm 1.12, forearm 1.00, hand 1.00",
+                     "legs thigh 0.91/1.00, calf 1.00, foot 1.00",
+                     "root bob 1.06, surge 0.87"]
