@@ -267,7 +267,7 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
         lowered = Motion(motion.dt, motion.root_position - [0.0, 0.0, drop], rotation)
         q, _, p = forward_kinematics(b, lowered)
         solved = _solve_legs(b, [leg], matrix_to_quat(b.rest_rotation), rotation[None], q[None], p[None],
-                             target, {0: np.ones(10)})[0]
+                             target, {0: np.ones(10)}, {0: knee_flexion(b, [leg], quat, position)[0]})[0]
         q, _, p = forward_kinematics(b, Motion(motion.dt, lowered.root_position, solved))
         np.testing.assert_allclose(p[:, leg.foot], position[:, leg.foot], atol=1e-6)  # the ankle where it was
         bent = flexion(q, p)[5:]
@@ -293,3 +293,29 @@ def test_the_adaptation_summary_reads_part_by_part_with_sides_apart_only_where_t
                      "arms upperarm 1.12, forearm 1.00, hand 1.00",
                      "legs thigh 0.91/1.00, calf 1.00, foot 1.00",
                      "root bob 1.06, surge 0.87"]
+
+
+def test_a_wider_calf_swing_never_takes_a_knee_further_past_straight_than_the_capture():
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.parts import PART_NAMES
+    from assimilate.engine.stages.adapt import VARIABLES, _legs, adaptation_problem, knee_flexion
+    b = body()
+    motion = still(b, 30)
+    rotation = motion.rotation.copy()
+    flexion = 0.35 + 0.37 * np.cos(np.linspace(0.0, 4 * np.pi, 30))  # rad: from 41 degrees to 1.1 past straight
+    for part in ("calf_l", "calf_r"):
+        calf = next(s for s in range(b.segment_count) if b.host_part[s] == part and b.host_part[b.parents[s]] != part)
+        rotation[:, calf] = rotvec_to_quat(np.stack((flexion, 0 * flexion, 0 * flexion), -1))
+    motion = Motion(motion.dt, motion.root_position + [0.0, 0.0, 0.5], rotation)  # in the air: the legs swing free
+    quat, frames, position = forward_kinematics(b, motion)
+    legs = _legs(b, frames, position)
+    assert len(legs) == 2
+    captured = knee_flexion(b, legs, quat, position)  # (2, T)
+    assert captured.min() < np.radians(-1.0)
+    _, candidates = adaptation_problem(Evaluator(b, FLOOR), Evaluator(b, FLOOR), motion)
+    wider = np.ones((1, VARIABLES))
+    wider[0, [PART_NAMES.index("calf_l"), PART_NAMES.index("calf_r")]] = 1.2  # scaled about the (bent) mean pose
+    q, _, p = forward_kinematics(b, candidates(wider))
+    adapted = knee_flexion(b, legs, q[0], p[0])
+    assert np.all(adapted >= np.minimum(captured, 0.0) - 1e-6)  # never further past straight than captured
+    assert adapted.max() > captured.max() + np.radians(3.0)  # while the swing does widen

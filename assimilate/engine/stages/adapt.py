@@ -313,28 +313,51 @@ def knee_flexion(body: Body, legs: list, quat: np.ndarray, position: np.ndarray)
     return np.array(out)
 
 
-def _flexion_to_take(needed: np.ndarray, current: np.ndarray) -> np.ndarray:
+def _knee_plane(body: Body, leg: _Leg, quat: np.ndarray, position: np.ndarray) -> tuple:
+    """The knee's geometry the leg IK bends it in, from world quaternions and joint origins
+    ``(..., T, B, 4 | 3)``: thigh ``v`` and shank ``u`` (hip to knee, knee to ankle), the unit
+    normal ``n`` it bends about (the plane of thigh and shank turned to the side the knee bends to,
+    plus :data:`HINGE_SHARE` of the hinge, for a leg too straight to have a plane), the shank's part
+    ``along`` it, and ``(a, b)``: the knee's flexion is ``-arctan2(b, a)``."""
+    v = position[..., leg.calf, :] - position[..., leg.thigh, :]
+    u = position[..., leg.foot, :] - position[..., leg.calf, :]
+    hinge = quat_rotate(quat[..., body.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
+    hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
+    plane = np.cross(v, u)  # turned to the side the knee bends to, even where it is overextended
+    plane *= np.where(np.sum(plane * hinge, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    n = _unit(plane + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
+              * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
+    along = np.sum(n * u, axis=-1, keepdims=True) * n
+    across = u - along
+    return v, u, n, along, np.sum(v * across, axis=-1), np.sum(v * np.cross(n, across), axis=-1)
+
+
+def _flexion_to_take(needed: np.ndarray, captured: np.ndarray) -> np.ndarray:
     """The knee's new flexion (rad; 0 straight, > 0 bent the way the knee bends), given how far it
     must be from straight to put hip and ankle as far apart as needed (``needed`` >= 0, either
-    way) and its flexion now (``current``). A bent knee bends to ``needed``. A knee overextended
-    now by h (captures have a degree or two) stays overextended while the leg must be no shorter
-    (``-needed``: as it is where the distance is unchanged), and where the leg must shorten it bends
-    forward through straight, reaching ``needed`` at 3 h (between, hip and ankle are up to a fraction
-    of a millimetre off). Taking the smaller turn instead folds it the wrong way by as much as it
-    should bend."""
-    over = np.maximum(-current, 0.0)
+    way) and its flexion in the capture (M_T's, ``captured``). A knee the capture bends bends to
+    ``needed``. One the capture overextends by h (captures have a degree or two) stays overextended
+    while the leg must be no shorter (``-needed``: as captured where the distance is as captured),
+    and where the leg must shorten it bends forward through straight, reaching ``needed`` at 3 h
+    (between, hip and ankle are up to a fraction of a millimetre off). Taking the smaller turn
+    instead folds it the wrong way by as much as it should bend. The capture's flexion, not the
+    candidate's, says how far a knee may overextend: a calf's amplitude above 1 scales a nearly
+    straight knee's deviation from its (bent) mean pose past straight, further than it ever went."""
+    over = np.maximum(-captured, 0.0)
     through = np.minimum(-over + 2.0 * (needed - over), needed)  # continuous: -h at h, needed from 3 h
     return np.where(needed <= over, -needed, through)
 
 
 def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
-                position: np.ndarray, target: dict, weight: dict) -> np.ndarray:
+                position: np.ndarray, target: dict, weight: dict, captured: dict) -> np.ndarray:
     """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
     goes ``weight`` (per leg, ``(T,)``) of the way from where the candidate (world quaternions
     ``quat`` and joint origins from its forward kinematics) has it to ``target`` (M_T's
     ankle position ``(T, 3)``, foot world rotation ``(T, 4)`` and toe rotations ``(T, n, 4)``):
     the knee bends about its hinge until hip and ankle are as far apart as needed (as near as it
-    can), the leg then turns about the hip (the least rotation) onto the point, and the foot's
+    can, and no further past straight than ``captured``, M_T's knee flexion ``(T,)`` rad per leg,
+    has it: :func:`_flexion_to_take`), the leg then turns about the hip (the least rotation) onto
+    the point, and the foot's
     world rotation and its toes' go the same share of the way to M_T's. Where ``weight`` is 1 and
     the hip is near enough, the foot is exactly where and as M_T has it."""
     out = rotation.copy()
@@ -346,23 +369,14 @@ def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, 
         aim = ankle + w * (goal_ankle - ankle)
         # the knee: about the plane's normal (the hinge where the leg is nearly straight), by the
         # angle that makes |hip -> ankle| = |hip -> aim|
-        v, u = knee - hip, ankle - knee
-        hinge = quat_rotate(quat[..., parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
-        hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
-        plane = np.cross(v, u)  # turned to the side the knee bends to, even where it is overextended
-        plane *= np.where(np.sum(plane * hinge, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-        n = _unit(plane + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
-                  * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
-        along = np.sum(n * u, axis=-1, keepdims=True) * n
-        across = u - along
-        a = np.sum(v * across, axis=-1)
-        b = np.sum(v * np.cross(n, across), axis=-1)
+        v, u, n, along, a, b = _knee_plane(body, leg, quat, position)
         wanted = 0.5 * (np.sum((aim - hip) ** 2, axis=-1) - np.sum(v * v, axis=-1) - np.sum(u * u, axis=-1)) \
             - np.sum(v * along, axis=-1)
         size = np.maximum(np.hypot(a, b), 1e-12)
         phase, spread = np.arctan2(b, a), np.arccos(np.clip(wanted / size, -1.0, 1.0))
-        # the knee is straight at a turn of `phase`, so its flexion now is -phase
-        angle = (_flexion_to_take(spread, -phase) + phase + np.pi) % (2 * np.pi) - np.pi
+        # the knee is straight at a turn of `phase`, so its flexion now is -phase; it may stay as far
+        # past straight as both it and M_T are
+        angle = (_flexion_to_take(spread, np.maximum(captured[leg.side], -phase)) + phase + np.pi) % (2 * np.pi) - np.pi
         bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
         bent = knee + quat_rotate(bend, u)
         # the leg about the hip: the least rotation taking the bent ankle onto the aim
@@ -454,6 +468,10 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     planted = std_dyn.planted.any(axis=-1)  # (T, 2) feet down in M_T
     stance = {leg.side: stance_weight(planted[:, leg.side]) for leg in legs}
     target = {leg.side: (position0[:, leg.foot], quat0[:, leg.foot], motion.rotation[:, leg.toes]) for leg in legs}
+    captured = {}  # M_T's knee flexion (T,) rad per leg, as the leg IK measures it
+    for leg in legs:
+        *_, a, b = _knee_plane(body, leg, quat0, position0)
+        captured[leg.side] = -np.arctan2(b, a)
     part_segments = [np.flatnonzero(part_of == p) for p in range(len(PART_NAMES))]
     blocks = {}  # (part, amplitude) -> the part's segment rotations (T, n, 4): nudges change one part
 
@@ -491,7 +509,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         moved = np.flatnonzero(~unchanged)
         if moved.size and legs:
             quat, _, position = forward_kinematics(body, Motion(dt, new_root[moved], rotation[moved]))
-            rotation[moved] = _solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance)
+            rotation[moved] = _solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance, captured)
         return Motion(dt, new_root, rotation)
 
     def all_terms(amplitude: np.ndarray) -> np.ndarray:
