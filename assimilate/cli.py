@@ -283,6 +283,9 @@ def _print_run(report: dict, out: Path, report_path: Path) -> None:
     from .engine.stages.adapt import summary_lines
 
     ident, lengths, seconds = report["identify"], report["lengths"], report["seconds"]
+    placement = report["placement"]
+    print(f"placement  the source bent {placement['bend_deg']:.1f} deg toward G: its path passes "
+          f"{placement['goal_distance_m']['bent']:.2f} m from G ({placement['goal_distance_m']['straight']:.2f} m unbent)")
     print(f"identify   S* = frame {ident['s_star']:.0f}, S** = frame {ident['s_star_star']:.0f}: "
           f"M_R {lengths['M_R']} states of the source's {lengths['M_S']}")
     print(f"complement M_C0 {lengths['M_C0']} states, M_C1 {lengths['M_C1']} states "

@@ -135,7 +135,9 @@ def figures(run, stage: str, seconds: float, character: str) -> dict:
            "lengths": {k: int(v) for k, v in report["lengths"].items()},
            "seconds": {k: (float(v) if not isinstance(v, dict) else {n: float(t) for n, t in v.items()})
                        for k, v in report["seconds"].items()},
-           "actions": dict(report["actions"])}
+           "actions": dict(report["actions"]),
+           "placement": {"bend_deg": float(report["placement"]["bend_deg"]),
+                         "goal_distance_m": float(report["placement"]["goal_distance_m"]["bent"])}}
     if "costs" in report:
         out["h_over_g"] = float(report["costs"]["h_over_g"])
     if report.get("quality"):

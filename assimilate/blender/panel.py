@@ -85,6 +85,9 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
             box = layout.box()
             box.label(text=f"Last run: {fig['stage']} ({fig['seconds_total']:.2f} s)", icon="INFO")
             box.label(text=f"S* frame {fig['s_star']:g}, S** frame {fig['s_star_star']:g}")
+            if "placement" in fig:
+                bend = fig["placement"]
+                box.label(text=f"Source bent {bend['bend_deg']:.1f} deg toward G (passes {bend['goal_distance_m']:.2f} m from it)")
             lengths = fig["lengths"]
             box.label(text="States: " + ", ".join(f"{k} {lengths[k]}" for k in ("M_S", "M_R", "M_C0", "M_C1", "M_T")
                                                   if k in lengths))

@@ -19,6 +19,13 @@ clip at I, I and G are moved into each clip's own (levelled) frame: two states p
 all of its states. The levelling (each state's root height corrected by the capture floor's rise
 under it) is a per-state vertical shift, applied once when the features are made.
 
+``run`` then bends the chosen source toward G (:func:`stages.experiment.bend_toward`, at most a
+few degrees per second of the clip). The score is that of the clip before the bend: bending turns
+each state by its own angle, which no single move of I and G undoes, and would need every clip's
+states placed anew for each request. The distance from G to the clip's path, and with it whether
+``run`` would refuse the clip, is that of the bent path (:func:`stages.experiment.nearest_bend`,
+which needs the root's path only), as ``run`` decides it.
+
 Cache files (``.npz``, uncompressed so loading is a copy) hold :data:`FORMAT_VERSION`, a key (the
 SHA-256 of the clip file's bytes plus the analysis settings: rate, cut-off, units, bone map, preset
 and its mass), the clip's states and world quantities, and its whole :class:`body.Body`: the array
@@ -49,7 +56,7 @@ from .rotations import quat_multiply
 
 FORMAT_VERSION = 2  # 2: the whole Body (1 held only the fields ranking reads)
 CACHE_DIR = ".assimilate-cache"
-GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed source's path is refused by run
+GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed (bent) source's path is refused by run
 
 
 # ------------------------------------------------------------------------------------------------
@@ -329,7 +336,7 @@ def choose(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates) -
 @dataclass(frozen=True)
 class Candidate:
     """One clip's rank and why: S*, S** (states and scene frames), the two terms, the distance from
-    G to the placed clip's path, and the reusable length."""
+    G to the placed clip's path bent toward G (as run bends it), and the reusable length."""
 
     name: str
     score: float
@@ -389,6 +396,13 @@ def into_clip_frame(features: ClipFeatures, start: Motion, goal: Motion, worlds:
     return move(i_world), move(g_world)
 
 
+def _goal_distance(features: ClipFeatures, g_state: WorldStates) -> float:
+    """m: how near G (in the clip's frame) the clip's path comes once ``run`` has bent it toward G."""
+    from .stages.experiment import nearest_bend
+
+    return nearest_bend(features.root_position[:, :2], g_state.position[0, 0, :2])[1]
+
+
 def identify_costs(features: ClipFeatures, start: Motion, goal: Motion) -> tuple:
     """``(h_start (T,), h_goal (T,), goal distance m)`` of one clip, NaN outside the candidates
     ``0 < i < T-1`` (as ``identify``)."""
@@ -403,8 +417,7 @@ def _identify_many(library, starts, goals) -> list:
         T = features.state_count
         h_start, h_goal = np.full(T, np.nan), np.full(T, np.nan)
         h_start[1:T - 1], h_goal[1:T - 1] = features.estimates(i_state, g_state)
-        distance = float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min())
-        out.append((h_start, h_goal, distance))
+        out.append((h_start, h_goal, _goal_distance(features, g_state)))
     return out
 
 
@@ -433,7 +446,7 @@ def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion 
         goal, worlds = known[digest]
         i_state, g_state = into_clip_frame(features, start, goal, worlds)
         i, h_i, j, h_j = choose(features, i_state, g_state)
-        distance = float(np.linalg.norm(features.root_position[:, :2] - g_state.position[0, 0, :2], axis=-1).min())
+        distance = _goal_distance(features, g_state)
         frames = features.source_frames
         candidates.append(Candidate(features.name, h_i + h_j, h_i, h_j, i, j, float(frames[i]), float(frames[j]),
                                     j - i + 1, features.state_count, distance, distance <= GOAL_REACH))

@@ -444,7 +444,7 @@ def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
             "mirror_sides"} <= props
     assert ("list", "parts") in log
     labels = " ".join(x for kind, x in log if kind == "label")
-    assert "S* frame" in labels and "M_R" in labels and "Seconds" in labels
+    assert "S* frame" in labels and "M_R" in labels and "Seconds" in labels and "toward G" in labels
     assert "Adapt" not in labels  # identify adapts nothing
 
     assert bpy.ops.assimilate.preset_load(name="strong-muscles") == {"FINISHED"}

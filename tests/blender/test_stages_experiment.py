@@ -62,6 +62,19 @@ def test_the_papers_experiment_ends_at_the_goal_with_a_contiguous_reused_part():
     assert report["lengths"]["M_R"] >= 0.5 * report["lengths"]["M_S"]  # most of the walk is reused
 
 
+def test_the_walk_is_bent_toward_the_goal_so_that_it_ends_nearer_it():
+    """The walk was captured some 10 degrees off the way its first frame faces, so G, 3 m ahead of
+    I, lies 0.69 m from its straight path; bent toward G, it passes 0.31 m from it."""
+    _, start, goal, generation = experiment()
+    placement = generation.report["placement"]
+    assert 0.0 < placement["bend_deg"] <= 30.0
+    assert placement["goal_distance_m"]["bent"] < 0.6 * placement["goal_distance_m"]["straight"]
+    placed = generation.placed_source
+    np.testing.assert_allclose(placed.root_position[0], start.root_position[0], atol=1e-9)  # still starts at I
+    reach = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()
+    assert reach == pytest.approx(placement["goal_distance_m"]["bent"], abs=0.05)
+
+
 def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_source():
     _, _, _, generation = experiment()
     for gap in generation.complements:
@@ -79,19 +92,27 @@ def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_sourc
 
 
 def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_them():
+    from assimilate.engine.stages.adapt import _legs
     analysis, _, _, generation = experiment()
     body = analysis.body
     standard = generation.adapted["standard"]
     planted = Evaluator(body, generation.contact).dynamics(standard).planted.all(axis=-1)  # (T, 2) whole soles down
-    _, frames, position = forward_kinematics(body, standard)
-    reference = sole_positions(body, position, frames)  # (T, 2, 3, 3)
+    _, frames, standard_position = forward_kinematics(body, standard)
+    reference = sole_positions(body, standard_position, frames)  # (T, 2, 3, 3)
+    legs = _legs(body, frames, standard_position)
+    assert len(legs) == 2 and planted.sum() > 20  # the walk's feet are down most of the time
     for name in ("strong-muscles", "weak-segments"):
         motion = generation.adapted[name]
         _, frames, position = forward_kinematics(body, motion)
         slip = np.linalg.norm(sole_positions(body, position, frames) - reference, axis=-1).max(axis=-1)  # (T, 2)
-        assert planted.sum() > 20  # the walk's feet are down most of the time
-        # exactly where the leg reaches; a straight leg may fall a few millimetres short
-        assert np.mean(slip[planted] < 1e-6) > 0.98 and slip[planted].max() < 0.01, name  # m
+        for leg in legs:  # exactly where the leg reaches; where even a straight leg cannot, as near as it gets
+            down = planted[:, leg.side]
+            length = sum(np.linalg.norm(standard_position[0, b] - standard_position[0, a])
+                         for a, b in ((leg.thigh, leg.calf), (leg.calf, leg.foot)))
+            short = np.maximum(np.linalg.norm(position[:, leg.thigh] - standard_position[:, leg.foot], axis=-1)
+                               - length, 0.0)  # (T,) m the hip is too far from M_T's ankle for a straight leg
+            assert np.all(slip[down, leg.side] < short[down] + 1e-6), name
+            assert short[down].max() < 0.01 and np.mean(short[down] == 0.0) > 0.9, name
         turned = quat_to_rotvec(quat_multiply(quat_conjugate(standard.rotation), motion.rotation))
         assert np.degrees(np.linalg.norm(turned, axis=-1)).max() > 2.0, name  # the body did change
 
@@ -133,7 +154,7 @@ def test_strong_muscles_widen_the_arm_swing():
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (0.9996); with M_T's "
+@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (0.998); with M_T's "
                    "footholds, route and contact timing kept, a strong leg's own swing stays as it is (docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
@@ -171,6 +192,8 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
     result = run("--out", out, "--report", report_path, "--bvh", bvh)
     assert result.returncode == 0, result.stderr
     report = json.loads(report_path.read_text())
+    bend = report["placement"]["bend_deg"]
+    assert f"placement  the source bent {bend:.1f} deg toward G" in result.stdout
     for name in ("strong-muscles", "weak-segments"):  # what adapt chose, a line each
         chose = report["adaptation"][name]
         line = next(x for x in result.stdout.splitlines() if x.split()[:2] == ["adapt", name])

@@ -12,7 +12,7 @@ from assimilate.engine.contact import ContactModel, sole_positions
 from assimilate.engine.estimate import world_states
 from assimilate.engine.kinematics import forward_kinematics, kinematics
 from assimilate.engine.motion import Motion
-from assimilate.engine.stages.experiment import goal_from_offset, level_and_place
+from assimilate.engine.stages.experiment import goal_from_offset, level_and_place, nearest_bend
 from assimilate.engine.stages.identify import identify
 from assimilate.engine.stages.states import take, turn_and_move
 from assimilate.engine.stages.transitions import Evaluator
@@ -54,8 +54,9 @@ def test_identify_costs_equal_identify_on_the_placed_source():
     np.testing.assert_allclose(h_start, expected.h_start, rtol=1e-9, atol=1e-9 * scale, equal_nan=True)
     np.testing.assert_allclose(h_goal, expected.h_goal, rtol=1e-9, atol=1e-9 * np.nanmax(expected.h_goal),
                                equal_nan=True)
-    nearest = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()
-    assert distance == pytest.approx(nearest, abs=1e-9)
+    bend, nearest = nearest_bend(placed.root_position[:, :2], goal.root_position[0, :2])  # as run bends it
+    straight = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()
+    assert distance == pytest.approx(nearest, abs=1e-9) and nearest < straight - 0.01 and bend != 0.0
     ranked = library.rank([features_of(b, source, "s")], start, (0.3, 1.5, 0.0))
     assert (ranked[0].s_star, ranked[0].s_star_star) == (expected.s_star, expected.s_star_star)
     assert ranked[0].score == pytest.approx(expected.h_start[expected.s_star] + expected.h_goal[expected.s_star_star],

@@ -295,6 +295,51 @@ def test_the_adaptation_summary_reads_part_by_part_with_sides_apart_only_where_t
                      "root bob 1.06, surge 0.87"]
 
 
+def test_bending_turns_each_state_about_its_root_and_bends_the_path_to_match():
+    from assimilate.engine.stages.states import bend
+    b = body()
+    walk = still(b, 30)  # the standard body faces -Y: walk that way, 4 cm a state
+    root = walk.root_position.copy()
+    root[:, 1] -= 0.04 * np.arange(30)
+    walk = Motion(walk.dt, root, walk.rotation)
+    yaw = np.linspace(0.0, 0.3, 30)
+    bent = bend(b, walk, yaw)
+    np.testing.assert_allclose(bent.root_position[0], walk.root_position[0], atol=1e-12)
+    steps = np.diff(bent.root_position[:, :2], axis=0)
+    np.testing.assert_allclose(np.linalg.norm(steps, axis=-1), 0.04, atol=1e-12)  # the path keeps its length
+    np.testing.assert_allclose(np.arctan2(steps[:, 1], steps[:, 0]), -np.pi / 2 + yaw[1:], atol=1e-12)
+    np.testing.assert_allclose(heading(b, bent) - heading(b, walk), yaw, atol=1e-12)  # each state faces along it
+    np.testing.assert_array_equal(bent.rotation[:, 1:], walk.rotation[:, 1:])  # the joints as they were
+    np.testing.assert_array_equal(bent.root_position[:, 2], walk.root_position[:, 2])
+
+
+def test_the_source_bends_toward_a_goal_off_its_path_within_its_limits_and_not_when_on_it():
+    from assimilate.engine.stages.experiment import BEND_LIMIT, bend_toward, nearest_bend
+    path = np.stack((np.linspace(0.0, 3.0, 300), np.zeros(300)), -1)  # 3 m straight ahead, along +X
+    yaw, distance = nearest_bend(path, np.array([2.5, 0.4]))  # G 0.4 m to the left, 2.5 m ahead
+    assert 0.0 < yaw < BEND_LIMIT and distance < 0.01
+    assert nearest_bend(path, np.array([2.5, -0.4]))[0] == pytest.approx(-yaw)  # to the right: the other way
+    assert nearest_bend(path, np.array([2.005, 0.0])) == (0.0, 0.0)  # on the path (between states): not bent
+    assert nearest_bend(path, path[0])[0] == 0.0  # at the start, where any bend reaches it: not bent either
+    assert 0.9 * BEND_LIMIT <= nearest_bend(path, np.array([2.9, 2.9]))[0] <= BEND_LIMIT  # far aside: the limit
+    short = path[::30]  # 10 states, G nearest the 9th: at most 2 mrad a state up to it, so the feet barely slide
+    assert 0.9 * 8 * 2e-3 <= nearest_bend(short, np.array([2.5, 0.4]))[0] <= 8 * 2e-3
+    b = body()
+    start = still(b, 1)
+    walk = still(b, 60)
+    root = walk.root_position.copy()
+    root[:, 1] -= 0.04 * np.arange(60)
+    walk = Motion(walk.dt, root, walk.rotation)
+    assert bend_toward(b, walk, goal_from_offset(b, start, (0.0, 2.0, 0.0)))[0] is walk  # straight to G: as it is
+    goal = goal_from_offset(b, start, (0.08, 2.0, 0.0))  # G 8 cm to the right, 2 m ahead
+    bent, turn = bend_toward(b, walk, goal)
+    assert turn < 0.0  # facing -Y, right is -X: a turn clockwise
+    straight = np.linalg.norm(walk.root_position[:, :2] - goal.root_position[0, :2], axis=-1)
+    assert np.linalg.norm(bent.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min() < 0.02
+    beyond = np.argmin(straight)  # the bend is all taken by the state nearest G, and kept after it
+    np.testing.assert_allclose(heading(b, bent)[beyond:] - heading(b, walk)[beyond:], turn, atol=1e-12)
+
+
 def test_a_wider_calf_swing_never_takes_a_knee_further_past_straight_than_the_capture():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.parts import PART_NAMES

@@ -3,7 +3,9 @@
 Placement of the source (docs/MODEL.md): the capture's floor plane is levelled (each state's root
 height is corrected by the plane's rise under it), then the source is turned about the vertical
 and moved on the ground so that its first state stands where I stands, facing where I faces. The
-target motion's floor is level, at the height of the source's floor under I.
+target motion's floor is level, at the height of the source's floor under I. Then the source is
+bent toward G (:func:`bend_toward`): a walk captured a few degrees off the way I faces is steered
+so that it passes as near G as it can, rather than gliding to G at its end.
 """
 from __future__ import annotations
 
@@ -22,12 +24,15 @@ from .complement import DEFAULT_BUDGET, Pace, complement
 from .compose import Composition, compose
 from .identify import Identification, StageError, identify
 from .quality import quality, range_of_motion, velocity_jumps
-from .states import heading, offset_in_world, take, turn_and_move
+from .states import bend, bent_path, heading, offset_in_world, take, turn_and_move
 from .transitions import Evaluator, hold_ends, natural_threshold
 
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
 GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it stands on the floor;
                    # a sole point this high still bears weight: ContactModel.height_off)
+BEND_LIMIT = np.radians(30.0)  # the most the source is bent toward G
+BEND_PER_STATE = 2e-3  # rad: a planted foot half a metre from the root slides at most 1 mm a state
+BEND_STEPS = 241       # bends tried from -limit to +limit (a quarter of a degree apart at 30 degrees)
 
 
 STAGES = ("identify", "complement", "compose", "adapt")
@@ -66,6 +71,58 @@ def level_and_place(body: Body, source: Motion, source_contact: ContactModel, st
     return placed, replace(source_contact, floor=floor, slope=np.zeros(2))
 
 
+def nearest_bend(path: np.ndarray, goal: np.ndarray) -> tuple:
+    """``(yaw, distance)``: the bend (rad) of a ground path ``path (T, 2)`` m (see :func:`bend_toward`)
+    that brings it nearest ``goal (2,)``, and how near (m; to the path between its states too).
+    Bends from -limit to +limit are tried (:data:`BEND_STEPS`); of those within 1 mm of the
+    nearest, the least."""
+    T = len(path)
+    ramp = bend_ramp(path, goal)
+    limit = min(BEND_LIMIT, BEND_PER_STATE / max(np.diff(ramp).max(initial=0.0), 1e-12))
+    half = BEND_STEPS // 2
+    yaws = limit * np.arange(-half, half + 1) / half  # 0 exactly among them
+    bent = bent_path(path, yaws[:, None] * ramp)  # (K, T, 2)
+    distance = _distance_to_polyline(bent, goal)  # (K,)
+    near = distance <= distance.min() + 1e-3
+    best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
+    return float(yaws[best]), float(distance[best])
+
+
+def bend_ramp(path: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``(T,)`` how much of the bend each state of a ground path ``path (T, 2)`` takes: from 0 at its
+    first state, linearly, to all of it at the state nearest ``goal (2,)``, and all of it beyond."""
+    nearest = int(np.argmin(np.linalg.norm(path - goal, axis=-1)))
+    return np.clip(np.arange(len(path)) / max(nearest, 1), 0.0, 1.0) if nearest else np.zeros(len(path))
+
+
+def _distance_to_polyline(points: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``(...)`` m: how near ``goal (2,)`` the polylines through ``points (..., T, 2)`` pass."""
+    a, b = points[..., :-1, :], points[..., 1:, :]
+    if not a.shape[-2]:
+        return np.linalg.norm(points[..., 0, :] - goal, axis=-1)
+    ab = b - a
+    t = np.clip(np.sum((goal - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * ab - goal, axis=-1).min(axis=-1)
+
+
+def bend_toward(body: Body, placed: Motion, goal: Motion) -> tuple:
+    """``(motion, yaw)``: the placed source bent toward G, and by how much (rad).
+
+    The source turns about the vertical progressively, linearly in its states, from 0 at its first
+    state (which still stands at I) to ``yaw`` at the state where it passes nearest G
+    (:func:`bend_ramp`), each state about its own root, and its path bends to match
+    (:func:`states.bend`). ``yaw`` brings the path nearest G (:func:`nearest_bend`), within
+    :data:`BEND_LIMIT` and :data:`BEND_PER_STATE` per state (turning a tenth of a degree a state, a
+    walk's planted feet slide by under a millimetre). A path that already passes through G is not
+    bent.
+    """
+    path, target = placed.root_position[:, :2], goal.root_position[0, :2]
+    yaw, _ = nearest_bend(path, target)
+    if yaw == 0.0:
+        return placed, 0.0
+    return bend(body, placed, yaw * bend_ramp(path, target)), yaw
+
+
 def generate(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
              characters: dict, *, source_frames: np.ndarray | None = None, budget: int = DEFAULT_BUDGET,
              stop_after: str = "adapt", progress=None) -> Generation:
@@ -83,6 +140,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     if source.state_count < 4:
         raise StageError(f"the source has {source.state_count} states; at least 4 are needed (1 < i < j < f)")
     placed, contact = level_and_place(standard, source, source_contact, start)
+    straight = float(np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min())
+    placed, bent_by = bend_toward(standard, placed, goal)
     path = np.linalg.norm(placed.root_position[:, :2] - start.root_position[0, :2], axis=-1)
     nearest = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()
     if nearest > GOAL_REACH:
@@ -96,6 +155,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     frames = source_frames if source_frames is not None else np.arange(source.state_count)
     i, j = ident.s_star, ident.s_star_star
     report = {
+        "placement": {"bend_deg": float(np.degrees(bent_by)), "goal_distance_m": {"straight": straight,
+                                                                                  "bent": float(nearest)}},
         "identify": {"s_star": float(frames[i]), "s_star_star": float(frames[j]),
                      "s_star_state": i, "s_star_star_state": j,
                      "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},

@@ -69,18 +69,44 @@ def heading(body: Body, motion: Motion) -> np.ndarray:
     return np.arctan2(forward[..., 1], forward[..., 0])
 
 
+def _root_turned(body: Body, rotation: np.ndarray, yaw) -> np.ndarray:
+    """``rotation (T, B, 4)`` with the root's world rotation turned about the vertical by ``yaw``
+    (rad; a number or one per state, ``(T,)``)."""
+    yaw = np.asarray(yaw, float)[..., None]
+    rest = matrix_to_quat(body.rest_rotation[0])
+    q_turn = np.concatenate((np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)), -1)
+    # the root's world rotation is rest @ local: turning it in world is local' = rest^-1 turn rest local
+    frame_turn = quat_multiply(quat_multiply(quat_conjugate(rest), q_turn), rest)
+    out = rotation.copy()
+    out[..., 0, :] = quat_multiply(frame_turn, rotation[..., 0, :])
+    return out
+
+
 def turn_and_move(body: Body, motion: Motion, yaw: float, pivot: np.ndarray, shift: np.ndarray) -> Motion:
     """Turn ``motion`` by ``yaw`` (rad) about the vertical through ``pivot`` (3,), then move it by ``shift`` (3,)."""
     c, s = np.cos(yaw), np.sin(yaw)
     turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     root = (motion.root_position - pivot) @ turn.T + pivot + shift
-    rest = matrix_to_quat(body.rest_rotation[0])
-    q_turn = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-    # the root's world rotation is rest @ local: turning it in world is local' = rest^-1 turn rest local
-    frame_turn = quat_multiply(quat_multiply(quat_conjugate(rest), q_turn), rest)
-    rotation = motion.rotation.copy()
-    rotation[..., 0, :] = quat_multiply(frame_turn, rotation[..., 0, :])
-    return Motion(motion.dt, root, rotation)
+    return Motion(motion.dt, root, _root_turned(body, motion.rotation, yaw))
+
+
+def bent_path(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """A ground path ``xy (T, 2)`` m bent by ``yaw (..., T)`` rad: each step into a state turned by
+    that state's yaw, the first point kept. ``(..., T, 2)``."""
+    step = np.diff(xy, axis=0)  # (T-1, 2)
+    c, s = np.cos(yaw[..., 1:]), np.sin(yaw[..., 1:])
+    turned = np.stack((c * step[:, 0] - s * step[:, 1], s * step[:, 0] + c * step[:, 1]), -1)
+    start = np.broadcast_to(xy[0], turned.shape[:-2] + (1, 2))
+    return np.concatenate((start, start + np.cumsum(turned, axis=-2)), axis=-2)
+
+
+def bend(body: Body, motion: Motion, yaw: np.ndarray) -> Motion:
+    """``motion`` bent about the vertical: each state turned by ``yaw (T,)`` rad about its own root,
+    and the root's ground path bent to match (:func:`bent_path`; heights kept). With a constant yaw
+    it is a turn about the first state's root."""
+    root = motion.root_position.copy()
+    root[:, :2] = bent_path(root[:, :2], yaw)
+    return Motion(motion.dt, root, _root_turned(body, motion.rotation, yaw))
 
 
 def facing_frame(yaw: float) -> tuple:
