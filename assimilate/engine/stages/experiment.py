@@ -76,13 +76,12 @@ def nearest_bend(path: np.ndarray, goal: np.ndarray) -> tuple:
     that brings it nearest ``goal (2,)``, and how near (m; to the path between its states too).
     Bends from -limit to +limit are tried (:data:`BEND_STEPS`); of those within 1 mm of the
     nearest, the least."""
-    T = len(path)
     ramp = bend_ramp(path, goal)
     limit = min(BEND_LIMIT, BEND_PER_STATE / max(np.diff(ramp).max(initial=0.0), 1e-12))
     half = BEND_STEPS // 2
     yaws = limit * np.arange(-half, half + 1) / half  # 0 exactly among them
     bent = bent_path(path, yaws[:, None] * ramp)  # (K, T, 2)
-    distance = _distance_to_polyline(bent, goal)  # (K,)
+    distance = path_distance(bent, goal)  # (K,)
     near = distance <= distance.min() + 1e-3
     best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
     return float(yaws[best]), float(distance[best])
@@ -95,8 +94,9 @@ def bend_ramp(path: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return np.clip(np.arange(len(path)) / max(nearest, 1), 0.0, 1.0) if nearest else np.zeros(len(path))
 
 
-def _distance_to_polyline(points: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """``(...)`` m: how near ``goal (2,)`` the polylines through ``points (..., T, 2)`` pass."""
+def path_distance(points: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``(...)`` m: how near ``goal (2,)`` the ground paths through ``points (..., T, 2)`` pass
+    (between their states too)."""
     a, b = points[..., :-1, :], points[..., 1:, :]
     if not a.shape[-2]:
         return np.linalg.norm(points[..., 0, :] - goal, axis=-1)
@@ -140,10 +140,10 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     if source.state_count < 4:
         raise StageError(f"the source has {source.state_count} states; at least 4 are needed (1 < i < j < f)")
     placed, contact = level_and_place(standard, source, source_contact, start)
-    straight = float(np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min())
+    straight = float(path_distance(placed.root_position[:, :2], goal.root_position[0, :2]))
     placed, bent_by = bend_toward(standard, placed, goal)
     path = np.linalg.norm(placed.root_position[:, :2] - start.root_position[0, :2], axis=-1)
-    nearest = np.linalg.norm(placed.root_position[:, :2] - goal.root_position[0, :2], axis=-1).min()
+    nearest = float(path_distance(placed.root_position[:, :2], goal.root_position[0, :2]))
     if nearest > GOAL_REACH:
         raise StageError(f"the goal is {nearest:.1f} m from anywhere the source goes (it reaches "
                          f"{path.max():.1f} m from the start); choose a goal within {GOAL_REACH:g} m of its path")
@@ -156,7 +156,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     i, j = ident.s_star, ident.s_star_star
     report = {
         "placement": {"bend_deg": float(np.degrees(bent_by)), "goal_distance_m": {"straight": straight,
-                                                                                  "bent": float(nearest)}},
+                                                                                  "bent": nearest}},
         "identify": {"s_star": float(frames[i]), "s_star_star": float(frames[j]),
                      "s_star_state": i, "s_star_star_state": j,
                      "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},
