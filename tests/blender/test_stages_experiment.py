@@ -182,6 +182,18 @@ def test_other_real_clips_run_through_all_stages(name):
         assert np.linalg.norm(motion.root_position[-1] - goal.root_position[0]) < 0.01, character
 
 
+@pytest.mark.parametrize("name", ["01_01_jumps.bvh", "08_01_walk_daz.bvh"])
+def test_a_generated_motion_reaches_s_star_and_g_as_smoothly_as_the_capture_moves(name):
+    # the loads barely see a light segment stopping dead: the jumps' left forearm reached G at 4.9
+    # times the capture's 95th percentile of velocity change, the daz walk's left foot at 2.8
+    _, _, _, generation = experiment(require_clip("cmu", name), offset=(0.0, 2.0, 0.0))
+    composition = generation.composition
+    arrivals = (composition.reused[0], composition.motion.state_count - 1)  # S*, G
+    for character, quality in generation.report["quality"].items():
+        for state in arrivals:
+            assert quality["junction_jump_ratios"][str(state)] <= 1.0, (character, state)
+
+
 def run(*args):
     return subprocess.run([sys.executable, "-m", "assimilate", "run", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=600)

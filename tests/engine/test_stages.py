@@ -59,6 +59,53 @@ def test_complement_lowers_the_gap_cost_and_keeps_its_ends():
     assert np.all(np.diff(y) < 0)
 
 
+def _hand_wave(b):
+    """A short slide with the left forearm swung 1.5 rad: natural in g within a few states, since a
+    forearm is light, but only a longer chain slows the forearm down before s1."""
+    s0 = still(b, 1)
+    moved = Motion(s0.dt, s0.root_position + [0.0, -0.05, 0.0], s0.rotation.copy())
+    return s0, with_rotation(moved, b.segment_class.index("forearm_l"), [0.0, 0.0, -1.5])
+
+
+def test_the_search_ends_only_where_the_chain_reaches_s1_as_smoothly_as_the_limit_allows():
+    b = body()
+    s0, s1 = _hand_wave(b)
+    evaluator = Evaluator(b, FLOOR)
+    pace = C.Pace(0.04, np.full(b.segment_count, 0.5))
+    tau = 2e5
+    free, _, _ = C.search(evaluator, s0, s0, s1, s1, tau, pace)
+    smooth, _, _ = C.search(evaluator, s0, s0, s1, s1, tau, pace, jump_limit=2.0)
+    g_free, jumps_free = C.chain_figures(evaluator, s0, s0, free, s1, s1)
+    g, jumps = C.chain_figures(evaluator, s0, s0, smooth, s1, s1)
+    assert jumps_free[-1] > 5.0  # without the limit the forearm stops dead at s1 (15 rad/s)
+    assert jumps[-1] <= 2.0 and g[-1] <= tau  # with it, the chain slows it first, still naturally
+    assert smooth.state_count > free.state_count
+
+
+def test_easing_leaves_a_moving_s0_going_on_as_it_came_and_fades_out_before_s1():
+    b = body()
+    fore = b.segment_class.index("forearm_l")
+    dt, limit = 1 / 30, 2.0
+    s0 = still(b, 1)
+    before = with_rotation(s0, fore, [0.0, 0.0, 0.1])  # the forearm comes into s0 at -3 rad/s about z
+    inserted = still(b, 4)
+    inserted.rotation[:, fore] = rotvec_to_quat(np.array([[0.0, 0.0, a] for a in (0.05, 0.1, 0.15, 0.2)]))
+    eased = C.ease_departure(before, s0, inserted, limit)
+    angle = lambda m: 2 * np.arctan2(m.rotation[:, fore, 3], m.rotation[:, fore, 0])  # about z
+    into = (0.0 - 0.1) / dt
+    out_of = (angle(eased)[0] - 0.0) / dt
+    assert abs((0.05 / dt) - into) > limit  # the chain as found turns the forearm at s0 (by 4.5 rad/s)
+    assert abs(out_of - into) == pytest.approx(0.9 * limit, rel=1e-9)  # eased, it leaves s0 nearly as it came
+    offset = angle(eased) - angle(inserted)
+    assert abs(offset[-1]) < abs(offset[0]) / 3  # and fades out towards s1
+    others = np.arange(b.segment_count) != fore
+    np.testing.assert_allclose(eased.rotation[:, others], inserted.rotation[:, others], atol=1e-15)
+    np.testing.assert_array_equal(eased.root_position, inserted.root_position)
+    # a segment that changes its velocity at s0 by no more than the limit is left as it is
+    calm = C.ease_departure(before, s0, inserted, 1e3)
+    np.testing.assert_allclose(calm.rotation, inserted.rotation, atol=1e-15)
+
+
 def test_identify_finds_the_states_that_match_start_and_goal():
     b = body()
     source = smooth_random(b, states=60, seed=7, amplitude=0.5)

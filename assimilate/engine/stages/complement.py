@@ -12,7 +12,10 @@ The search (the paper's A*-style procedure, made exact):
   s1 at an even pace, n the fewest natural steps still needed (the root and every joint moving no
   faster than the source's 95th percentile) and k the gap's ratio of the steps an evenly spaced
   chain needs to n (measured once per gap, all probes in one batch).
-- A node is a goal when its direct transition to s1 is natural (``g(x_k, s1) <= tau``).
+- A node is a goal when its direct transition to s1 is natural (``g(x_k, s1) <= tau``) and
+  arrives smoothly: no joint's angular velocity changes at s1 by more than the source's own 95th
+  percentile of that change (the quality figure "junction jump"). The loads cannot see a light
+  forearm or foot stopping dead at G, an animator can.
 - Successors of x_k (the paper's "change the angles of the joints adjacent to the joint with the
   largest transition cost"): the root and every joint move 1/m of the way to s1, m = n, n+1, n+2;
   then for each of the two joints with the largest cost in (x_k, s1), the joints adjacent to it
@@ -26,6 +29,11 @@ The search (the paper's A*-style procedure, made exact):
 Steepest descent then refines the states found (:func:`refine`): block coordinates (one state
 at a time), batched forward-difference gradients of the chain's total g over the parameters that
 carry its gradient (the root's, and the few segments a screening picks), a batched line search.
+
+Last, a chain that turns a segment abruptly where it leaves s0 (a swinging leg at S** sent
+straight towards G's pose) is eased out of it (:func:`ease_departure`, inertialization): the
+segment goes on as it came and turns over the gap instead, as far as that keeps the chain
+natural.
 """
 from __future__ import annotations
 
@@ -50,6 +58,8 @@ PROBE_BATCHES = (6, 4, 3)  # PROBE_STEPS in batches of similar lengths, shortest
 REFINE_SCREEN = 0.99       # refine the segments carrying this share of the gradient's squared norm
 REFINE_STEPS = tuple(np.geomspace(3e-4, 0.1, 8))  # line search, m / rad along the unit direction
 REFINE_MIN_GAIN = 0.01     # stop sweeping when a sweep lowers the chain's g by less than this fraction
+EASE_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of the offsets that ease a chain out of s0, strongest first
+EASE_MARGIN = 0.9          # easing aims a segment's velocity change at s0 at this share of the limit
 PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
 
 
@@ -124,7 +134,7 @@ class Pace:
 
 def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
            pace: Pace, *, budget: int = DEFAULT_BUDGET, use_h: bool = True, steps_scale: float = 1.0,
-           weight: float = 1.0,
+           weight: float = 1.0, jump_limit: float = np.inf,
            top_joints: int = TOP_JOINTS, max_inserted: int = MAX_INSERTED, beam: int = BEAM) -> tuple:
     """A* over inserted states between ``s0`` and ``s1``: ``(inserted states, expanded, path cost)``.
 
@@ -137,10 +147,13 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
     most that many times the optimum's cost, found much faster). ``use_h=False`` makes the estimate 0
     (uniform-cost search), for checks. The frontier keeps the ``beam`` best nodes; a state reached
     again (same root, predecessor's root and joint angles, rounded) at no lower cost is dropped.
+    A chain ends when its transition into s1 is natural and arrives smoothly: no joint's angular
+    velocity changes at s1 by more than ``jump_limit`` rad/s (:func:`~.transitions.velocity_jumps`).
+    The gap stays empty only if its direct transition also leaves s0 that smoothly.
     """
     tau = float(threshold)
-    direct = evaluator.costs(join(before, s0, s1, after))
-    if direct.g[0, 1] <= tau:
+    direct, direct_jumps = evaluator.costs_and_jumps(join(before, s0, s1, after))
+    if direct.g[0, 1] <= tau and direct_jumps[0, 1:3].max() <= jump_limit:  # leaves s0 and reaches s1 smoothly
         return take(s0, []), 0, 1.0 + float(direct.g[0, 1]) / tau
     parents = np.asarray(evaluator.body.parents)
     count = len(parents)
@@ -183,9 +196,10 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
                    join(here, children, target, _batched(after, n)),             # child -> s1: goal test
                    join(_extrapolate(probe, children), children, probe,          # one step at an
                         _extrapolate(children, probe))]                           # even pace: h
-        costs = evaluator.costs(Motion(s0.dt, np.concatenate([w.root_position for w in windows]),
-                                       np.concatenate([w.rotation for w in windows])))
+        costs, jumps = evaluator.costs_and_jumps(Motion(s0.dt, np.concatenate([w.root_position for w in windows]),
+                                                        np.concatenate([w.rotation for w in windows])))
         step_g, final_g = costs.g[:n, 1], costs.g[n:2 * n, 1]
+        arrives = (final_g <= tau) & (jumps[n:2 * n, 2] <= jump_limit)  # the goal test
         final_segments = costs.g_tau[n:2 * n, 1] + costs.g_phi[n:2 * n, 1]
         estimate = weight * steps_scale * remaining * (1.0 + costs.h[2 * n:, 1] / tau) if use_h else np.zeros(n)
         keys = _state_keys(children, here, target)
@@ -196,7 +210,7 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
             best_cost[keys[c]] = cost
             child = _Node(Motion(s0.dt, children.root_position[c], children.rotation[c]),
                           node.state, node, cost, node.depth + 1)
-            if final_g[c] <= tau:
+            if arrives[c]:
                 heapq.heappush(frontier, (child.cost + 1.0 + float(final_g[c]) / tau, counter, child, None))
             else:
                 heapq.heappush(frontier, (child.cost + float(estimate[c]), counter, child, final_segments[c]))
@@ -232,9 +246,10 @@ def interpolate_batch(a: Motion, b: Motion, fraction: np.ndarray) -> Motion:
 
 
 def steps_by_uniform_probe(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion,
-                           threshold: float) -> int:
+                           threshold: float, jump_limit: float = np.inf) -> int:
     """The fewest evenly spaced inserted states (of :data:`PROBE_STEPS`) that make every transition
-    of the gap natural; the largest probe when none does.
+    of the gap natural and arrive at s1 within ``jump_limit`` (see :func:`search`); the largest
+    probe when none does.
 
     The probes go in a few batches of similar lengths (:data:`PROBE_BATCHES`), shortest first,
     and stop at the first batch with an answer. A shorter probe is padded with s1 held still
@@ -254,9 +269,9 @@ def steps_by_uniform_probe(evaluator: Evaluator, before: Motion, s0: Motion, s1:
             inner = Motion(s0.dt, inner.root_position[:, 0], inner.rotation[:, 0])
             pad = take(s1, np.zeros(length - k, dtype=int))
             chains.append(join(before, s0, inner, s1, *([pad] if length > k else []), after))
-        g = evaluator.costs(batch(chains)).g
+        costs, jumps = evaluator.costs_and_jumps(batch(chains))
         for row, k in enumerate(group):
-            if g[row, 1:k + 2].max() <= threshold:
+            if costs.g[row, 1:k + 2].max() <= threshold and jumps[row, k + 2] <= jump_limit:
                 return k
     return longest
 
@@ -272,9 +287,43 @@ def _chain_states(node: _Node) -> Motion:
 def chain_cost(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion,
                after: Motion) -> float:
     """Sum of g over the transitions s0 -> inserted ... -> s1, in context."""
+    return float(chain_figures(evaluator, before, s0, inserted, s1, after)[0].sum())
+
+
+def chain_figures(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion,
+                  after: Motion) -> tuple:
+    """``(g (k+1,), jumps (k+2,))`` of the chain s0 -> inserted ... -> s1 in context: each
+    transition's cost, and the largest change of joint angular velocity (rad/s,
+    :func:`~.transitions.velocity_jumps`) at s0, at each inserted state and at s1."""
     chain = join(before, s0, inserted, s1, after) if inserted.state_count else join(before, s0, s1, after)
-    g = evaluator.costs(chain).g[0]
-    return float(g[1:-1].sum())
+    costs, jumps = evaluator.costs_and_jumps(chain)
+    return costs.g[0, 1:-1], jumps[0, 1:-1]
+
+
+def ease_departure(before: Motion, s0: Motion, inserted: Motion, jump_limit: float, strength: float = 1.0) -> Motion:
+    """The inserted states offset so that no segment's angular velocity changes at s0 by more than
+    ``jump_limit`` (rad/s; :data:`EASE_MARGIN` of it, as each segment's own rotation measures it), the offsets
+    fading out before s1: inertialization, as game engines blend one motion into the next.
+
+    A segment whose rotation step (about its own axes) changes at s0 by more than the limit has
+    the excess share ``f`` of that change added to inserted state i (1..k) times
+    ``i (1 - (i - 1) / k)^2``: all of it at the first, none and flat at s1; so the chain leaves
+    s0 going on as it came, and turns towards s1 over the gap. ``strength`` scales the offsets (1:
+    as much as needed). The other segments and the root's position stay as they are."""
+    k = inserted.state_count
+    if not k:
+        return inserted
+
+    def step(a, b):
+        return quat_to_rotvec(quat_multiply(quat_conjugate(a), b))
+
+    mismatch = step(before.rotation[0], s0.rotation[0]) - step(s0.rotation[0], inserted.rotation[0])  # (B, 3)
+    change = np.linalg.norm(mismatch, axis=-1) / s0.dt  # rad/s
+    excess = np.clip(1.0 - EASE_MARGIN * jump_limit / np.maximum(change, 1e-12), 0.0, 1.0)  # (B,)
+    i = np.arange(1, k + 1)
+    share = i * (1.0 - (i - 1) / k) ** 2  # (k,)
+    offset = share[:, None, None] * (strength * excess[:, None] * mismatch)[None]
+    return Motion(inserted.dt, inserted.root_position.copy(), quat_multiply(inserted.rotation, rotvec_to_quat(offset)))
 
 
 def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
@@ -401,22 +450,43 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
-               pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2) -> Complement:
+               pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2,
+               jump_limit: float = np.inf) -> Complement:
     """Search, then refine: the inserted states of the gap (s0, s1).
 
-    A gap whose direct transition is natural already gets no states (what the search would
-    return), without probing or searching. The refined states replace the searched ones only if
-    the chain's g is not higher with them.
+    A gap whose direct transition is natural already (and arrives at s1 within ``jump_limit``, see
+    :func:`search`) gets no states (what the search would return), without probing or searching.
+    The refined states replace the searched ones only if the chain's g is not higher with them,
+    and they arrive at s1 within the limit or no more abruptly than the searched ones. The chain
+    is then eased out of s0 where it turns there (:func:`ease_departure`), as strongly as
+    :data:`EASE_STRENGTHS` allow without arriving less smoothly or unnaturally, or adding more than
+    one natural transition's cost (``threshold``) to the chain.
     """
-    cost_before = chain_cost(evaluator, before, s0, take(s0, []), s1, after)
-    if cost_before <= threshold:
+    g, jumps = chain_figures(evaluator, before, s0, take(s0, []), s1, after)
+    cost_before = float(g.sum())
+    if cost_before <= threshold and jumps.max() <= jump_limit:
         return Complement(take(s0, []), 0, 1.0 + cost_before / float(threshold), cost_before, cost_before)
-    uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold)
+    uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold, jump_limit)
     scale = max(1.0, uniform / float(pace.steps(_batched(s0, 1), s1)[0]))
     states, expanded, path_cost = search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
-                                         steps_scale=scale, weight=SEARCH_WEIGHT, max_inserted=max(8, 2 * uniform))
+                                         steps_scale=scale, weight=SEARCH_WEIGHT, max_inserted=max(8, 2 * uniform),
+                                         jump_limit=jump_limit)
     refined, searched_cost, refined_cost = _refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps,
                                                    moving=pace.moving)
+    g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
     if refined_cost <= searched_cost:
-        states, searched_cost = refined, refined_cost
-    return Complement(states, expanded, path_cost, cost_before, searched_cost)
+        g_refined, jumps_refined = chain_figures(evaluator, before, s0, refined, s1, after)
+        if jumps_refined[-1] <= max(jump_limit, jumps[-1]):
+            states, g, jumps = refined, g_refined, jumps_refined
+    # eased out of s0: the strongest easing that leaves s0 more smoothly (s0 and the state after it
+    # are junctions), still arrives smoothly and naturally, and costs the chain at most one natural
+    # transition's worth (the threshold) more
+    leaving = jumps[:2].max()
+    for strength in EASE_STRENGTHS if np.isfinite(jump_limit) else ():
+        eased = ease_departure(before, s0, states, jump_limit, strength)
+        g_eased, jumps_eased = chain_figures(evaluator, before, s0, eased, s1, after)
+        if jumps_eased[:2].max() < leaving and jumps_eased[-1] <= max(jump_limit, jumps[-1]) \
+                and g_eased[-1] <= max(threshold, g[-1]) and g_eased.sum() <= g.sum() + threshold:
+            states, g = eased, g_eased
+            break
+    return Complement(states, expanded, path_cost, cost_before, float(g.sum()))

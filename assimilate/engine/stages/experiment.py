@@ -23,9 +23,9 @@ from .adapt import adapt
 from .complement import DEFAULT_BUDGET, Pace, complement
 from .compose import Composition, compose
 from .identify import Identification, StageError, identify
-from .quality import quality, range_of_motion, velocity_jumps
+from .quality import quality, range_of_motion
 from .states import bend, bent_path, heading, offset_in_world, take, turn_and_move
-from .transitions import Evaluator, hold_ends, natural_threshold
+from .transitions import Evaluator, hold_ends, natural_jump, natural_threshold
 
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
 GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it stands on the floor;
@@ -150,6 +150,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     evaluator = Evaluator(standard, contact)
     source_dynamics = evaluator.dynamics(placed)  # once: the threshold, the pace and the jumps come from it
     threshold = natural_threshold(transition_costs(source_dynamics).g)
+    jump_limit = natural_jump(source_dynamics)
     ident = identify(evaluator, placed, start, goal)
     seconds["identify"] = time.perf_counter() - clock
     frames = source_frames if source_frames is not None else np.arange(source.state_count)
@@ -171,8 +172,10 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     clock = time.perf_counter()
     i, j = ident.s_star, ident.s_star_star
     pace = Pace.of(placed, source_dynamics.kinematics.joint_step)
-    c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget)
-    c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget)
+    c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget,
+                    jump_limit=jump_limit)
+    c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget,
+                    jump_limit=jump_limit)
     seconds["complement"] = time.perf_counter() - clock
     generation.complements = (c0, c1)
     report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})
@@ -197,7 +200,6 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     if last == 2:
         return generation
 
-    jumps_p95 = float(np.percentile(velocity_jumps(source_dynamics)[1:-1], 95))
     seconds["adapt"] = {}
     report["quality"], report["range_of_motion"], report["adaptation"] = {}, {}, {}
     for done, (name, body) in enumerate(characters.items()):
@@ -211,7 +213,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
         seconds["adapt"][name] = time.perf_counter() - clock
         generation.adapted[name] = adapted
         dyn = Evaluator(body, contact).dynamics(hold_ends(adapted))
-        report["quality"][name] = quality(body, dyn, adapted, goal, composition.junctions, jumps_p95)
+        report["quality"][name] = quality(body, dyn, adapted, goal, composition.junctions, jump_limit)
         report["range_of_motion"][name] = range_of_motion(body, adapted)
         tick(0.6 + 0.4 * (done + 1) / max(len(characters), 1), f"adapt {name}")
     return generation

@@ -20,15 +20,7 @@ from ..motion import Motion
 from ..parts import PART_NAMES
 from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec
 from .adapt import _mean_pose
-
-
-def velocity_jumps(dyn: Dynamics) -> np.ndarray:
-    """``(T,)`` largest change of joint angular velocity (rad/s) at each state (0 at the ends)."""
-    kin = dyn.kinematics
-    omega = kin.joint_step / kin.dt  # (T-1, B, 3)
-    jumps = np.zeros(omega.shape[0] + 1)
-    jumps[1:-1] = np.linalg.norm(np.diff(omega, axis=0), axis=-1).max(axis=-1)
-    return jumps
+from .transitions import velocity_jumps
 
 
 def range_of_motion(body: Body, motion: Motion) -> dict:

@@ -36,14 +36,25 @@ class Evaluator:
 
     def costs(self, windows: Motion) -> TransitionCosts:
         """Per-transition, per-segment costs ``(N, W-1, B)`` of a batch of windows ``(N, W)``."""
-        if windows.root_position.ndim == 2:
-            windows = Motion(windows.dt, windows.root_position[None], windows.rotation[None])
-        return transition_costs(self.dynamics(windows))
+        return transition_costs(self.dynamics(_as_batch(windows)))
+
+    def costs_and_jumps(self, windows: Motion) -> tuple:
+        """:meth:`costs`, and the largest change of joint angular velocity at each state of each
+        window ``(N, W)`` rad/s (:func:`velocity_jumps`), from one inverse dynamics."""
+        dyn = self.dynamics(_as_batch(windows))
+        return transition_costs(dyn), velocity_jumps(dyn)
 
     def chain_g(self, chain: Motion) -> np.ndarray:
         """g of every transition ``(T-1,)`` of one sequence, its first and last states held still."""
         padded = hold_ends(chain)
         return self.costs(padded).g[0, 1:-1]
+
+
+def _as_batch(windows: Motion) -> Motion:
+    """A single sequence ``(W)`` as a batch of one ``(1, W)``; a batch as it is."""
+    if windows.root_position.ndim == 2:
+        return Motion(windows.dt, windows.root_position[None], windows.rotation[None])
+    return windows
 
 
 def hold_ends(chain: Motion) -> Motion:
@@ -55,3 +66,19 @@ def hold_ends(chain: Motion) -> Motion:
 def natural_threshold(source_g: np.ndarray, percentile: float = 95.0) -> float:
     """The largest transition cost still called natural: a percentile of the source's own g."""
     return float(np.percentile(source_g, percentile))
+
+
+def natural_jump(source: Dynamics, percentile: float = 95.0) -> float:
+    """rad/s, the largest change of joint angular velocity at a state still called natural: a
+    percentile of the source's own (:func:`velocity_jumps`, its end states left out)."""
+    return float(np.percentile(velocity_jumps(source)[1:-1], percentile))
+
+
+def velocity_jumps(dyn: Dynamics) -> np.ndarray:
+    """``(..., T)`` largest change of joint angular velocity (rad/s) at each state of a sequence or
+    batch (0 at the ends)."""
+    kin = dyn.kinematics
+    omega = kin.joint_step / kin.dt  # (..., T-1, B, 3)
+    jumps = np.zeros(omega.shape[:-3] + (omega.shape[-3] + 1,))
+    jumps[..., 1:-1] = np.linalg.norm(np.diff(omega, axis=-3), axis=-1).max(axis=-1)
+    return jumps
