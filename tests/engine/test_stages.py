@@ -387,6 +387,23 @@ def test_the_source_bends_toward_a_goal_off_its_path_within_its_limits_and_not_w
     np.testing.assert_allclose(heading(b, bent)[beyond:] - heading(b, walk)[beyond:], turn, atol=1e-12)
 
 
+def test_a_long_source_is_bent_exactly_as_if_every_state_were_tried():
+    from assimilate.engine.stages.experiment import BEND_STEPS, bend_ramp, nearest_bend, path_distance
+    from assimilate.engine.stages.states import bent_path
+    rng = np.random.default_rng(3)
+    heading = np.cumsum(rng.normal(0.0, 0.02, 5000))  # a wandering walk of 5000 states, 0.04 m a state
+    path = np.concatenate(([[0.0, 0.0]], np.cumsum(0.04 * np.stack((np.cos(heading), np.sin(heading)), -1), 0)))
+    for goal in (path[80] + [0.0, 0.5], path[2500] + [0.3, -0.2], path[-1] + [1.0, 0.0]):
+        yaw, distance = nearest_bend(path, goal)
+        ramp = bend_ramp(path, goal)  # every bend of the whole path, as nearest_bend chooses among them
+        limit = min(np.radians(30.0), 2e-3 / np.diff(ramp).max())
+        yaws = limit * np.arange(-(BEND_STEPS // 2), BEND_STEPS // 2 + 1) / (BEND_STEPS // 2)
+        every = path_distance(bent_path(path, yaws[:, None] * ramp), goal)
+        near = every <= every.min() + 1e-3
+        best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
+        assert (yaw, distance) == (float(yaws[best]), float(every[best]))
+
+
 def test_a_wider_calf_swing_never_takes_a_knee_further_past_straight_than_the_capture():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.parts import PART_NAMES

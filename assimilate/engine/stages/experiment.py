@@ -80,8 +80,14 @@ def nearest_bend(path: np.ndarray, goal: np.ndarray) -> tuple:
     limit = min(BEND_LIMIT, BEND_PER_STATE / max(np.diff(ramp).max(initial=0.0), 1e-12))
     half = BEND_STEPS // 2
     yaws = limit * np.arange(-half, half + 1) / half  # 0 exactly among them
-    bent = bent_path(path, yaws[:, None] * ramp)  # (K, T, 2)
-    distance = path_distance(bent, goal)  # (K,)
+    # Only the path up to its last state that some bend could bring within 1 mm of the unbent
+    # path's distance decides (so a long source is not bent 241 times whole): a bend moves state t
+    # by at most 2 sin(limit / 2) times the path's length up to t.
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=-1)
+    drift = 2.0 * np.sin(0.5 * limit) * np.concatenate(([0.0], np.cumsum(steps)))
+    margin = path_distance(path, goal) + 1e-3 + steps.max(initial=0.0)
+    end = int(np.flatnonzero(np.linalg.norm(path - goal, axis=-1) - drift <= margin).max()) + 2
+    distance = path_distance(bent_path(path[:end], yaws[:, None] * ramp[:end]), goal)  # (K,)
     near = distance <= distance.min() + 1e-3
     best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
     return float(yaws[best]), float(distance[best])
