@@ -391,8 +391,8 @@ def test_a_long_source_is_bent_exactly_as_if_every_state_were_tried():
     from assimilate.engine.stages.experiment import BEND_STEPS, bend_ramp, nearest_bend, path_distance
     from assimilate.engine.stages.states import bent_path
     rng = np.random.default_rng(3)
-    heading = np.cumsum(rng.normal(0.0, 0.02, 5000))  # a wandering walk of 5000 states, 0.04 m a state
-    path = np.concatenate(([[0.0, 0.0]], np.cumsum(0.04 * np.stack((np.cos(heading), np.sin(heading)), -1), 0)))
+    facing = np.cumsum(rng.normal(0.0, 0.02, 5000))  # a wandering walk of 5000 states, 0.04 m a state
+    path = np.concatenate(([[0.0, 0.0]], np.cumsum(0.04 * np.stack((np.cos(facing), np.sin(facing)), -1), 0)))
     for goal in (path[80] + [0.0, 0.5], path[2500] + [0.3, -0.2], path[-1] + [1.0, 0.0]):
         yaw, distance = nearest_bend(path, goal)
         ramp = bend_ramp(path, goal)  # every bend of the whole path, as nearest_bend chooses among them
