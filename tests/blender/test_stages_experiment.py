@@ -194,6 +194,16 @@ def test_a_generated_motion_reaches_s_star_and_g_as_smoothly_as_the_capture_move
             assert quality["junction_jump_ratios"][str(state)] <= 1.0, (character, state)
 
 
+@pytest.mark.parametrize("sub, name", [("cmu", "12_01_walk.bvh"), ("accad", "Male1_B25_CrouchToWalk.bvh")])
+def test_a_generated_motion_leaves_s_star_star_without_turning_a_leg_at_it(sub, name):
+    # sent straight towards G's pose, 12_01's swinging right calf turned at S** at 1.66 times the
+    # capture's 95th percentile of velocity change, the crouch's at 1.21; eased out, it goes on first
+    _, _, _, generation = experiment(require_clip(sub, name), offset=(0.0, 2.0, 0.0))
+    s_star_star = generation.composition.reused[1] - 1
+    for character, quality in generation.report["quality"].items():
+        assert quality["junction_jump_ratios"][str(s_star_star)] <= 1.0, character
+
+
 def run(*args):
     return subprocess.run([sys.executable, "-m", "assimilate", "run", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=600)

@@ -13,9 +13,9 @@ The search (the paper's A*-style procedure, made exact):
   faster than the source's 95th percentile) and k the gap's ratio of the steps an evenly spaced
   chain needs to n (measured once per gap, all probes in one batch).
 - A node is a goal when its direct transition to s1 is natural (``g(x_k, s1) <= tau``) and
-  arrives smoothly: no joint's angular velocity changes at s1 by more than the source's own 95th
-  percentile of that change (the quality figure "junction jump"). The loads cannot see a light
-  forearm or foot stopping dead at G, an animator can.
+  arrives smoothly: no joint's angular velocity changes at x_k or at s1 by more than the source's
+  own 95th percentile of that change (the quality figure "junction jump"). The loads cannot see a
+  light forearm or foot stopping dead at G, an animator can.
 - Successors of x_k (the paper's "change the angles of the joints adjacent to the joint with the
   largest transition cost"): the root and every joint move 1/m of the way to s1, m = n, n+1, n+2;
   then for each of the two joints with the largest cost in (x_k, s1), the joints adjacent to it
@@ -148,7 +148,8 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
     (uniform-cost search), for checks. The frontier keeps the ``beam`` best nodes; a state reached
     again (same root, predecessor's root and joint angles, rounded) at no lower cost is dropped.
     A chain ends when its transition into s1 is natural and arrives smoothly: no joint's angular
-    velocity changes at s1 by more than ``jump_limit`` rad/s (:func:`~.transitions.velocity_jumps`).
+    velocity changes at its last state or at s1 by more than ``jump_limit`` rad/s
+    (:func:`~.transitions.velocity_jumps`).
     The gap stays empty only if its direct transition also leaves s0 that smoothly.
     """
     tau = float(threshold)
@@ -199,7 +200,7 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
         costs, jumps = evaluator.costs_and_jumps(Motion(s0.dt, np.concatenate([w.root_position for w in windows]),
                                                         np.concatenate([w.rotation for w in windows])))
         step_g, final_g = costs.g[:n, 1], costs.g[n:2 * n, 1]
-        arrives = (final_g <= tau) & (jumps[n:2 * n, 2] <= jump_limit)  # the goal test
+        arrives = (final_g <= tau) & (jumps[n:2 * n, 1:3].max(axis=-1) <= jump_limit)  # the goal test
         final_segments = costs.g_tau[n:2 * n, 1] + costs.g_phi[n:2 * n, 1]
         estimate = weight * steps_scale * remaining * (1.0 + costs.h[2 * n:, 1] / tau) if use_h else np.zeros(n)
         keys = _state_keys(children, here, target)
@@ -271,7 +272,7 @@ def steps_by_uniform_probe(evaluator: Evaluator, before: Motion, s0: Motion, s1:
             chains.append(join(before, s0, inner, s1, *([pad] if length > k else []), after))
         costs, jumps = evaluator.costs_and_jumps(batch(chains))
         for row, k in enumerate(group):
-            if costs.g[row, 1:k + 2].max() <= threshold and jumps[row, k + 2] <= jump_limit:
+            if costs.g[row, 1:k + 2].max() <= threshold and jumps[row, k + 1:k + 3].max() <= jump_limit:
                 return k
     return longest
 
@@ -307,7 +308,7 @@ def ease_departure(before: Motion, s0: Motion, inserted: Motion, jump_limit: flo
 
     A segment whose rotation step (about its own axes) changes at s0 by more than the limit has
     the excess share ``f`` of that change added to inserted state i (1..k) times
-    ``i (1 - (i - 1) / k)^2``: all of it at the first, none and flat at s1; so the chain leaves
+    ``i (1 - (i - 1) / k)^3``: all of it at the first, none and flat at s1; so the chain leaves
     s0 going on as it came, and turns towards s1 over the gap. ``strength`` scales the offsets (1:
     as much as needed). The other segments and the root's position stay as they are."""
     k = inserted.state_count
@@ -321,7 +322,7 @@ def ease_departure(before: Motion, s0: Motion, inserted: Motion, jump_limit: flo
     change = np.linalg.norm(mismatch, axis=-1) / s0.dt  # rad/s
     excess = np.clip(1.0 - EASE_MARGIN * jump_limit / np.maximum(change, 1e-12), 0.0, 1.0)  # (B,)
     i = np.arange(1, k + 1)
-    share = i * (1.0 - (i - 1) / k) ** 2  # (k,)
+    share = i * (1.0 - (i - 1) / k) ** 3  # (k,)
     offset = share[:, None, None] * (strength * excess[:, None] * mismatch)[None]
     return Motion(inserted.dt, inserted.root_position.copy(), quat_multiply(inserted.rotation, rotvec_to_quat(offset)))
 
