@@ -209,6 +209,20 @@ def run(*args):
                           capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.parametrize("source", [WALK, "Female1_B09_WalkTurnLeft90.bvh", "12_01_walk.bvh"])
+def test_a_motion_can_start_from_the_rest_pose(tmp_path, source):
+    # from the rest pose (arms out) the complement must bring the arms down into S*; 12_01's first
+    # frames already walk, so its S* cannot be reached as smoothly as the capture moves, only naturally
+    if source != WALK:
+        source = require_clip("accad" if source.startswith("Female") else "cmu", source)
+    report_path = tmp_path / "rest.json"
+    result = run("--source", source, "--start", "rest", "--goal-offset", "0,2,0", "--preset", "standard",
+                 "--out", tmp_path / "rest.blend", "--report", report_path)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(report_path.read_text())
+    assert report["lengths"]["M_C0"] > 0 and report["quality"]["standard"]["goal_root_error_cm"] < 1.0
+
+
 def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
     out, report_path, bvh = tmp_path / "walk.blend", tmp_path / "walk.json", tmp_path / "walk.bvh"
     result = run("--out", out, "--report", report_path, "--bvh", bvh)

@@ -82,6 +82,20 @@ def test_the_search_ends_only_where_the_chain_reaches_s1_as_smoothly_as_the_limi
     assert smooth.state_count > free.state_count
 
 
+def test_a_gap_into_a_state_that_already_moves_fast_is_still_closed_naturally():
+    b = body()
+    s0, s1 = _slide(b, 0.1)
+    after = with_rotation(s1, b.segment_class.index("forearm_l"), [0.0, 0.0, -1.0])  # 30 rad/s out of s1
+    evaluator = Evaluator(b, FLOOR)
+    pace, tau = C.Pace(0.04, np.full(b.segment_count, 0.5)), 2e5
+    with pytest.raises(C.SearchBudgetError):  # the successors ease into s1: no chain arrives that smoothly
+        C.search(evaluator, s0, s0, s1, after, tau, pace, jump_limit=2.0)
+    result = C.complement(evaluator, s0, s0, s1, after, tau, pace, jump_limit=2.0)
+    g, _ = C.chain_figures(evaluator, s0, s0, result.states, s1, after)
+    assert result.states.state_count > 0 and g[-1] <= tau  # but one that arrives naturally is found
+    assert result.expanded > C.complement(evaluator, s0, s0, s1, after, tau, pace).expanded  # after trying
+
+
 def test_easing_leaves_a_moving_s0_going_on_as_it_came_and_fades_out_before_s1():
     b = body()
     fore = b.segment_class.index("forearm_l")

@@ -64,7 +64,12 @@ PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint les
 
 
 class SearchBudgetError(StageError):
-    """The complement search ran out of its budget before the gap became natural."""
+    """The complement search ran out of its budget before the gap became natural (``expanded``:
+    the nodes it expanded)."""
+
+    def __init__(self, message: str, expanded: int = 0):
+        super().__init__(message)
+        self.expanded = expanded
 
 
 @dataclass(frozen=True)
@@ -221,7 +226,7 @@ def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: 
             heapq.heapify(frontier)
     raise SearchBudgetError(
         f"the complement search found no natural way into the gap within {budget} expanded states "
-        "(raise the search budget, or choose a start or goal closer to the source motion)")
+        "(raise the search budget, or choose a start or goal closer to the source motion)", expanded)
 
 
 def _state_keys(children: Motion, here: Motion, target: Motion) -> list:
@@ -467,11 +472,25 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
     cost_before = float(g.sum())
     if cost_before <= threshold and jumps.max() <= jump_limit:
         return Complement(take(s0, []), 0, 1.0 + cost_before / float(threshold), cost_before, cost_before)
-    uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold, jump_limit)
-    scale = max(1.0, uniform / float(pace.steps(_batched(s0, 1), s1)[0]))
-    states, expanded, path_cost = search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
-                                         steps_scale=scale, weight=SEARCH_WEIGHT, max_inserted=max(8, 2 * uniform),
-                                         jump_limit=jump_limit)
+    needed = int(pace.steps(_batched(s0, 1), s1)[0])
+
+    def searched(limit: float) -> tuple:
+        uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold, limit)
+        # the successors take about `needed` steps (a share of what is left each), the probe `uniform`
+        return search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
+                      steps_scale=max(1.0, uniform / needed), weight=SEARCH_WEIGHT,
+                      max_inserted=max(8, 2 * max(uniform, needed)), jump_limit=limit)
+
+    try:
+        states, expanded, path_cost = searched(jump_limit)
+    except SearchBudgetError as smooth:
+        if not np.isfinite(jump_limit):
+            raise
+        # The successors ease into s1 (a share of what is left each): a target that already moves
+        # fast (a clip whose first frames walk, reached from the rest pose) is then reached
+        # naturally, but not as smoothly.
+        states, expanded, path_cost = searched(np.inf)
+        expanded += smooth.expanded
     refined, searched_cost, refined_cost = _refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps,
                                                    moving=pace.moving)
     g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
