@@ -209,12 +209,13 @@ def run(*args):
                           capture_output=True, text=True, timeout=600)
 
 
-@pytest.mark.parametrize("source", [WALK, "Female1_B09_WalkTurnLeft90.bvh", "12_01_walk.bvh"])
+@pytest.mark.parametrize("source", [WALK, "Female1_B09_WalkTurnLeft90.bvh", "Male1_B3_Walk.bvh", "12_01_walk.bvh"])
 def test_a_motion_can_start_from_the_rest_pose(tmp_path, source):
     # from the rest pose (arms out) the complement must bring the arms down into S*; 12_01's first
-    # frames already walk, so its S* cannot be reached as smoothly as the capture moves, only naturally
+    # frames already walk, so its S* cannot be reached as smoothly as the capture moves, only
+    # naturally; the ACCAD walk's helper bones, which it never rotates, turn along
     if source != WALK:
-        source = require_clip("accad" if source.startswith("Female") else "cmu", source)
+        source = require_clip("cmu" if source[0].isdigit() else "accad", source)
     report_path = tmp_path / "rest.json"
     result = run("--source", source, "--start", "rest", "--goal-offset", "0,2,0", "--preset", "standard",
                  "--out", tmp_path / "rest.blend", "--report", report_path)

@@ -82,6 +82,17 @@ def test_the_search_ends_only_where_the_chain_reaches_s1_as_smoothly_as_the_limi
     assert smooth.state_count > free.state_count
 
 
+def test_the_steps_a_gap_needs_count_only_the_joints_the_source_moves():
+    b = body()
+    helper = b.segment_class.index("clavicle_l")
+    s0, s1 = _slide(b, 0.2)
+    s1 = with_rotation(s1, helper, [0.0, 0.0, 1.0])  # 1 rad of a bone the source never rotates
+    moving = C.Pace(0.04, np.full(b.segment_count, 0.5))
+    held = C.Pace(0.04, np.where(np.arange(b.segment_count) == helper, C.PACE_FLOOR, 0.5))
+    assert moving.steps(C._batched(s0, 1), s1)[0] == 5  # 0.2 m at 0.04 m a state, 1 rad at 0.5
+    assert held.steps(C._batched(s0, 1), s1)[0] == 5    # not 1000 steps of 1 mrad
+
+
 def test_a_gap_into_a_state_that_already_moves_fast_is_still_closed_naturally():
     b = body()
     s0, s1 = _slide(b, 0.1)

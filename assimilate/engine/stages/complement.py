@@ -130,11 +130,14 @@ class Pace:
         return self.joint > PACE_FLOOR
 
     def steps(self, a: Motion, b: Motion) -> np.ndarray:
-        """``(N,)`` the fewest natural steps from each state of batch ``a (N, 1)`` to the single state b."""
+        """``(N,)`` the fewest natural steps from each state of batch ``a (N, 1)`` to the single state b:
+        the root and the joints the source moves (:attr:`moving`) at their natural pace. A bone the
+        source never rotates goes along (from the rest pose to the capture's fixed offset of a helper
+        bone, at 1e-3 rad a state, would take thousands of steps)."""
         root = np.linalg.norm(b.root_position[..., 0, :] - a.root_position[..., 0, :], axis=-1) / self.root
         relative = quat_multiply(quat_conjugate(a.rotation[..., 0, :, :]), b.rotation[..., 0, :, :])
-        angle = np.linalg.norm(quat_to_rotvec(relative), axis=-1) / self.joint
-        return np.maximum(np.ceil(np.maximum(root, angle.max(axis=-1)) - 1e-9), 1.0)
+        angle = np.linalg.norm(quat_to_rotvec(relative), axis=-1)[..., self.moving] / self.joint[self.moving]
+        return np.maximum(np.ceil(np.maximum(root, angle.max(axis=-1, initial=0.0)) - 1e-9), 1.0)
 
 
 def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
