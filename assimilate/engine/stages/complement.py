@@ -315,7 +315,7 @@ def ease_departure(before: Motion, s0: Motion, inserted: Motion, jump_limit: flo
     fading out before s1: inertialization, as game engines blend one motion into the next.
 
     A segment whose rotation step (about its own axes) changes at s0 by more than the limit has
-    the excess share ``f`` of that change added to inserted state i (1..k) times
+    the excess share of that change added to inserted state i (1..k) times
     ``i (1 - (i - 1) / k)^3``: all of it at the first, none and flat at s1; so the chain leaves
     s0 going on as it came, and turns towards s1 over the gap. ``strength`` scales the offsets (1:
     as much as needed). The other segments and the root's position stay as they are."""
@@ -463,8 +463,10 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
                jump_limit: float = np.inf) -> Complement:
     """Search, then refine: the inserted states of the gap (s0, s1).
 
-    A gap whose direct transition is natural already (and arrives at s1 within ``jump_limit``, see
-    :func:`search`) gets no states (what the search would return), without probing or searching.
+    A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within
+    ``jump_limit``, see :func:`search`) gets no states (what the search would return), without
+    probing or searching. Where no chain arrives that smoothly within the budget, the search runs
+    again for a natural arrival alone (``expanded`` counts both).
     The refined states replace the searched ones only if the chain's g is not higher with them,
     and they arrive at s1 within the limit or no more abruptly than the searched ones. The chain
     is then eased out of s0 where it turns there (:func:`ease_departure`), as strongly as
@@ -494,13 +496,11 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
         # naturally, but not as smoothly.
         states, expanded, path_cost = searched(np.inf)
         expanded += smooth.expanded
-    refined, searched_cost, refined_cost = _refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps,
-                                                   moving=pace.moving)
+    refined = refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps, moving=pace.moving)
     g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
-    if refined_cost <= searched_cost:
-        g_refined, jumps_refined = chain_figures(evaluator, before, s0, refined, s1, after)
-        if jumps_refined[-1] <= max(jump_limit, jumps[-1]):
-            states, g, jumps = refined, g_refined, jumps_refined
+    g_refined, jumps_refined = chain_figures(evaluator, before, s0, refined, s1, after)
+    if g_refined.sum() <= g.sum() and jumps_refined[-1] <= max(jump_limit, jumps[-1]):
+        states, g, jumps = refined, g_refined, jumps_refined
     # eased out of s0: the strongest easing that leaves s0 more smoothly (s0 and the state after it
     # are junctions), still arrives smoothly and naturally, and costs the chain at most one natural
     # transition's worth (the threshold) more
