@@ -412,21 +412,41 @@ def test_the_source_bends_toward_a_goal_off_its_path_within_its_limits_and_not_w
     np.testing.assert_allclose(heading(b, bent)[beyond:] - heading(b, walk)[beyond:], turn, atol=1e-12)
 
 
-def test_a_long_source_is_bent_exactly_as_if_every_state_were_tried():
-    from assimilate.engine.stages.experiment import BEND_STEPS, bend_ramp, nearest_bend, path_distance
+def _winding_walk(seed):
+    """A walk of 20-300 states, 0.04 m a state, turning at random (the seed's own pace of turning),
+    and a goal near one of its states."""
+    rng = np.random.default_rng(seed)
+    states = int(rng.integers(20, 300))
+    facing = np.cumsum(rng.normal(0.0, rng.uniform(0.01, 0.3), states - 1))
+    path = np.concatenate(([[0.0, 0.0]], np.cumsum(0.04 * np.stack((np.cos(facing), np.sin(facing)), -1), 0)))
+    return path, path[rng.integers(0, states)] + rng.normal(0, 0.5, 2)
+
+
+def test_the_bend_is_found_exactly_as_if_every_bend_of_the_whole_path_were_tried():
+    from assimilate.engine.stages.experiment import BEND_LIMIT, BEND_PER_STATE, BEND_STEPS, bend_ramp, \
+        nearest_bend, path_distance
     from assimilate.engine.stages.states import bent_path
+
+    def every_bend(path, goal):  # what nearest_bend promises, the long way
+        ramp = bend_ramp(path, goal)
+        limit = min(BEND_LIMIT, BEND_PER_STATE / max(np.diff(ramp).max(), 1e-12))
+        yaws = limit * np.arange(-(BEND_STEPS // 2), BEND_STEPS // 2 + 1) / (BEND_STEPS // 2)
+        distance = path_distance(bent_path(path, yaws[:, None] * ramp), goal)
+        near = distance <= distance.min() + 1e-3
+        best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
+        return float(yaws[best]), float(distance[best])
+
     rng = np.random.default_rng(3)
     facing = np.cumsum(rng.normal(0.0, 0.02, 5000))  # a wandering walk of 5000 states, 0.04 m a state
-    path = np.concatenate(([[0.0, 0.0]], np.cumsum(0.04 * np.stack((np.cos(facing), np.sin(facing)), -1), 0)))
-    for goal in (path[80] + [0.0, 0.5], path[2500] + [0.3, -0.2], path[-1] + [1.0, 0.0]):
-        yaw, distance = nearest_bend(path, goal)
-        ramp = bend_ramp(path, goal)  # every bend of the whole path, as nearest_bend chooses among them
-        limit = min(np.radians(30.0), 2e-3 / np.diff(ramp).max())
-        yaws = limit * np.arange(-(BEND_STEPS // 2), BEND_STEPS // 2 + 1) / (BEND_STEPS // 2)
-        every = path_distance(bent_path(path, yaws[:, None] * ramp), goal)
-        near = every <= every.min() + 1e-3
-        best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
-        assert (yaw, distance) == (float(yaws[best]), float(every[best]))
+    walk = np.concatenate(([[0.0, 0.0]], np.cumsum(0.04 * np.stack((np.cos(facing), np.sin(facing)), -1), 0)))
+    there_and_back = np.concatenate((walk[:120], walk[:120][::-1]))  # every state near G
+    cases = [(walk, walk[80] + [0.0, 0.5]), (walk, walk[2500] + [0.3, -0.2]), (walk, walk[-1] + [1.0, 0.0]),
+             (there_and_back, walk[119] + [0.2, 0.6]), (there_and_back, walk[60] + [-0.4, 0.1])]
+    # winding paths that pass near G more than once: bends from far apart come within a millimetre
+    # (trying too few of them, or too short a path, gave another bend on each of these)
+    cases += [_winding_walk(seed) for seed in (45, 52, 100, 287, 419, 593, 650)]
+    for path, goal in cases:
+        assert nearest_bend(path, goal) == every_bend(path, goal)
 
 
 def test_a_wider_calf_swing_never_takes_a_knee_further_past_straight_than_the_capture():

@@ -24,7 +24,7 @@ from .complement import DEFAULT_BUDGET, Pace, complement
 from .compose import Composition, compose
 from .identify import Identification, StageError, identify
 from .quality import quality, range_of_motion
-from .states import bend, bent_path, heading, offset_in_world, take, turn_and_move
+from .states import bend, bent_ground_path, heading, offset_in_world, take, turn_and_move
 from .transitions import Evaluator, hold_ends, natural_jump, natural_threshold
 
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
@@ -33,6 +33,7 @@ GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it
 BEND_LIMIT = np.radians(30.0)  # the most the source is bent toward G
 BEND_PER_STATE = 2e-3  # rad: a planted foot half a metre from the root slides at most 1 mm a state
 BEND_STEPS = 241       # bends tried from -limit to +limit (a quarter of a degree apart at 30 degrees)
+BEND_COARSE = 16       # every 16th of them first, then halving (BEND_STEPS - 1 is a multiple of it)
 
 
 STAGES = ("identify", "complement", "compose", "adapt")
@@ -75,19 +76,42 @@ def nearest_bend(path: np.ndarray, goal: np.ndarray) -> tuple:
     """``(yaw, distance)``: the bend (rad) of a ground path ``path (T, 2)`` m (see :func:`bend_toward`)
     that brings it nearest ``goal (2,)``, and how near (m; to the path between its states too).
     Bends from -limit to +limit are tried (:data:`BEND_STEPS`); of those within 1 mm of the
-    nearest, the least."""
+    nearest, the least.
+
+    The answer is that of trying every bend on the whole path, found with less work (the motion
+    library bends every clip it ranks): only the path up to its last state that some bend could
+    bring within 1 mm of the unbent path's distance counts (a bend moves state t by at most
+    2 sin(limit / 2) times the path's length up to t), and every :data:`BEND_COARSE`-th bend is
+    tried first, then, halving the spacing, the bends around those that could still come within
+    1 mm of the nearest found (a path's distance changes by at most the sum of its steps' lengths
+    times their ramp, per rad of bend)."""
     ramp = bend_ramp(path, goal)
     limit = min(BEND_LIMIT, BEND_PER_STATE / max(np.diff(ramp).max(initial=0.0), 1e-12))
     half = BEND_STEPS // 2
     yaws = limit * np.arange(-half, half + 1) / half  # 0 exactly among them
-    # Only the path up to its last state that some bend could bring within 1 mm of the unbent
-    # path's distance decides (so a long source is not bent 241 times whole): a bend moves state t
-    # by at most 2 sin(limit / 2) times the path's length up to t.
-    steps = np.linalg.norm(np.diff(path, axis=0), axis=-1)
+    z, target = path[:, 0] + 1j * path[:, 1], goal[0] + 1j * goal[1]
+    steps = np.abs(np.diff(z))
     drift = 2.0 * np.sin(0.5 * limit) * np.concatenate(([0.0], np.cumsum(steps)))
-    margin = path_distance(path, goal) + 1e-3 + steps.max(initial=0.0)
-    end = int(np.flatnonzero(np.linalg.norm(path - goal, axis=-1) - drift <= margin).max()) + 2
-    distance = path_distance(bent_path(path[:end], yaws[:, None] * ramp[:end]), goal)  # (K,)
+    margin = _distance(z, target) + 1e-3 + steps.max(initial=0.0)
+    end = int(np.flatnonzero(np.abs(z - target) - drift <= margin).max()) + 2
+    z, ramp = z[:end], ramp[:end]
+
+    distance = np.full(len(yaws), np.inf)  # of each bend tried (inf: not tried)
+
+    def measure(index: np.ndarray) -> None:
+        index = index[np.isinf(distance[index])]
+        distance[index] = _distance(bent_ground_path(z, yaws[index, None] * ramp), target)
+
+    slope = float(np.sum(ramp[1:] * steps[:len(z) - 1]))  # m per rad of bend, at most
+    spacing = BEND_COARSE
+    points = np.arange(0, len(yaws), spacing)
+    measure(points)
+    while spacing > 1:  # every bend that could come within 1 mm of the nearest is within spacing / 2 of a point
+        reach = slope * 0.5 * spacing * (yaws[1] - yaws[0])
+        kept = points[distance[points] - reach <= distance.min() + 1e-3]
+        spacing //= 2
+        points = np.unique(np.clip(kept[:, None] + np.array([-spacing, 0, spacing]), 0, len(yaws) - 1))
+        measure(points)
     near = distance <= distance.min() + 1e-3
     best = int(np.argmin(np.where(near, np.abs(yaws), np.inf)))
     return float(yaws[best]), float(distance[best])
@@ -103,12 +127,17 @@ def bend_ramp(path: np.ndarray, goal: np.ndarray) -> np.ndarray:
 def path_distance(points: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """``(...)`` m: how near ``goal (2,)`` the ground paths through ``points (..., T, 2)`` pass
     (between their states too)."""
-    a, b = points[..., :-1, :], points[..., 1:, :]
-    if not a.shape[-2]:
-        return np.linalg.norm(points[..., 0, :] - goal, axis=-1)
-    ab = b - a
-    t = np.clip(np.sum((goal - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-18), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * ab - goal, axis=-1).min(axis=-1)
+    return _distance(points[..., 0] + 1j * points[..., 1], goal[0] + 1j * goal[1])
+
+
+def _distance(z: np.ndarray, target: complex) -> np.ndarray:
+    """:func:`path_distance` of ground paths as complex numbers ``z (..., T)`` (x + iy, m)."""
+    if z.shape[-1] < 2:
+        return np.abs(z[..., 0] - target)
+    a, ab = z[..., :-1], np.diff(z, axis=-1)
+    to = target - a
+    t = np.clip((to.real * ab.real + to.imag * ab.imag) / np.maximum(ab.real ** 2 + ab.imag ** 2, 1e-18), 0.0, 1.0)
+    return np.abs(to - t * ab).min(axis=-1)
 
 
 def bend_toward(body: Body, placed: Motion, goal: Motion) -> tuple:

@@ -93,11 +93,20 @@ def turn_and_move(body: Body, motion: Motion, yaw: float, pivot: np.ndarray, shi
 def bent_path(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """A ground path ``xy (T, 2)`` m bent by ``yaw (..., T)`` rad: each step into a state turned by
     that state's yaw, the first point kept. ``(..., T, 2)``."""
-    step = np.diff(xy, axis=0)  # (T-1, 2)
-    c, s = np.cos(yaw[..., 1:]), np.sin(yaw[..., 1:])
-    turned = np.stack((c * step[:, 0] - s * step[:, 1], s * step[:, 0] + c * step[:, 1]), -1)
-    start = np.broadcast_to(xy[0], turned.shape[:-2] + (1, 2))
-    return np.concatenate((start, start + np.cumsum(turned, axis=-2)), axis=-2)
+    bent = bent_ground_path(xy[:, 0] + 1j * xy[:, 1], yaw)
+    return np.stack((bent.real, bent.imag), -1)
+
+
+def bent_ground_path(z: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """:func:`bent_path` of a ground path as complex numbers ``z (T,)`` (x + iy, m): ``(..., T)``."""
+    turn = np.empty(yaw[..., 1:].shape, complex)  # exp(i yaw), cos and sin being the cheaper
+    turn.real, turn.imag = np.cos(yaw[..., 1:]), np.sin(yaw[..., 1:])
+    turned = turn * np.diff(z)
+    out = np.empty(turned.shape[:-1] + z.shape, complex)
+    out[..., 0] = z[0]
+    np.cumsum(turned, axis=-1, out=out[..., 1:])
+    out[..., 1:] += z[0]
+    return out
 
 
 def bend(body: Body, motion: Motion, yaw: np.ndarray) -> Motion:
