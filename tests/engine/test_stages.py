@@ -444,7 +444,7 @@ def test_the_bend_is_found_exactly_as_if_every_bend_of_the_whole_path_were_tried
              (there_and_back, walk[119] + [0.2, 0.6]), (there_and_back, walk[60] + [-0.4, 0.1])]
     # winding paths that pass near G more than once: bends from far apart come within a millimetre
     # (trying too few of them, or too short a path, gave another bend on each of these)
-    cases += [_winding_walk(seed) for seed in (45, 52, 100, 287, 419, 593, 650)]
+    cases += [_winding_walk(seed) for seed in (45, 52, 100, 287, 419, 593, 650, 1657, 1938)]
     for path, goal in cases:
         assert nearest_bend(path, goal) == every_bend(path, goal)
 

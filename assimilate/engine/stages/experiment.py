@@ -79,30 +79,36 @@ def nearest_bend(path: np.ndarray, goal: np.ndarray) -> tuple:
     nearest, the least.
 
     The answer is that of trying every bend on the whole path, found with less work (the motion
-    library bends every clip it ranks): only the path up to its last state that some bend could
-    bring within 1 mm of the unbent path's distance counts (a bend moves state t by at most
-    2 sin(limit / 2) times the path's length up to t), and every :data:`BEND_COARSE`-th bend is
-    tried first, then, halving the spacing, the bends around those that could still come within
-    1 mm of the nearest found (a path's distance changes by at most the sum of its steps' lengths
-    times their ramp, per rad of bend)."""
+    library bends every clip it ranks). A bend of y moves state t by at most y L_t, where L_t, m per
+    rad, is the length of the path up to t weighted by the ramp, up to the state nearest G, and
+    beyond it (where the path only turns about that state) L there plus the distance from there.
+    So only the segments that some bend could bring within 1 mm of the unbent path's distance
+    count, and a path's distance changes by at most the largest of their L per rad: every
+    :data:`BEND_COARSE`-th bend is tried first, then, halving the spacing, the bends around those
+    that could still come within 1 mm of the nearest found."""
     ramp = bend_ramp(path, goal)
     limit = min(BEND_LIMIT, BEND_PER_STATE / max(np.diff(ramp).max(initial=0.0), 1e-12))
     half = BEND_STEPS // 2
     yaws = limit * np.arange(-half, half + 1) / half  # 0 exactly among them
     z, target = path[:, 0] + 1j * path[:, 1], goal[0] + 1j * goal[1]
     steps = np.abs(np.diff(z))
-    drift = 2.0 * np.sin(0.5 * limit) * np.concatenate(([0.0], np.cumsum(steps)))
+    pivot = int(np.argmax(ramp >= 1.0)) if ramp[-1] >= 1.0 else len(z) - 1  # where the whole bend is taken
+    sensitivity = np.concatenate(([0.0], np.cumsum(ramp[1:] * steps)))  # L_t
+    sensitivity[pivot:] = sensitivity[pivot] + np.abs(z[pivot:] - z[pivot])
     margin = _distance(z, target) + 1e-3 + steps.max(initial=0.0)
-    end = int(np.flatnonzero(np.abs(z - target) - drift <= margin).max()) + 2
-    z, ramp = z[:end], ramp[:end]
-
+    reachable = np.abs(z - target) - limit * sensitivity <= margin  # (T,) states some bend could bring near
+    segments = np.flatnonzero(reachable[:-1] | reachable[1:]) if len(z) > 1 else np.zeros(0, int)
+    if not segments.size:  # one state
+        return 0.0, float(np.abs(z[0] - target))
+    z = z[:segments[-1] + 2]
+    slope = float(np.maximum(sensitivity[segments], sensitivity[segments + 1]).max())  # m per rad, at most
     distance = np.full(len(yaws), np.inf)  # of each bend tried (inf: not tried)
 
     def measure(index: np.ndarray) -> None:
         index = index[np.isinf(distance[index])]
-        distance[index] = _distance(bent_ground_path(z, yaws[index, None] * ramp), target)
+        bent = bent_ground_path(z, yaws[index, None] * ramp[:len(z)])
+        distance[index] = _segments_distance(bent[:, segments], bent[:, segments + 1], target)
 
-    slope = float(np.sum(ramp[1:] * steps[:len(z) - 1]))  # m per rad of bend, at most
     spacing = BEND_COARSE
     points = np.arange(0, len(yaws), spacing)
     measure(points)
@@ -134,8 +140,12 @@ def _distance(z: np.ndarray, target: complex) -> np.ndarray:
     """:func:`path_distance` of ground paths as complex numbers ``z (..., T)`` (x + iy, m)."""
     if z.shape[-1] < 2:
         return np.abs(z[..., 0] - target)
-    a, ab = z[..., :-1], np.diff(z, axis=-1)
-    to = target - a
+    return _segments_distance(z[..., :-1], z[..., 1:], target)
+
+
+def _segments_distance(a: np.ndarray, b: np.ndarray, target: complex) -> np.ndarray:
+    """``(...)`` m: how near ``target`` the segments from ``a`` to ``b`` (complex, ``(..., n)``) pass."""
+    ab, to = b - a, target - a
     t = np.clip((to.real * ab.real + to.imag * ab.imag) / np.maximum(ab.real ** 2 + ab.imag ** 2, 1e-18), 0.0, 1.0)
     return np.abs(to - t * ab).min(axis=-1)
 
