@@ -276,7 +276,7 @@ def test_refine_never_bends_a_bone_the_source_never_rotates():
     s0, s1 = _slide(b, 0.3)
     evaluator = Evaluator(b, FLOOR)
     states, _, _ = C.search(evaluator, s0, s0, s1, s1, 2e5, C.Pace(0.04, np.full(b.segment_count, 0.05)))
-    free, _, _ = C._refine(evaluator, s0, s0, states, s1, s1)
+    free = C.refine(evaluator, s0, s0, states, s1, s1)
     bent = np.abs(free.rotation - states.rotation).max(axis=(0, 2)) > 0
     assert bent[1:].any()  # left free, the refinement bends some joint: that one is now held
     fixed = np.flatnonzero(bent[1:])[0] + 1
@@ -284,7 +284,7 @@ def test_refine_never_bends_a_bone_the_source_never_rotates():
     joint_step[:, fixed] = 0.0  # a source that never rotates it (a capture's fixed helper bone)
     pace = C.Pace.of(still(b, 11), joint_step)
     assert not pace.moving[fixed] and pace.moving[np.arange(b.segment_count) != fixed].all()
-    held, _, _ = C._refine(evaluator, s0, s0, states, s1, s1, moving=pace.moving)
+    held = C.refine(evaluator, s0, s0, states, s1, s1, moving=pace.moving)
     np.testing.assert_array_equal(held.rotation[:, fixed], states.rotation[:, fixed])
 
 

@@ -355,20 +355,13 @@ def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s
       state in one batch: states 0, 4, 8, ..., then 1, 5, 9, ... and so on.
     - Sweeps stop early when one lowers the chain's g by less than :data:`REFINE_MIN_GAIN`.
     """
-    return _refine(evaluator, before, s0, inserted, s1, after, sweeps=sweeps, epsilon=epsilon, moving=moving)[0]
-
-
-def _refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
-            sweeps: int = 2, epsilon: float = 1e-3, moving: np.ndarray | None = None) -> tuple:
-    """:func:`refine`, returning ``(refined states, chain cost before, chain cost after)``."""
     k = inserted.state_count
-    cost = chain_cost(evaluator, before, s0, inserted, s1, after)
     if k == 0:
-        return inserted, cost, cost
+        return inserted
+    cost = chain_cost(evaluator, before, s0, inserted, s1, after)
     chain = join(before, s0, inserted, s1, after)
     root, rotation = chain.root_position.copy(), chain.rotation.copy()
     T, B = rotation.shape[:2]
-    first = cost
 
     def window(m: int) -> slice:
         return slice(max(0, m - 3), min(T, m + 4))
@@ -448,7 +441,7 @@ def _refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, 
         previous, cost = cost, chain_cost(evaluator, before, s0, refined, s1, after)
         if previous - cost < REFINE_MIN_GAIN * previous:
             break
-    return Motion(chain.dt, root[2:2 + k].copy(), rotation[2:2 + k].copy()), first, cost
+    return Motion(chain.dt, root[2:2 + k].copy(), rotation[2:2 + k].copy())
 
 
 def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
