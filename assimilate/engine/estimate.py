@@ -74,80 +74,94 @@ def _force_planes(mass, acc) -> np.ndarray:
     return force
 
 
-def identify_estimates(planes: dict, body, dt: float, start: WorldStates, goal: WorldStates, k_start=None,
+@dataclass(frozen=True)
+class WindowEnd:
+    """I or G as identify's windows use it: one state's planes ``(k, 1, B)``: world rotation ``q``
+    (4), joint origins ``p``, COM ``c``, ``lever`` = c - p (3 each) and world inertia ``iw`` (6)."""
+
+    q: np.ndarray
+    p: np.ndarray
+    c: np.ndarray
+    lever: np.ndarray
+    iw: np.ndarray
+
+
+def window_end(body, state: WorldStates) -> WindowEnd:
+    """The :class:`WindowEnd` of one state (``state`` holds one)."""
+    q = np.moveaxis(state.quaternion[0], -1, 0)[:, None]
+    p, c = np.moveaxis(state.position[0], -1, 0)[:, None], np.moveaxis(state.com[0], -1, 0)[:, None]
+    return WindowEnd(q, p, c, c - p, _world_inertia_planes(body, q))
+
+
+def identify_estimates(planes: dict, body, dt: float, start: WindowEnd, goal: WindowEnd, k_start=None,
                        k_goal=None, forces_only: bool = False) -> tuple:
     """``(h_start, h_goal)``: h of the windows (I, I, S_k, S_k+1) for the states ``k_start`` and of
     (S_k-1, S_k, G, G) for ``k_goal`` (default: all of 1..T-2) of a sequence given by its
-    :func:`sequence_planes`; I = ``start`` and G = ``goal`` (one state each) in the sequence's
+    :func:`sequence_planes`; I = ``start`` and G = ``goal`` (:func:`window_end`) in the sequence's
     frame. ``forces_only``: only the h_F part (a lower bound of h: h = h_N + h_F, both >= 0).
 
     :data:`kinematics.CHUNK_STATES` candidates at a time, so that the products stay in cache."""
     T = planes["q"].shape[1]
     k_start = np.arange(1, T - 1) if k_start is None else np.asarray(k_start)
     k_goal = np.arange(1, T - 1) if k_goal is None else np.asarray(k_goal)
-
-    def planes_of(state: WorldStates) -> tuple:  # (4 or 3, 1, B) planes and the world inertia (6, 1, B)
-        sq = np.moveaxis(state.quaternion[0], -1, 0)[:, None]
-        sp, sc = np.moveaxis(state.position[0], -1, 0)[:, None], np.moveaxis(state.com[0], -1, 0)[:, None]
-        return sq, sp, sc, sc - sp, _world_inertia_planes(body, sq)
-
-    ends = planes_of(start), planes_of(goal)
     blocks = max(-(-len(k_start) // CHUNK_STATES), -(-len(k_goal) // CHUNK_STATES), 1)
-    parts = [_estimates(planes, body, dt, *ends, k_start[n * CHUNK_STATES:(n + 1) * CHUNK_STATES],
-                        k_goal[n * CHUNK_STATES:(n + 1) * CHUNK_STATES], forces_only) for n in range(blocks)]
-    return tuple(np.concatenate([part[side] for part in parts]) for side in (0, 1))
+    chunks = [slice(n * CHUNK_STATES, (n + 1) * CHUNK_STATES) for n in range(blocks)]
+    return tuple(np.concatenate([_window_estimates(planes, body, dt, end, _as_range(k[chunk]), toward_goal, forces_only)
+                                 for chunk in chunks])
+                 for end, k, toward_goal in ((start, k_start, False), (goal, k_goal, True)))
 
 
-def _estimates(planes: dict, body, dt: float, start: tuple, goal: tuple, k_start: np.ndarray, k_goal: np.ndarray,
-               forces_only: bool) -> tuple:
-    """:func:`identify_estimates` for the candidates ``k_start``, ``k_goal``; ``start``, ``goal``: I's
-    and G's planes (quaternion, joint origins, COM, COM lever, world inertia)."""
-    q, p, c, lever, iw, forward, mass = (planes[k] for k in ("q", "p", "c", "lever", "iw", "forward", "mass"))
-    parents = np.maximum(body.parents, 0)
+def _as_range(k: np.ndarray):
+    """States ``k`` as a slice where they are consecutive (the planes' views then, not copies)."""
+    if len(k) > 1 and k[-1] - k[0] == len(k) - 1 and np.all(np.diff(k) == 1):
+        return slice(int(k[0]), int(k[-1]) + 1)
+    return k
 
-    def finish(total):
-        return total.sum(-1) * (0.5 / dt ** 2)
 
-    iq, ip, ic, il, i_iw = start
-    gq, gp, gc, gl, g_iw = goal
-    # start windows (I, I, S_k, S_k+1)
-    ck = c[:, k_start]
-    acc_i, acc_s = (ck - ic) / dt ** 2, (c[:, k_start + 1] - 2.0 * ck + ic) / dt ** 2
-    dp = p[:, k_start] - ip
-    f_i, f_s = _force_planes(mass, acc_i), _force_planes(mass, acc_s)
-    h_start = np.square(_dot(f_i, dp)) + np.square(_dot(f_s, dp))
-    # goal windows (S_k-1, S_k, G, G)
-    ck = c[:, k_goal]
-    acc_s_goal, acc_g = (gc - 2.0 * ck + c[:, k_goal - 1]) / dt ** 2, (ck - gc) / dt ** 2
-    dp_goal = gp - p[:, k_goal]
-    f_s_goal, f_g = _force_planes(mass, acc_s_goal), _force_planes(mass, acc_g)
-    h_goal = np.square(_dot(f_s_goal, dp_goal)) + np.square(_dot(f_g, dp_goal))
+def _shift(k, by: int):
+    """States ``k`` (a slice or indices) moved on by ``by``."""
+    return slice(k.start + by, k.stop + by) if isinstance(k, slice) else k + by
+
+
+def _window_estimates(planes: dict, body, dt: float, end: WindowEnd, k, toward_goal: bool,
+                      forces_only: bool) -> np.ndarray:
+    """``(K,)`` h of identify's windows for the states ``k`` (indices or a slice): (I, I, S_k, S_k+1)
+    with ``end`` = I, or with ``toward_goal`` (S_k-1, S_k, G, G) with ``end`` = G."""
+    if (k.stop - k.start if isinstance(k, slice) else len(k)) == 0:
+        return np.zeros(0)
+    q, p, c, lever, iw, forward, mass = (planes[n] for n in ("q", "p", "c", "lever", "iw", "forward", "mass"))
+    sign = -1 if toward_goal else 1
+    # h_F: f . dp = m (acc . dp - g . dp) at the end state and at S_k, dp from I to S_k or from S_k to G
+    ck = c[:, k]
+    dp = p[:, k] - end.p
+    if toward_goal:
+        dp = -dp
+    to_end, to_neighbour = ck - end.c, c[:, _shift(k, sign)] - ck  # dt^2 acc: at the end to_end, at S_k the difference
+    at_end = _dot(to_end, dp)
+    at_state = _dot(to_neighbour, dp) - at_end
+    weight = -GRAVITY[2] * dp[2]
+    h = mass ** 2 * (np.square(at_end / dt ** 2 + weight) + np.square(at_state / dt ** 2 + weight))
     if forces_only:
-        return finish(h_start), finish(h_goal)
-
-    def torques(step, w_before, w_after, other_iw, other_lever, other_omega, other_alpha, f_state, f_other, k):
-        """The h_N part: N at S_k (between half steps w_before, w_after) and at I or G, on the joint steps."""
-        # over all B segments (contiguous planes; the root's entry is replaced), as kinematics does
-        joint = _qrotvec_planes(_qmul_planes(step[..., parents], step, conj_a=True))
-        joint[..., 0] = _qrotvec_planes(step[..., 0])
-        n_state = _sym_times(iw[:, k], (w_after - w_before) / dt)
-        omega = 0.5 * (w_before + w_after)
-        n_state += _cross_planes(omega, _sym_times(iw[:, k], omega))
-        n_state += _cross_planes(lever[:, k], f_state)
-        n_other = _sym_times(other_iw, other_alpha)
-        n_other += _cross_planes(other_omega, _sym_times(other_iw, other_omega))
-        n_other += _cross_planes(other_lever, f_other)
-        return np.square(_dot(n_state, joint)) + np.square(_dot(n_other, joint))
-
-    step = _qmul_planes(q[:, k_start], iq, conj_b=True)
+        return h.sum(-1) * (0.5 / dt ** 2)
+    # h_N: N at S_k (between its half steps) and at the end state (still), on the joint steps
+    f_end, f_state = _force_planes(mass, to_end / dt ** 2), _force_planes(mass, (to_neighbour - to_end) / dt ** 2)
+    step = _qmul_planes(end.q, q[:, k], conj_b=True) if toward_goal else _qmul_planes(q[:, k], end.q, conj_b=True)
     w1 = _qrotvec_planes(step, 1.0 / dt)
-    h_start += torques(step, w1, forward[:, k_start], i_iw, il, 0.5 * w1, w1 / dt,
-                       f_s, f_i, k_start)
-    step = _qmul_planes(gq, q[:, k_goal], conj_b=True)
-    w1 = _qrotvec_planes(step, 1.0 / dt)
-    h_goal += torques(step, forward[:, k_goal - 1], w1, g_iw, gl, 0.5 * w1, -w1 / dt,
-                      f_s_goal, f_g, k_goal)
-    return finish(h_start), finish(h_goal)
+    w_before, w_after = (forward[:, _shift(k, -1)], w1) if toward_goal else (w1, forward[:, k])
+    parents = np.maximum(body.parents, 0)
+    # over all B segments (contiguous planes; the root's entry is replaced), as kinematics does
+    joint = _qrotvec_planes(_qmul_planes(step[..., parents], step, conj_a=True))
+    joint[..., 0] = _qrotvec_planes(step[..., 0])
+    n_state = _sym_times(iw[:, k], (w_after - w_before) / dt)
+    omega = 0.5 * (w_before + w_after)
+    n_state += _cross_planes(omega, _sym_times(iw[:, k], omega))
+    n_state += _cross_planes(lever[:, k], f_state)
+    omega_end = 0.5 * w1
+    n_end = _sym_times(end.iw, sign * w1 / dt)
+    n_end += _cross_planes(omega_end, _sym_times(end.iw, omega_end))
+    n_end += _cross_planes(end.lever, f_end)
+    h += np.square(_dot(n_state, joint)) + np.square(_dot(n_end, joint))
+    return h.sum(-1) * (0.5 / dt ** 2)
 
 
 def sequence_planes(body, states: WorldStates, dt: float) -> dict:

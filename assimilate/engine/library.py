@@ -26,7 +26,7 @@ states placed anew for each request. The distance from G to the clip's path, and
 ``run`` would refuse the clip, is that of the bent path (:func:`stages.experiment.nearest_bend`,
 which needs the root's path only), as ``run`` decides it.
 
-Cache files (``.npz``, uncompressed so loading is a copy) hold :data:`FORMAT_VERSION`, a key (the
+Cache files (:func:`files.save_arrays_atomic`: one read, no checksum) hold :data:`FORMAT_VERSION`, a key (the
 SHA-256 of the clip file's bytes plus the analysis settings: rate, cut-off, units, bone map, preset
 and its mass), the clip's states and world quantities, and its whole :class:`body.Body`: the array
 fields packed in one integer and one float array (fixed order, shapes from the segment count), the
@@ -40,7 +40,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -48,14 +47,16 @@ from pathlib import Path
 import numpy as np
 
 from .body import Body
-from .estimate import WorldStates, identify_estimates, sequence_planes, world_states
-from .files import save_npz_atomic
+from .estimate import WindowEnd, WorldStates, identify_estimates, sequence_planes, window_end, world_states
+from .files import load_arrays, save_arrays_atomic
 from .motion import Motion
 from .parts import preset_from_json
 from .rotations import quat_multiply
 
-FORMAT_VERSION = 2  # 2: the whole Body (1 held only the fields ranking reads)
+FORMAT_VERSION = 3  # 3: an arrays file, not an .npz; 2: the whole Body (1 held only the fields ranking reads)
 CACHE_DIR = ".assimilate-cache"
+CACHE_SUFFIX = ".features"
+_OLD_SUFFIX = ".npz"  # versions 1 and 2: replaced by the new file when a clip is cached again
 GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed (bent) source's path is refused by run
 
 
@@ -64,7 +65,7 @@ GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed (ben
 
 
 # The Body in a cache file: names in the header, the preset as its exact document, and the array
-# fields packed in two arrays (int, float), in this order: an npz member costs ~50 us to read.
+# fields packed in two arrays (int, float), in this order.
 _BODY_NAMES = ("segment_names", "segment_class", "host_part")  # (B,) strings
 _BODY_INTEGERS = ("parents", "sole_segment")
 _BODY_REALS = ("joint_offset", "rest_rotation", "mass", "com", "inertia", "length", "C_m", "C_b", "axis",
@@ -92,7 +93,7 @@ def _unpack(flat: np.ndarray, names, shapes: dict) -> dict | None:
 
 
 _STATE_ARRAYS = ("source_frames", "root_position", "rotation")
-_PLANES = ("q", "p", "c", "lever", "iw", "forward")  # saved in their computed layout: loading is a copy
+_PLANES = ("q", "p", "c", "lever", "iw", "forward")  # saved in their computed layout: loading computes nothing
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +146,7 @@ class ClipFeatures:
         """:func:`estimate.sequence_planes` of the levelled states (cached with the features)."""
         return sequence_planes(self.body, WorldStates(self.quaternion, self.position, self.com_position), self.dt)
 
-    def estimates(self, start: WorldStates, goal: WorldStates, k_start=None, k_goal=None,
+    def estimates(self, start: WindowEnd, goal: WindowEnd, k_start=None, k_goal=None,
                   forces_only: bool = False) -> tuple:
         """:func:`estimate.identify_estimates` on this clip, I and G in its levelled frame."""
         return identify_estimates(self.planes, self.body, self.dt, start, goal, k_start, k_goal, forces_only)
@@ -197,12 +198,13 @@ def cache_key(content_digest: str, settings: dict) -> str:
 
 
 def cache_path(cache_dir, name: str, settings: dict) -> Path:
-    """Where a clip's features live: ``CACHE_DIR/<name>.<settings hash>.npz``."""
-    return Path(cache_dir) / f"{name}.{settings_digest(settings)}.npz"
+    """Where a clip's features live: ``CACHE_DIR/<name>.<settings hash>.features``."""
+    return Path(cache_dir) / f"{name}.{settings_digest(settings)}{CACHE_SUFFIX}"
 
 
 def save_features(path, features: ClipFeatures, stamp=None) -> None:
-    """Write the features atomically (temporary file in the same folder, renamed)."""
+    """Write the features atomically (temporary file in the same folder, renamed), and remove the
+    file an older version kept for the same clip and settings (``.npz``): it would never be read."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     body = features.body
@@ -214,8 +216,8 @@ def save_features(path, features: ClipFeatures, stamp=None) -> None:
               "preset": body.preset.to_json(exact=True), "floor": features.floor,
               "slope": [float(s) for s in features.slope], "meta": features.meta,
               "stamp": list(stamp) if stamp is not None else None}
-    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    save_npz_atomic(path, arrays)
+    save_arrays_atomic(path, header, arrays)
+    path.with_suffix(_OLD_SUFFIX).unlink(missing_ok=True)
 
 
 def file_stamp(path) -> list:
@@ -229,22 +231,20 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
     (or, without a key, made with ``settings`` from a file whose size and mtime are ``stamp``);
     None otherwise (missing, corrupt, older version, other content or settings)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            header = json.loads(bytes(data["header"]).decode())
-            if header.get("version") != FORMAT_VERSION:
-                return None
-            if key is not None and header.get("key") != key:
-                return None
-            if key is None and (stamp is None or header.get("stamp") != list(stamp) or settings is None
-                                or not str(header.get("key", "")).endswith(":" + settings_digest(settings))):
-                return None
-            arrays = {name: data[name] for name in _STATE_ARRAYS}
-            planes = {name: data[f"planes_{name}"] for name in _PLANES}
-            body_arrays = {name: data[f"body_{name}"] for name in ("integers", "reals")}
-    except (OSError, ValueError, KeyError, AttributeError, EOFError, zipfile.BadZipFile, UnicodeDecodeError,
-            json.JSONDecodeError):
+        header, data = load_arrays(path)
+    except (OSError, ValueError):
         return None
     try:
+        if header.get("version") != FORMAT_VERSION:
+            return None
+        if key is not None and header.get("key") != key:
+            return None
+        if key is None and (stamp is None or header.get("stamp") != list(stamp) or settings is None
+                            or not str(header.get("key", "")).endswith(":" + settings_digest(settings))):
+            return None
+        arrays = {name: data[name] for name in _STATE_ARRAYS}
+        planes = {name: data[f"planes_{name}"] for name in _PLANES}
+        body_arrays = {name: data[f"body_{name}"] for name in ("integers", "reals")}
         body = _body_from_cache(header, body_arrays)
         if body is None:
             return None
@@ -320,12 +320,13 @@ def choose(features: ClipFeatures, i_state: WorldStates, g_state: WorldStates) -
     """``(S*, h(I, S*), S**, h(S**, G))`` as ``identify`` chooses them, evaluating h in full only
     where its force part h_F (a lower bound: h = h_N + h_F, both >= 0) leaves a chance."""
     T = features.state_count
-    bound_start, bound_goal = features.estimates(i_state, g_state, forces_only=True)  # states 1..T-2
+    ends = window_end(features.body, i_state), window_end(features.body, g_state)
+    bound_start, bound_goal = features.estimates(*ends, forces_only=True)  # states 1..T-2
     none = np.arange(0)
-    i, h_i = _argmin_bounded(lambda k: features.estimates(i_state, g_state, k, none)[0],
-                             np.arange(1, T - 2), bound_start[:T - 3])
-    j, h_j = _argmin_bounded(lambda k: features.estimates(i_state, g_state, none, k)[1],
-                             np.arange(i + 1, T - 1), bound_goal[i:])
+    i, h_i = _argmin_bounded(lambda k: features.estimates(*ends, k, none)[0], np.arange(1, T - 2),
+                             bound_start[:T - 3])
+    j, h_j = _argmin_bounded(lambda k: features.estimates(*ends, none, k)[1], np.arange(i + 1, T - 1),
+                             bound_goal[i:])
     return i, h_i, j, h_j
 
 
@@ -416,7 +417,8 @@ def _identify_many(library, starts, goals) -> list:
         i_state, g_state = into_clip_frame(features, start, goal)
         T = features.state_count
         h_start, h_goal = np.full(T, np.nan), np.full(T, np.nan)
-        h_start[1:T - 1], h_goal[1:T - 1] = features.estimates(i_state, g_state)
+        h_start[1:T - 1], h_goal[1:T - 1] = features.estimates(window_end(features.body, i_state),
+                                                               window_end(features.body, g_state))
         out.append((h_start, h_goal, _goal_distance(features, g_state)))
     return out
 

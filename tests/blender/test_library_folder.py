@@ -4,11 +4,11 @@ import shutil
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 pytest.importorskip("bpy")
 
+from assimilate.engine.files import load_arrays  # noqa: E402
 from conftest import REPO  # noqa: E402
 
 CMU = REPO / "data" / "mocap" / "cmu"
@@ -39,7 +39,7 @@ def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refresh
     assert ranking["candidates"][0]["name"] == "12_01_walk.bvh" and ranking["candidates"][0]["rank"] == 1
     assert all("h(I, S*)" in c["why"] and "reuses" in c["why"] for c in ranking["candidates"])
     assert any(s["clip"] == WALK and "another body" in s["reason"] for s in ranking["skipped"])
-    cache = sorted((library / ".assimilate-cache").glob("*.npz"))
+    cache = sorted((library / ".assimilate-cache").glob("*.features"))
     assert len(cache) == 3
     second = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json", out)
     assert "3 clips (3 from the cache, 0 analysed)" in second.stdout
@@ -54,9 +54,7 @@ def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refresh
     assert third.returncode == 0, third.stderr
     assert "3 clips (1 from the cache, 2 analysed)" in third.stdout
     assert json.loads(out.read_text())["candidates"] == ranking["candidates"]
-    with np.load(walk_cache) as data:
-        header = json.loads(bytes(data["header"]).decode())
-    assert header["name"] == WALK
+    assert load_arrays(walk_cache)[0]["name"] == WALK
 
 
 def test_unreadable_files_are_reported_and_the_rest_ranked(library):

@@ -1,6 +1,5 @@
 """Motion library: the cached features' h equals the engine's, ranking, cache validity."""
 import dataclasses
-import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,6 +9,7 @@ from assimilate.engine import library
 from assimilate.engine.body import Body
 from assimilate.engine.contact import ContactModel, sole_positions
 from assimilate.engine.estimate import world_states
+from assimilate.engine.files import load_arrays, save_arrays_atomic
 from assimilate.engine.kinematics import forward_kinematics, kinematics
 from assimilate.engine.motion import Motion
 from assimilate.engine.stages.experiment import goal_from_offset, level_and_place, nearest_bend
@@ -109,25 +109,35 @@ def test_cache_round_trip_and_what_is_never_trusted(tmp_path):
     for name in ("quaternion", "position", "com_position", "rotation", "root_position"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(features, name))
     assert library.load_features(path, "key-other") is None  # changed content or settings
-    assert library.load_features(tmp_path / "missing.npz", "key-c") is None
-    corrupt = tmp_path / "corrupt.npz"
+    assert library.load_features(tmp_path / "missing.features", "key-c") is None
+    corrupt = tmp_path / "corrupt.features"
     corrupt.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
     assert library.load_features(corrupt, "key-c") is None
-    old = tmp_path / "old.npz"
+    old = tmp_path / "old.features"
     library.save_features(old, features)
     rewrite(old, lambda header, arrays: header.update(version=library.FORMAT_VERSION - 1))
     assert library.load_features(old, "key-c") is None
     assert not list(tmp_path.glob("*.part"))
 
 
+def test_caching_a_clip_again_removes_the_npz_an_older_version_kept_for_it(tmp_path):
+    b = body()
+    features = features_of(b, walk(b, states=20, seed=9), "c")
+    path = library.cache_path(tmp_path, "c.bvh", {"rate": 30})
+    old, other = path.with_suffix(".npz"), tmp_path / "d.bvh.0123456789abcdef.npz"
+    np.savez(old, header=np.zeros(3, np.uint8))
+    np.savez(other, header=np.zeros(3, np.uint8))
+    assert library.load_features(old, "key-c") is None  # an .npz is never read as features
+    library.save_features(path, features)
+    assert path.exists() and not old.exists()
+    assert other.exists()  # another clip's is left for that clip
+
+
 def rewrite(path, change):
     """Edit a cache file's header and arrays in place: ``change(header, arrays)``."""
-    with np.load(path) as data:
-        arrays = dict(data)
-    header = json.loads(bytes(arrays.pop("header")).decode())
+    header, arrays = load_arrays(path)
     change(header, arrays)
-    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    np.savez(path, **arrays)
+    save_arrays_atomic(path, header, arrays)
 
 
 def assert_same_body(got, expected):
@@ -152,7 +162,7 @@ def test_features_saved_and_loaded_have_the_analysis_body_field_by_field(tmp_pat
                                           name="custom", height=None))
     features = features_of(b, walk(b, states=20, seed=5), "c")
     assert features.body is b  # features_from_analysis keeps the analysis's own body
-    path = tmp_path / "c.npz"
+    path = tmp_path / "c.features"
     library.save_features(path, features)
     loaded = library.load_features(path, "key-c")
     assert_same_body(loaded.body, b)
@@ -168,7 +178,7 @@ def test_a_cache_of_the_old_format_is_rebuilt(tmp_path):
     """Version 1 held only some body fields (no host parts, lengths, strengths, axes, soles, preset)."""
     b = body()
     features = features_of(b, walk(b, states=20, seed=7), "c")
-    path = tmp_path / "c.npz"
+    path = tmp_path / "c.features"
 
     def version_1(header, arrays):  # the body as version 1 wrote it
         body_fields = {"parents": b.parents, "joint_offset": b.joint_offset, "rest_rotation": b.rest_rotation,
@@ -202,7 +212,7 @@ def test_a_cache_of_the_old_format_is_rebuilt(tmp_path):
         "nan", "no arrays", "host parts", "no segments", "preset mass", "preset shares", "preset not a document"])
 def test_a_cache_with_a_bad_body_is_rebuilt(tmp_path, change):
     b = body()
-    path = tmp_path / "c.npz"
+    path = tmp_path / "c.features"
     library.save_features(path, features_of(b, walk(b, states=20, seed=8), "c"))
     assert library.load_features(path, "key-c") is not None
     rewrite(path, change)

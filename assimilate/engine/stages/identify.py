@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..estimate import identify_estimates, sequence_planes, world_states
+from ..estimate import identify_estimates, sequence_planes, window_end, world_states
 from ..motion import Motion
 from .transitions import Evaluator
 
@@ -44,8 +44,8 @@ def identify(evaluator: Evaluator, source: Motion, start: Motion, goal: Motion) 
         raise StageError(f"the source has {f} states; at least 4 are needed (1 < i < j < f)")
     body = evaluator.body
     planes = sequence_planes(body, world_states(body, source), source.dt)
-    h_start_inner, h_goal_inner = identify_estimates(planes, body, source.dt, world_states(body, start),
-                                                     world_states(body, goal))  # states 1..f-2
+    ends = (window_end(body, world_states(body, state)) for state in (start, goal))
+    h_start_inner, h_goal_inner = identify_estimates(planes, body, source.dt, *ends)  # states 1..f-2
     h_start = np.full(f, np.nan)
     h_goal = np.full(f, np.nan)
     h_start[1:f - 1], h_goal[1:f - 1] = h_start_inner, h_goal_inner

@@ -1,0 +1,51 @@
+"""The arrays files the library's cache is written in: round trip, and what is refused."""
+import numpy as np
+import pytest
+
+from assimilate.engine.files import load_arrays, save_arrays_atomic
+
+
+def arrays():
+    rng = np.random.default_rng(0)
+    return {"reals": rng.normal(size=(4, 7, 3)), "ints": np.arange(5, dtype=np.int64),
+            "flags": np.array([True, False, True]), "small": rng.normal(size=3).astype(np.float32),
+            "one": np.float64(2.5), "planes": np.moveaxis(rng.normal(size=(3, 5, 2)), 0, -1)}  # not C-contiguous
+
+
+def test_arrays_and_header_come_back_bit_for_bit_and_writable(tmp_path):
+    path = tmp_path / "a.features"
+    header = {"version": 3, "name": "walk", "slope": [0.5, -0.25], "meta": {"scheme": "cmu"}}
+    save_arrays_atomic(path, header, arrays())
+    got_header, got = load_arrays(path)
+    assert got_header == header
+    assert list(got) == list(arrays())
+    for name, expected in arrays().items():
+        assert got[name].dtype == expected.dtype and got[name].shape == expected.shape, name
+        np.testing.assert_array_equal(got[name], expected, err_msg=name)
+        assert got[name].flags.writeable and got[name].flags.aligned, name
+    assert path.stat().st_size % 64 == 0 and not list(tmp_path.glob("*.part"))
+
+
+@pytest.mark.parametrize("damage", [
+    lambda data: data[: len(data) // 2],          # cut short
+    lambda data: data[:12],                       # inside the length field
+    lambda data: data + b"\0" * 64,              # longer than its table says
+    lambda data: b"PK\x03\x04" + data[4:],        # not one (a zip's magic)
+    lambda data: data[:16] + b"x" + data[17:],   # its table is not JSON
+    lambda data: b"",
+], ids=["half", "length", "longer", "magic", "table", "empty"])
+def test_a_damaged_file_is_refused_with_a_value_error(tmp_path, damage):
+    path = tmp_path / "a.features"
+    save_arrays_atomic(path, {"version": 3}, arrays())
+    path.write_bytes(damage(path.read_bytes()))
+    with pytest.raises(ValueError):
+        load_arrays(path)
+
+
+def test_only_numeric_arrays_are_written_and_nothing_is_left_behind(tmp_path):
+    path = tmp_path / "a.features"
+    with pytest.raises(TypeError, match="not numeric"):
+        save_arrays_atomic(path, {}, {"names": np.array(["a", "b"])})
+    assert not list(tmp_path.iterdir())
+    with pytest.raises(OSError):
+        load_arrays(tmp_path / "missing.features")
