@@ -4,9 +4,9 @@ h (:mod:`costs`, Eq. 4-6) takes each segment on its own, gravity and inertia onl
 nothing propagated between segments. So h of identify's windows, (I, I, S_k, S_k+1) for S* and
 (S_k-1, S_k, G, G) for S**, follows from the world rotations, joint origins and COM positions of
 the window's states and the body's masses and inertias, with the same finite differences as
-:mod:`kinematics` (central at the window's two middle states). Per-state quantities of the whole
-sequence are computed once (:func:`sequence_planes`); every candidate k is then a few vectorised
-products. The numbers equal ``transition_costs(inverse_dynamics(window)).h[:, 1]`` to 1e-9 (tested).
+:mod:`kinematics` (central at the window's two middle states). The sequence's world rotations,
+joint origins and COMs are laid out once (:func:`sequence_planes`); every candidate k is then a few
+vectorised products (its world inertia and half steps made only where h is evaluated in full). The numbers equal ``transition_costs(inverse_dynamics(window)).h[:, 1]`` to 1e-9 (tested).
 
 Used by stage 1 (:mod:`stages.identify`) on the placed source and by the motion library
 (:mod:`library`) on every cached clip, so both choose S* and S** by the same code.
@@ -129,13 +129,11 @@ def _window_estimates(planes: dict, body, dt: float, end: WindowEnd, k, toward_g
     with ``end`` = I, or with ``toward_goal`` (S_k-1, S_k, G, G) with ``end`` = G."""
     if (k.stop - k.start if isinstance(k, slice) else len(k)) == 0:
         return np.zeros(0)
-    q, p, c, lever, iw, forward, mass = (planes[n] for n in ("q", "p", "c", "lever", "iw", "forward", "mass"))
+    q, p, c, mass = (planes[n] for n in ("q", "p", "c", "mass"))
     sign = -1 if toward_goal else 1
     # h_F: f . dp = m (acc . dp - g . dp) at the end state and at S_k, dp from I to S_k or from S_k to G
-    ck = c[:, k]
-    dp = p[:, k] - end.p
-    if toward_goal:
-        dp = -dp
+    ck, pk = c[:, k], p[:, k]
+    dp = end.p - pk if toward_goal else pk - end.p
     to_end, to_neighbour = ck - end.c, c[:, _shift(k, sign)] - ck  # dt^2 acc: at the end to_end, at S_k the difference
     at_end = _dot(to_end, dp)
     at_state = _dot(to_neighbour, dp) - at_end
@@ -145,17 +143,22 @@ def _window_estimates(planes: dict, body, dt: float, end: WindowEnd, k, toward_g
         return h.sum(-1) * (0.5 / dt ** 2)
     # h_N: N at S_k (between its half steps) and at the end state (still), on the joint steps
     f_end, f_state = _force_planes(mass, to_end / dt ** 2), _force_planes(mass, (to_neighbour - to_end) / dt ** 2)
-    step = _qmul_planes(end.q, q[:, k], conj_b=True) if toward_goal else _qmul_planes(q[:, k], end.q, conj_b=True)
+    qk = q[:, k]
+    step = _qmul_planes(end.q, qk, conj_b=True) if toward_goal else _qmul_planes(qk, end.q, conj_b=True)
     w1 = _qrotvec_planes(step, 1.0 / dt)
-    w_before, w_after = (forward[:, _shift(k, -1)], w1) if toward_goal else (w1, forward[:, k])
+    if toward_goal:  # the half step into S_k from S_k-1
+        w_before, w_after = _qrotvec_planes(_qmul_planes(qk, q[:, _shift(k, -1)], conj_b=True), 1.0 / dt), w1
+    else:  # the half step from S_k on to S_k+1
+        w_before, w_after = w1, _qrotvec_planes(_qmul_planes(q[:, _shift(k, 1)], qk, conj_b=True), 1.0 / dt)
+    iw = _world_inertia_planes(body, qk)
     parents = np.maximum(body.parents, 0)
     # over all B segments (contiguous planes; the root's entry is replaced), as kinematics does
     joint = _qrotvec_planes(_qmul_planes(step[..., parents], step, conj_a=True))
     joint[..., 0] = _qrotvec_planes(step[..., 0])
-    n_state = _sym_times(iw[:, k], (w_after - w_before) / dt)
+    n_state = _sym_times(iw, (w_after - w_before) / dt)
     omega = 0.5 * (w_before + w_after)
-    n_state += _cross_planes(omega, _sym_times(iw[:, k], omega))
-    n_state += _cross_planes(lever[:, k], f_state)
+    n_state += _cross_planes(omega, _sym_times(iw, omega))
+    n_state += _cross_planes(ck - pk, f_state)
     omega_end = 0.5 * w1
     n_end = _sym_times(end.iw, sign * w1 / dt)
     n_end += _cross_planes(omega_end, _sym_times(end.iw, omega_end))
@@ -164,14 +167,11 @@ def _window_estimates(planes: dict, body, dt: float, end: WindowEnd, k, toward_g
     return h.sum(-1) * (0.5 / dt ** 2)
 
 
-def sequence_planes(body, states: WorldStates, dt: float) -> dict:
-    """Query-independent per-state quantities of a sequence in component-first layout ``(k, T, B)``,
-    for :func:`identify_estimates`: world rotations ``q``, joint origins ``p``, COM ``c``, ``lever`` =
-    c - p, world inertia ``iw`` (6 components), the half-step angular velocities ``forward``
-    ``(3, T-1, B)`` and the masses."""
-    q = np.ascontiguousarray(np.moveaxis(states.quaternion, -1, 0))
-    p = np.ascontiguousarray(np.moveaxis(states.position, -1, 0))
-    c = np.ascontiguousarray(np.moveaxis(states.com, -1, 0))
-    forward = _qrotvec_planes(_qmul_planes(q[:, 1:], q[:, :-1], conj_b=True), 1.0 / dt)  # (3, T-1, B)
-    return {"q": q, "p": p, "c": c, "lever": c - p, "iw": _world_inertia_planes(body, q), "mass": body.mass,
-            "forward": forward}
+def sequence_planes(body, states: WorldStates) -> dict:
+    """The per-state quantities of a sequence :func:`identify_estimates` reads, in component-first
+    layout ``(k, T, B)``: world rotations ``q``, joint origins ``p`` and COM ``c``; and the masses.
+    (What else a window needs, world inertias, COM levers and half-step angular velocities, is made
+    from these for the candidates evaluated in full only.)"""
+    return {"q": np.ascontiguousarray(np.moveaxis(states.quaternion, -1, 0)),
+            "p": np.ascontiguousarray(np.moveaxis(states.position, -1, 0)),
+            "c": np.ascontiguousarray(np.moveaxis(states.com, -1, 0)), "mass": body.mass}

@@ -93,7 +93,7 @@ def _unpack(flat: np.ndarray, names, shapes: dict) -> dict | None:
 
 
 _STATE_ARRAYS = ("source_frames", "root_position", "rotation")
-_PLANES = ("q", "p", "c", "lever", "iw", "forward")  # saved in their computed layout: loading computes nothing
+_PLANES = ("q", "p", "c")  # saved in their computed layout: loading computes nothing
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,7 +144,7 @@ class ClipFeatures:
     @cached_property
     def planes(self) -> dict:
         """:func:`estimate.sequence_planes` of the levelled states (cached with the features)."""
-        return sequence_planes(self.body, WorldStates(self.quaternion, self.position, self.com_position), self.dt)
+        return sequence_planes(self.body, WorldStates(self.quaternion, self.position, self.com_position))
 
     def estimates(self, start: WindowEnd, goal: WindowEnd, k_start=None, k_goal=None,
                   forces_only: bool = False) -> tuple:
@@ -256,8 +256,7 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
     except (KeyError, TypeError, ValueError, AttributeError):  # PresetError is a ValueError
         return None
     T, B = features.state_count, body.segment_count
-    plane_shapes = {"q": (4, T, B), "p": (3, T, B), "c": (3, T, B), "lever": (3, T, B), "iw": (6, T, B),
-                    "forward": (3, T - 1, B)}
+    plane_shapes = {"q": (4, T, B), "p": (3, T, B), "c": (3, T, B)}
     if any(planes[name].shape != shape for name, shape in plane_shapes.items()):
         return None
     planes["mass"] = body.mass

@@ -19,7 +19,7 @@ def test_identify_estimates_equal_the_engines_h_of_every_window():
         + [join(take(source, [k - 1, k]), goal, goal) for k in candidates]
     batch = Motion(source.dt, np.stack([w.root_position for w in windows]), np.stack([w.rotation for w in windows]))
     expected = Evaluator(b, ContactModel()).costs(batch).h[:, 1]  # full inverse dynamics, contacts and all
-    planes = sequence_planes(b, world_states(b, source), source.dt)
+    planes = sequence_planes(b, world_states(b, source))
     ends = window_end(b, world_states(b, start)), window_end(b, world_states(b, goal))
     h_start, h_goal = identify_estimates(planes, b, source.dt, *ends)
     got = np.concatenate((h_start, h_goal))

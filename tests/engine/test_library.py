@@ -168,7 +168,7 @@ def test_features_saved_and_loaded_have_the_analysis_body_field_by_field(tmp_pat
     assert_same_body(loaded.body, b)
     assert loaded.body.preset == b.preset and loaded.body.preset.height is None
     np.testing.assert_array_equal(loaded.body.rest_sole_points(), b.rest_sole_points())
-    for name in ("q", "p", "c", "lever", "iw", "forward", "mass"):
+    for name in ("q", "p", "c", "mass"):
         np.testing.assert_array_equal(loaded.planes[name], features.planes[name])
     start = take(walk(b, seed=6), 3)
     assert library.rank([loaded], start) == library.rank([features], start)

@@ -43,7 +43,7 @@ def identify(evaluator: Evaluator, source: Motion, start: Motion, goal: Motion) 
     if f < 4:
         raise StageError(f"the source has {f} states; at least 4 are needed (1 < i < j < f)")
     body = evaluator.body
-    planes = sequence_planes(body, world_states(body, source), source.dt)
+    planes = sequence_planes(body, world_states(body, source))
     ends = (window_end(body, world_states(body, state)) for state in (start, goal))
     h_start_inner, h_goal_inner = identify_estimates(planes, body, source.dt, *ends)  # states 1..f-2
     h_start = np.full(f, np.nan)
