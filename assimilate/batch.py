@@ -96,11 +96,11 @@ def parse_start(text: str, library_dir) -> tuple:
 
 
 def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
-    """Read the library (through its cache), rank it for the reference: ``(candidates, library, skipped)``."""
+    """Rank the library (read through its cache, one clip at a time) for the reference:
+    ``(candidates, tally, skipped, reference, start)``."""
     from .blender import library as blender_library
     from .blender.bvh import new_empty_scene
     from .cli import UsageError, _options, _parse_goal_offset, _preset, _require_bpy
-    from .engine import library as engine_library
 
     offset = _parse_goal_offset(args.goal_offset)
     _require_bpy()
@@ -108,24 +108,16 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
     files = blender_library.library_files(args.library)
     reference_path, frame = parse_start(args.start, args.library)
     new_empty_scene()
-    library = blender_library.read_folder(args.library, preset, options)
-    reference = next((f for f in library.features if Path(args.library, f.name).resolve() == reference_path.resolve()),
-                     None)
-    if reference is None:
-        settings = blender_library.analysis_settings(preset, options)
-        key = engine_library.cache_key(engine_library.file_digest(reference_path), settings)
-        reference = blender_library.bvh_features(reference_path, preset, options, key)
-    start = reference.state(reference.state_index(frame))
-    ranked_clips, other = blender_library.same_structure(library, reference)
-    skipped = library.skipped + other
-    print(f"library    {args.library}: {len(files)} clips ({library.hits} from the cache, {library.misses} analysed), "
+    candidates, tally, other, reference, start = blender_library.rank_folder(args.library, reference_path, frame,
+                                                                             offset, preset, options)
+    skipped = tally.skipped + other
+    print(f"library    {args.library}: {len(files)} clips ({tally.hits} from the cache, {tally.misses} analysed), "
           f"{len(skipped)} skipped", file=out)
     for name, reason in skipped:
         print(f"skipped    {name}: {reason}", file=err)
-    if not ranked_clips:
+    if not candidates:
         raise UsageError(f"no clip of the library could be ranked ({len(skipped)} skipped)")
-    candidates = engine_library.rank(ranked_clips, start, tuple(offset))
-    return candidates, library, skipped, reference, start
+    return candidates, tally, skipped, reference, start
 
 
 def command_rank(args) -> int:
@@ -137,7 +129,7 @@ def command_rank(args) -> int:
     if json_path is not None and json_path.suffix.lower() != ".json":
         raise UsageError(f"--json must name a .json file, got {json_path}")
     clock = time.perf_counter()
-    candidates, library, skipped, reference, _ = rank_library(args)
+    candidates, tally, skipped, reference, _ = rank_library(args)
     seconds = time.perf_counter() - clock
     shown = candidates if args.top == 0 else candidates[:args.top]
     print(f"reference  I = {reference.name} frame {args.start.rpartition(':')[2] if ':' in args.start else 'first'}; "
@@ -145,7 +137,7 @@ def command_rank(args) -> int:
     print(f"{'rank':>4}  {'clip':30s} {'score':>10}  why")
     for c in shown:
         print(f"{c.rank:>4}  {c.name:30s} {c.score:10.4g}  {c.explain()}")
-    print(f"seconds    {seconds:.3f} (reading {len(library.features)} clips, {library.misses} analysed, and ranking)")
+    print(f"seconds    {seconds:.3f} (reading {tally.hits + tally.misses} clips, {tally.misses} analysed, and ranking)")
     if json_path is not None:
         _write_atomic(json_path, json.dumps({"version": REPORT_VERSION, "reference": reference.name,
                                              "start": args.start, "goal_offset": args.goal_offset,

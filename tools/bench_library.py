@@ -3,8 +3,10 @@
 ``library`` section does). Prints readable lines, then one JSON line:
 
     rank_s_100_clips        median seconds to rank a library of 100 clips (about 50,000 states) after
-                            caching: reading every clip's cached features (hashing the files to check
-                            the cache) plus ranking; target <= 1 s.
+                            caching, as ``rank`` does: every clip's cached features read (their files'
+                            size and mtime checked) and ranked, one clip at a time; target <= 1 s.
+    rank_cache_read_s       median seconds of reading the cached features alone.
+    rank_peak_mib           peak memory traced through one rank (tracemalloc).
     rank_states             states in that library.
     batch_clips_per_min     {"1": .., "2": ..}: batch throughput with 1 and 2 local workers (4 short clips,
                             the standard character).
@@ -48,41 +50,45 @@ def make_library(folder: Path, count: int) -> None:
 
 
 def bench_rank(count: int, repeats: int) -> dict:
+    import tracemalloc
+
     from assimilate.blender import library as blender_library
     from assimilate.blender.bvh import new_empty_scene
     from assimilate.blender.clips import AnalysisOptions
-    from assimilate.engine import library as engine_library
     from assimilate.engine.parts import standard_preset
 
     folder = Path(tempfile.mkdtemp(prefix="assimilate-bench-lib-"))
+    preset, options = standard_preset(), AnalysisOptions()
     try:
         make_library(folder, count)
         new_empty_scene()
+        reference = sorted(folder.glob("*.bvh"))[0]
         clock = time.perf_counter()
-        built = blender_library.read_folder(folder, standard_preset(), AnalysisOptions())
+        tally = blender_library.Library()
+        states = sum(f.state_count for f in blender_library.folder_features(folder, preset, options, tally))
         build_s = time.perf_counter() - clock
-        states = sum(f.state_count for f in built.features)
-        print(f"library of {count} clips ({len(built.features)} read), {states} states: first read (analyse + cache) {build_s:.1f} s, "
-              f"{len(built.skipped)} skipped")
-        reference = built.features[0]
-        start = reference.state(0)
+        print(f"library of {count} clips ({tally.misses} read), {states} states: first read (analyse + cache) "
+              f"{build_s:.1f} s, {len(tally.skipped)} skipped")
         times, load_times = [], []
         for _ in range(repeats):
             clock = time.perf_counter()
-            lib = blender_library.read_folder(folder, standard_preset(), AnalysisOptions())
-            loaded = time.perf_counter()
-            clips, _ = blender_library.same_structure(lib, reference)
-            engine_library.rank(clips, start, (0.0, 3.0, 0.0))
-            done = time.perf_counter()
-            assert lib.hits == count, (lib.hits, lib.skipped)
-            times.append(done - clock)
-            load_times.append(loaded - clock)
-        median = float(np.median(times))
-        print(f"  rank after caching: median {median:.3f} s (reading the cache {np.median(load_times):.3f} s, "
-              f"ranking {median - np.median(load_times):.3f} s; {repeats} runs); target <= {TARGET_S:g} s: "
-              f"{'met' if median <= TARGET_S else 'NOT met'}")
-        return {"rank_s_100_clips": round(median, 3), "rank_states": states,
-                "rank_cache_read_s": round(float(np.median(load_times)), 3)}
+            for _ in blender_library.folder_features(folder, preset, options):
+                pass
+            load_times.append(time.perf_counter() - clock)
+            clock = time.perf_counter()
+            candidates, tally, *_ = blender_library.rank_folder(folder, reference, None, (0.0, 3.0, 0.0), preset, options)
+            times.append(time.perf_counter() - clock)
+            assert tally.hits == count and len(candidates) == count, (tally.hits, tally.skipped)
+        tracemalloc.start()
+        blender_library.rank_folder(folder, reference, None, (0.0, 3.0, 0.0), preset, options)
+        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+        tracemalloc.stop()
+        median, read = float(np.median(times)), float(np.median(load_times))
+        print(f"  rank after caching: median {median:.3f} s ({repeats} runs; reading the cache alone {read:.3f} s); "
+              f"target <= {TARGET_S:g} s: {'met' if median <= TARGET_S else 'NOT met'}")
+        print(f"  peak memory of a rank: {peak:.0f} MiB (traced; clips are read and ranked one at a time)")
+        return {"rank_s_100_clips": round(median, 3), "rank_states": states, "rank_cache_read_s": round(read, 3),
+                "rank_peak_mib": round(peak, 1)}
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

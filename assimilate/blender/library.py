@@ -3,7 +3,9 @@
 Features of each clip (:mod:`engine.library`) are cached in ``<folder>/.assimilate-cache/``; a clip
 whose cached features are missing, corrupt, of another format version or made from other bytes or
 settings is analysed again (Blender's BVH importer, then the engine) and its cache rewritten.
-Clips that cannot be read are reported (name and a one-line reason) and the rest go on.
+Clips that cannot be read are reported (name and a one-line reason) and the rest go on. A folder
+is read and ranked one clip at a time (:func:`rank_folder`): the memory does not grow with the
+library.
 """
 from __future__ import annotations
 
@@ -21,7 +23,8 @@ from .clips import AnalysisOptions, analyse_action, import_clip
 
 @dataclass
 class Library:
-    """Clips read from a library: features (sorted by name), clips skipped and why, cache use."""
+    """Clips read from a library: features (sorted by name; a folder's are streamed, see
+    :func:`folder_features`), clips skipped and why, cache use."""
 
     features: list = field(default_factory=list)
     skipped: list = field(default_factory=list)  # (name, reason)
@@ -67,45 +70,77 @@ def bvh_features(path, preset: Preset, options: AnalysisOptions, key: str) -> en
         _remove(obj)
 
 
-def read_folder(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions(),
-                progress=None) -> Library:
-    """Features of every .bvh file in ``folder``, from the cache where it is valid."""
+def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Library):
+    """One .bvh file's features, from the cache where it is valid, else analysed and cached; None
+    if the file cannot be read (the reason goes to ``tally.skipped``; hits and misses are counted)."""
+    settings = analysis_settings(preset, options)
+    where = engine_library.cache_path(path.parent / engine_library.CACHE_DIR, path.name, settings)
+    try:
+        stamp = engine_library.file_stamp(path)
+        features = engine_library.load_features(where, stamp=stamp, settings=settings)  # unchanged since cached
+        key = None
+        if features is None:
+            key = engine_library.cache_key(engine_library.file_digest(path), settings)
+            features = engine_library.load_features(where, key)  # touched, same bytes
+    except OSError as error:
+        tally.skipped.append((path.name, f"cannot be read ({error.strerror or error})"))
+        return None
+    if features is not None:
+        tally.hits += 1
+        return features
+    tally.misses += 1
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            features = bvh_features(path, preset, options, key)
+    except (ValueError, RuntimeError, OSError) as error:
+        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        tally.skipped.append((path.name, message))
+        return None
+    try:
+        engine_library.save_features(where, features, stamp)
+    except OSError:
+        pass  # a read-only library still ranks, only slower next time
+    return features
+
+
+def folder_features(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions(),
+                    tally: Library | None = None, progress=None, read: dict | None = None):
+    """The features of every .bvh file in ``folder``, in name order, one at a time (a generator: a
+    library of any size is ranked holding one clip's features). Cache use and the files skipped
+    are counted in ``tally``; ``read`` maps file names to features already read (not read again).
+    A bad folder raises ``ValueError`` before the first clip."""
     preset = preset or standard_preset()
     files = library_files(folder)
-    settings = analysis_settings(preset, options)
-    cache = Path(folder) / engine_library.CACHE_DIR
-    out = Library()
+    tally = tally if tally is not None else Library()
     for done, path in enumerate(files):
-        where = engine_library.cache_path(cache, path.name, settings)
-        try:
-            stamp = engine_library.file_stamp(path)
-            features = engine_library.load_features(where, stamp=stamp, settings=settings)  # unchanged since cached
-            key = None
-            if features is None:
-                key = engine_library.cache_key(engine_library.file_digest(path), settings)
-                features = engine_library.load_features(where, key)  # touched, same bytes
-        except OSError as error:
-            out.skipped.append((path.name, f"cannot be read ({error.strerror or error})"))
-            continue
+        features = read[path.name] if read and path.name in read else _read_clip(path, preset, options, tally)
         if features is not None:
-            out.hits += 1
-        else:
-            out.misses += 1
-            try:
-                with contextlib.redirect_stdout(io.StringIO()):
-                    features = bvh_features(path, preset, options, key)
-            except (ValueError, RuntimeError, OSError) as error:
-                message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-                out.skipped.append((path.name, message))
-                continue
-            try:
-                engine_library.save_features(where, features, stamp)
-            except OSError:
-                pass  # a read-only library still ranks, only slower next time
-        out.features.append(features)
+            yield features
         if progress is not None:
             progress(done + 1, len(files))
-    return out
+
+
+def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = None,
+                options: AnalysisOptions = AnalysisOptions()) -> tuple:
+    """Rank the library ``folder`` for I = ``frame`` (None: the first) of the clip ``reference_path``
+    (one of the library's, or another file) and G = I moved by ``offset``, reading one clip at a
+    time: ``(candidates, tally, other, reference, start)``; ``tally`` the cache use and the clips
+    that could not be read, ``other`` the clips of another body structure (name, reason)."""
+    preset = preset or standard_preset()
+    folder, reference_path, tally = Path(folder), Path(reference_path), Library()
+    read = {}
+    if reference_path.resolve().parent == folder.resolve() and reference_path.suffix.lower() == ".bvh":
+        reference = _read_clip(reference_path, preset, options, tally)  # counted once, as the library's
+        if reference is None:
+            raise ValueError(f"--start clip cannot be read: {dict(tally.skipped)[reference_path.name]}")
+        read[reference_path.name] = reference
+    else:
+        key = engine_library.cache_key(engine_library.file_digest(reference_path), analysis_settings(preset, options))
+        reference = bvh_features(reference_path, preset, options, key)
+    start = reference.state(reference.state_index(frame))
+    other = []
+    clips = with_structure(folder_features(folder, preset, options, tally, read=read), reference, other)
+    return engine_library.rank(clips, start, tuple(offset)), tally, other, reference, start
 
 
 def action_features(obj, actions, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()
@@ -157,20 +192,19 @@ def structure(features) -> tuple:
     return tuple(features.body.segment_class), tuple(int(p) for p in features.body.parents)
 
 
-def same_structure(library: Library, reference) -> tuple:
-    """``(features with the reference's segment structure, [(name, reason)] of the others)``.
+def with_structure(features, reference, other: list):
+    """The clips of ``features`` (any iterable, consumed lazily) with the reference's segment
+    structure; the others go to ``other`` as ``(name, reason)``.
 
     I and G are a reference clip's states (root position, per-segment rotations from rest), so only
     clips whose bones map onto the same segments in the same tree can be compared with them (the
     bone names may differ: a CMU and a Mixamo rig of the same layout compare).
     """
     want = structure(reference)
-    keep, other = [], []
-    for features in library.features:
-        if structure(features) == want:
-            keep.append(features)
+    for clip in features:
+        if structure(clip) == want:
+            yield clip
         else:
-            other.append((features.name, f"its bones map onto another body ({features.body.segment_count} segments) "
-                                         f"than the reference's ({reference.body.segment_count}): only clips of the "
-                                         "reference's body structure are ranked"))
-    return keep, other
+            other.append((clip.name, f"its bones map onto another body ({clip.body.segment_count} segments) "
+                                     f"than the reference's ({reference.body.segment_count}): only clips of the "
+                                     "reference's body structure are ranked"))

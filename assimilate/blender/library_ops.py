@@ -50,8 +50,8 @@ def find_candidates(obj, top: int = TOP) -> tuple:
         index = reference.state_index(frame)
     except ValueError:
         index = 0
-    clips, other = library.same_structure(lib, reference)
-    ranked = engine_library.rank(clips, reference.state(index), offset)
+    other = []
+    ranked = engine_library.rank(library.with_structure(lib.features, reference, other), reference.state(index), offset)
     return ranked[:top], lib.skipped + other
 
 

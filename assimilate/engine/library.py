@@ -429,15 +429,16 @@ def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion 
     ``start`` (and ``goal_pose``) are states of a reference clip: root position and local rotations,
     played on each clip's own body (as ``run --start-clip`` does). Clips whose path passes within
     :data:`GOAL_REACH` of G come first (``run`` refuses the others), each group by score.
+    ``library`` may be any iterable (a generator reading clips one at a time): each clip's features
+    are let go once it is scored. Clips of fewer than four states are left out.
     """
     from .stages.experiment import goal_from_offset
 
-    library = [f for f in library if f.state_count >= 4]
-    if not library:
-        return []
     known = {}  # clips of one capture subject share a body: I and G's kinematics once per body
     candidates = []
     for features in library:
+        if features.state_count < 4:
+            continue
         body = features.body
         digest = hashlib.sha1(b"".join(np.ascontiguousarray(getattr(body, name)).tobytes()
                                        for name in ("joint_offset", "rest_rotation", "com"))).digest()

@@ -1,5 +1,6 @@
 """Motion library: the cached features' h equals the engine's, ranking, cache validity."""
 import dataclasses
+import weakref
 from types import SimpleNamespace
 
 import numpy as np
@@ -97,6 +98,25 @@ def test_a_goal_far_from_a_clips_path_ranks_it_last_with_the_reason():
     ranked = library.rank([far, near], near.state(0), (0.0, 2.5, 0.0))
     assert [c.name for c in ranked] == ["near", "far"]
     assert not ranked[1].reachable and "refuse" in ranked[1].explain()
+
+
+def test_ranking_a_stream_of_clips_lets_each_go_once_it_is_scored():
+    """A library of any size ranks holding a clip or two: rank keeps no clip's features."""
+    b = body()
+    made, alive_when_made = [], []
+
+    def stream():
+        for n in range(5):
+            alive_when_made.append(sum(ref() is not None for ref in made))
+            clip = features_of(b, walk(b, states=40, seed=30 + n), f"c{n}")
+            made.append(weakref.ref(clip))
+            yield clip
+            del clip
+
+    ranked = library.rank(stream(), take(walk(b, seed=30), 0), (0.0, 1.0, 0.0))
+    assert sorted(c.name for c in ranked) == [f"c{n}" for n in range(5)]
+    assert max(alive_when_made) <= 1  # the one rank is scoring when it asks for the next
+    assert all(ref() is None for ref in made)
 
 
 def test_cache_round_trip_and_what_is_never_trusted(tmp_path):
