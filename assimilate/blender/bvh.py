@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 import bpy
 
 BVH_ADDON = "io_anim_bvh"
@@ -50,35 +52,41 @@ def _check_motion_values(path: str) -> None:
     """Refuse a MOTION section with NaN/inf values or rows of the wrong length.
 
     Blender's importer silently turns such values into rest rotations, so they are checked on
-    the text first. Raises ``ValueError`` naming the frame and the channel.
+    the text first (parsed by numpy; a file that fails is read again row by row for the message).
+    Raises ``ValueError`` naming the frame and the channel.
     """
-    channels, in_motion, frame = [], False, 0
+    channels, rows, in_motion = [], [], False
     joint = None
     with open(path, "r", encoding="utf-8", errors="replace") as file:
         for line in file:
             words = line.split()
             if not words:
                 continue
-            if not in_motion:
-                if words[0] in ("ROOT", "JOINT"):
-                    joint = words[1] if len(words) > 1 else "?"
-                elif words[0] == "CHANNELS":
-                    channels += [f"{joint} {name}" for name in words[2:]]
-                elif words[0] == "MOTION":
-                    in_motion = True
-                continue
-            if words[0].lower().startswith("frame"):  # the "Frames:" and "Frame Time:" lines
-                continue
-            frame += 1
-            try:
-                values = [float(word) for word in words]
-            except ValueError:
-                raise ValueError(f"BVH frame {frame} has a value that is not a number: {path}") from None
-            if len(values) != len(channels):
-                raise ValueError(f"BVH frame {frame} has {len(values)} values for {len(channels)} channels: {path}")
-            bad = [i for i, v in enumerate(values) if v != v or v in (float("inf"), float("-inf"))]
-            if bad:
-                raise ValueError(f"BVH frame {frame} has a NaN or infinite value ({channels[bad[0]]}): {path}")
+            if in_motion:
+                if not words[0].lower().startswith("frame"):  # the "Frames:" and "Frame Time:" lines
+                    rows.append(line)
+            elif words[0] in ("ROOT", "JOINT"):
+                joint = words[1] if len(words) > 1 else "?"
+            elif words[0] == "CHANNELS":
+                channels += [f"{joint} {name}" for name in words[2:]]
+            elif words[0] == "MOTION":
+                in_motion = True
+    try:
+        values = np.loadtxt(rows, ndmin=2, comments=None) if rows else None
+        if values is not None and values.shape[1] == len(channels) and np.isfinite(values).all():
+            return
+    except ValueError:
+        pass
+    for frame, row in enumerate(rows, start=1):
+        try:
+            values = [float(word) for word in row.split()]
+        except ValueError:
+            raise ValueError(f"BVH frame {frame} has a value that is not a number: {path}") from None
+        if len(values) != len(channels):
+            raise ValueError(f"BVH frame {frame} has {len(values)} values for {len(channels)} channels: {path}")
+        bad = [i for i, v in enumerate(values) if v != v or v in (float("inf"), float("-inf"))]
+        if bad:
+            raise ValueError(f"BVH frame {frame} has a NaN or infinite value ({channels[bad[0]]}): {path}")
 
 
 def _pointers(collection) -> set:

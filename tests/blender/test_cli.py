@@ -89,12 +89,22 @@ def _nan_row(rows):
     return rows
 
 
+def _edit_row(edit):
+    def change(rows):
+        rows[40] = " ".join(edit(rows[40].split()))
+        return rows
+    return change
+
+
 BAD_INPUT = {
     "not_bvh": (lambda d: (d / "notes.bvh").write_text("this is not motion capture\n") and d / "notes.bvh",
                 "not a BVH file"),
     "no_frames": (lambda d: _walk_with_frames(d, "empty.bvh", 0), "no frames"),
     "one_frame": (lambda d: _walk_with_frames(d, "one.bvh", 1), "frame"),
-    "nan": (lambda d: _walk_with_frames(d, "nan.bvh", 200, _nan_row), "NaN"),
+    "nan": (lambda d: _walk_with_frames(d, "nan.bvh", 200, _nan_row), "frame 41 has a NaN"),
+    "short_row": (lambda d: _walk_with_frames(d, "short.bvh", 200, _edit_row(lambda v: v[:-1])), "frame 41 has"),
+    "not_a_number": (lambda d: _walk_with_frames(d, "word.bvh", 200, _edit_row(lambda v: v[:3] + ["1.#IND"] + v[4:])),
+                     "frame 41 has a value that is not a number"),
     "not_humanoid": (lambda d: _bvh(d / "snake.bvh", [
         "ROOT Seg0", "{", "OFFSET 0 0 0", "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
         "JOINT Seg1", "{", "OFFSET 0 0.5 0", "CHANNELS 3 Zrotation Xrotation Yrotation",
