@@ -42,6 +42,8 @@ def add_commands(commands) -> None:
     _add_reference_options(rank)
     rank.add_argument("--top", type=int, default=10, help="how many candidates to print (default: 10; 0 = all)")
     rank.add_argument("--json", default=None, help="also write the ranking to this .json file")
+    rank.add_argument("--workers", type=int, default=1,
+                      help="processes that analyse the clips not cached yet (default: 1, this one)")
     _add_clip_options(rank)
     rank.set_defaults(handler=command_rank)
     batch = commands.add_parser("batch", help="the stages for every clip of a library folder, one .blend per clip")
@@ -52,7 +54,9 @@ def add_commands(commands) -> None:
                        help="without --start: I is this frame of each clip (default: its first)")
     batch.add_argument("--out", required=True, help="output folder")
     batch.add_argument("--bvh", action="store_true", help="also write each character's final motion as BVH")
-    batch.add_argument("--workers", type=int, default=1, help="local worker processes (default: 1; 0 = in this process)")
+    batch.add_argument("--workers", type=int, default=1,
+                       help="local worker processes (default: 1; 0 = in this process); with --rank-top they also "
+                            "analyse the library's clips not cached yet")
     batch.add_argument("--scheduler", default=None, help="run the tasks on a Dask cluster: tcp://HOST:PORT")
     batch.add_argument("--search-budget", type=int, default=400, help="nodes the complement search may expand")
     batch.add_argument("--cm", action="append", default=[], metavar="PART=VALUE",
@@ -108,10 +112,18 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
     files = blender_library.library_files(args.library)
     reference_path, frame = parse_start(args.start, args.library)
     new_empty_scene()
+    workers, analysed, processes = max(getattr(args, "workers", 1), 1), 0, 0
+    if workers > 1:
+        stale = blender_library.stale_files(args.library, preset, options)
+        if len(stale) > 1:
+            processes = min(workers, len(stale))
+            analysed = cache_in_parallel(stale, preset, options, processes)
     candidates, tally, other, reference, start = blender_library.rank_folder(args.library, reference_path, frame,
                                                                              offset, preset, options)
+    tally.hits, tally.misses = tally.hits - analysed, tally.misses + analysed  # read from the cache the workers made
     skipped = tally.skipped + other
-    print(f"library    {args.library}: {len(files)} clips ({tally.hits} from the cache, {tally.misses} analysed), "
+    by = f", {analysed} of them by {processes} processes" if processes else ""
+    print(f"library    {args.library}: {len(files)} clips ({tally.hits} from the cache, {tally.misses} analysed{by}), "
           f"{len(skipped)} skipped", file=out)
     for name, reason in skipped:
         print(f"skipped    {name}: {reason}", file=err)
@@ -125,6 +137,8 @@ def command_rank(args) -> int:
 
     if args.top < 0:
         raise UsageError(f"--top must be 0 or more, got {args.top}")
+    if args.workers < 1:
+        raise UsageError(f"--workers must be 1 or more, got {args.workers}")
     json_path = Path(args.json) if args.json else None
     if json_path is not None and json_path.suffix.lower() != ".json":
         raise UsageError(f"--json must name a .json file, got {json_path}")
@@ -220,27 +234,33 @@ def _task_command() -> list:
     return [sys.executable, "-m", "assimilate.batch"]
 
 
-def run_task(task: dict) -> dict:
-    """One clip in a fresh process (the unit of work locally and on a Dask worker); never raises:
-    a failure comes back as ``{"status": "failed", "error": ...}``."""
-    clock = time.perf_counter()
+def _spawn(task: dict) -> tuple:
+    """Run ``task`` in a fresh process (:func:`_task_main`): ``(its result, None)``, or ``(None, why)``
+    when the process left no result (its last line of stderr) or timed out."""
     repo = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [repo, os.environ.get("PYTHONPATH")])))
-    env.setdefault("ASSIMILATE_WORKERS", "1")  # the batch shares the cores among clips, not within one
+    env.setdefault("ASSIMILATE_WORKERS", "1")  # the processes share the cores among them, not within one
     with tempfile.TemporaryDirectory(prefix="assimilate-task-") as scratch:
         result_path = Path(scratch) / "result.json"
         env[TASK_ENV] = json.dumps({**task, "result": str(result_path)})
         try:
             done = subprocess.run(_task_command(), env=env, capture_output=True, text=True,
                                   timeout=task.get("timeout", 3600))
-            if result_path.exists():
-                result = json.loads(result_path.read_text())
-            else:
-                lines = (done.stderr or "").strip().splitlines()
-                result = {"clip": Path(task["clip"]).name, "status": "failed",
-                          "error": (lines[-1] if lines else f"the task process exited with code {done.returncode}")}
         except subprocess.TimeoutExpired:
-            result = {"clip": Path(task["clip"]).name, "status": "failed", "error": "the task timed out"}
+            return None, "the task timed out"
+        if result_path.exists():
+            return json.loads(result_path.read_text()), None
+        lines = (done.stderr or "").strip().splitlines()
+        return None, lines[-1] if lines else f"the task process exited with code {done.returncode}"
+
+
+def run_task(task: dict) -> dict:
+    """One clip in a fresh process (the unit of work locally and on a Dask worker); never raises:
+    a failure comes back as ``{"status": "failed", "error": ...}``."""
+    clock = time.perf_counter()
+    result, why = _spawn(task)
+    if result is None:
+        result = {"clip": Path(task["clip"]).name, "status": "failed", "error": why}
     if result["status"] != "ok":  # nothing of a failed clip may look complete
         for path in clip_outputs(task["out"], task["clip"], task["characters"], task["bvh"]):
             for stale in (path, path.with_name(path.name + ".part"), path.with_name(path.stem + ".part.blend")):
@@ -248,6 +268,33 @@ def run_task(task: dict) -> dict:
                     stale.unlink()
     result.setdefault("seconds", {})["wall"] = time.perf_counter() - clock
     return result
+
+
+def cache_task_here(task: dict) -> dict:
+    """Analyse and cache some files of a library in this process (needs bpy): the cache use."""
+    from .blender import library as blender_library
+    from .blender.bvh import new_empty_scene
+    from .blender.clips import AnalysisOptions
+    from .engine.parts import preset_from_json
+
+    new_empty_scene()
+    tally = blender_library.cache_files(task["files"], preset_from_json(task["preset"]),
+                                        AnalysisOptions(**task["options"]))
+    return {"status": "ok", "hits": tally.hits, "misses": tally.misses, "skipped": tally.skipped}
+
+
+def cache_in_parallel(paths, preset, options, workers: int) -> int:
+    """Analyse and cache library files in ``workers`` fresh processes at once (a library's first
+    read is mostly Blender's BVH importer, about a second a clip, one core each): how many were
+    analysed and cached. A file a process could not analyse is left as it was (the reading that
+    follows analyses it again, and reports why it fails)."""
+    from dataclasses import asdict
+
+    tasks = [{"kind": "cache", "files": [str(p) for p in paths[n::workers]], "preset": preset.to_json(exact=True),
+              "options": asdict(options)} for n in range(workers) if paths[n::workers]]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=len(tasks)) as pool:  # each thread waits on one process
+        results = [result for result, _ in pool.map(_spawn, tasks) if result is not None and result["status"] == "ok"]
+    return sum(r["misses"] - len(r["skipped"]) for r in results)
 
 
 def _task_main() -> int:
@@ -258,10 +305,10 @@ def _task_main() -> int:
         import io
 
         with contextlib.redirect_stdout(io.StringIO()):
-            result = run_task_here(task)
+            result = cache_task_here(task) if task.get("kind") == "cache" else run_task_here(task)
     except Exception as error:  # reported, never hidden: the batch goes on
         message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        result = {"clip": Path(task["clip"]).name, "status": "failed", "error": message}
+        result = {"clip": Path(task.get("clip", "")).name, "status": "failed", "error": message}
     _write_atomic(Path(task["result"]), json.dumps(result, default=float))
     return 0
 

@@ -7,6 +7,8 @@
                             size and mtime checked) and ranked, one clip at a time; target <= 1 s.
     rank_cache_read_s       median seconds of reading the cached features alone.
     rank_peak_mib           peak memory traced through one rank (tracemalloc).
+    first_read_s            {"1": .., "2": ..}: seconds of the first read (every clip analysed and cached)
+                            in this process, and in 2 worker processes (``rank --workers 2``).
     rank_states             states in that library.
     batch_clips_per_min     {"1": .., "2": ..}: batch throughput with 1 and 2 local workers (4 short clips,
                             the standard character).
@@ -52,6 +54,7 @@ def make_library(folder: Path, count: int) -> None:
 def bench_rank(count: int, repeats: int) -> dict:
     import tracemalloc
 
+    from assimilate.batch import cache_in_parallel
     from assimilate.blender import library as blender_library
     from assimilate.blender.bvh import new_empty_scene
     from assimilate.blender.clips import AnalysisOptions
@@ -69,6 +72,13 @@ def bench_rank(count: int, repeats: int) -> dict:
         build_s = time.perf_counter() - clock
         print(f"library of {count} clips ({tally.misses} read), {states} states: first read (analyse + cache) "
               f"{build_s:.1f} s, {len(tally.skipped)} skipped")
+        shutil.rmtree(folder / ".assimilate-cache")
+        clock = time.perf_counter()
+        analysed = cache_in_parallel(blender_library.stale_files(folder, preset, options), preset, options, 2)
+        parallel_s = time.perf_counter() - clock
+        assert analysed == count, analysed
+        print(f"  first read with 2 worker processes (rank --workers 2): {parallel_s:.1f} s "
+              f"({build_s / parallel_s:.2f} x faster)")
         times, load_times = [], []
         for _ in range(repeats):
             clock = time.perf_counter()
@@ -88,7 +98,7 @@ def bench_rank(count: int, repeats: int) -> dict:
               f"target <= {TARGET_S:g} s: {'met' if median <= TARGET_S else 'NOT met'}")
         print(f"  peak memory of a rank: {peak:.0f} MiB (traced; clips are read and ranked one at a time)")
         return {"rank_s_100_clips": round(median, 3), "rank_states": states, "rank_cache_read_s": round(read, 3),
-                "rank_peak_mib": round(peak, 1)}
+                "rank_peak_mib": round(peak, 1), "first_read_s": {"1": round(build_s, 1), "2": round(parallel_s, 1)}}
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

@@ -120,6 +120,32 @@ def folder_features(folder, preset: Preset | None = None, options: AnalysisOptio
             progress(done + 1, len(files))
 
 
+def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()) -> list:
+    """The .bvh files of ``folder`` whose cached features are missing or not made from the file as
+    it is now (its size and mtime) with these settings: the ones a read would analyse. From each
+    cache file's header alone (a damaged one that passes is still caught, and analysed, on reading)."""
+    settings = analysis_settings(preset or standard_preset(), options)
+    stale = []
+    for path in library_files(folder):
+        where = engine_library.cache_path(path.parent / engine_library.CACHE_DIR, path.name, settings)
+        try:
+            current = engine_library.cache_is_current(where, engine_library.file_stamp(path), settings)
+        except OSError:
+            current = False
+        if not current:
+            stale.append(path)
+    return stale
+
+
+def cache_files(paths, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()) -> Library:
+    """Analyse and cache the features of ``paths`` (library files) where their cache is not valid:
+    the cache use and the files skipped (the features are not kept)."""
+    tally = Library()
+    for path in paths:
+        _read_clip(Path(path), preset or standard_preset(), options, tally)
+    return tally
+
+
 def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = None,
                 options: AnalysisOptions = AnalysisOptions()) -> tuple:
     """Rank the library ``folder`` for I = ``frame`` (None: the first) of the clip ``reference_path``

@@ -65,6 +65,23 @@ def save_arrays_atomic(path, header: dict, arrays: dict) -> None:
     _write_atomic(path, ".part", write)
 
 
+def read_header(path) -> dict:
+    """The header of a file written by :func:`save_arrays_atomic`, reading nothing else (its arrays
+    are not checked: :func:`load_arrays` does that). ``ValueError`` if it is not one; ``OSError``
+    if it cannot be read."""
+    head = len(ARRAYS_MAGIC) + 8
+    with open(path, "rb") as file:
+        start = file.read(head)
+        if len(start) < head or start[:len(ARRAYS_MAGIC)] != ARRAYS_MAGIC:
+            raise ValueError(f"{path}: not an arrays file")
+        length = int(np.frombuffer(start, "<u8", 1, len(ARRAYS_MAGIC))[0])
+        document = file.read(length)
+    try:
+        return json.loads(document.decode())["header"]
+    except (KeyError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: unreadable table ({error})") from None
+
+
 def load_arrays(path) -> tuple:
     """``(header, {name: array})`` of a file written by :func:`save_arrays_atomic`; the arrays are
     writable views of one copy of the file. A file that is not one, or whose size is not what its

@@ -48,7 +48,7 @@ import numpy as np
 
 from .body import Body
 from .estimate import WindowEnd, WorldStates, identify_estimates, sequence_planes, window_end, world_states
-from .files import load_arrays, save_arrays_atomic
+from .files import load_arrays, read_header, save_arrays_atomic
 from .motion import Motion
 from .parts import preset_from_json
 from .rotations import quat_multiply
@@ -235,12 +235,7 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
     except (OSError, ValueError):
         return None
     try:
-        if header.get("version") != FORMAT_VERSION:
-            return None
-        if key is not None and header.get("key") != key:
-            return None
-        if key is None and (stamp is None or header.get("stamp") != list(stamp) or settings is None
-                            or not str(header.get("key", "")).endswith(":" + settings_digest(settings))):
+        if not _header_matches(header, key, stamp, settings):
             return None
         arrays = {name: data[name] for name in _STATE_ARRAYS}
         planes = {name: data[f"planes_{name}"] for name in _PLANES}
@@ -267,6 +262,26 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
             or not all(np.isfinite(getattr(features, name)).all() for name in shapes):
         return None
     return features
+
+
+def _header_matches(header, key: str | None, stamp, settings: dict | None) -> bool:
+    """Whether a cache file's header is of this version and made with ``key`` (or, without one,
+    with ``settings`` from a file whose size and mtime are ``stamp``): :func:`load_features`'s rule."""
+    if not isinstance(header, dict) or header.get("version") != FORMAT_VERSION:
+        return False
+    if key is not None:
+        return header.get("key") == key
+    return stamp is not None and header.get("stamp") == list(stamp) and settings is not None \
+        and str(header.get("key", "")).endswith(":" + settings_digest(settings))
+
+
+def cache_is_current(path, stamp, settings: dict) -> bool:
+    """Whether the cache file at ``path`` was made with ``settings`` from a file whose size and mtime
+    are ``stamp``, from its header alone (cheap; :func:`load_features` still checks the arrays)."""
+    try:
+        return _header_matches(read_header(path), None, stamp, settings)
+    except (OSError, ValueError):
+        return False
 
 
 def _body_from_cache(header: dict, packed: dict) -> Body | None:

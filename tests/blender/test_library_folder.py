@@ -57,6 +57,22 @@ def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refresh
     assert load_arrays(walk_cache)[0]["name"] == WALK
 
 
+def test_worker_processes_analyse_a_new_library_and_rank_it_as_one_process_does(library, tmp_path):
+    out, alone = tmp_path / "workers.json", tmp_path / "alone.json"
+    (library / "garbage.bvh").write_text("not a bvh\n")
+    result = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--workers", "2", "--json", out)
+    assert result.returncode == 0, result.stderr
+    # garbage fails in a worker and again here; it and the other body are skipped
+    assert "4 clips (0 from the cache, 4 analysed, 3 of them by 2 processes), 2 skipped" in result.stdout
+    assert "skipped    garbage.bvh: not a BVH file" in result.stderr
+    assert len(list((library / ".assimilate-cache").glob("*.features"))) == 3
+    shutil.rmtree(library / ".assimilate-cache")
+    assert run("rank", "--library", library, "--start", "12_01_walk.bvh", "--json", alone).returncode == 0
+    assert json.loads(out.read_text())["candidates"] == json.loads(alone.read_text())["candidates"]
+    again = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--workers", "2")
+    assert "4 clips (3 from the cache, 1 analysed)" in again.stdout  # garbage is tried each time
+
+
 def test_unreadable_files_are_reported_and_the_rest_ranked(library):
     (library / "garbage.bvh").write_text("not a bvh\n")
     (library / "empty.bvh").write_text("")

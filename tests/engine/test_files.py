@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from assimilate.engine.files import load_arrays, save_arrays_atomic
+from assimilate.engine.files import load_arrays, read_header, save_arrays_atomic
 
 
 def arrays():
@@ -49,3 +49,17 @@ def test_only_numeric_arrays_are_written_and_nothing_is_left_behind(tmp_path):
     assert not list(tmp_path.iterdir())
     with pytest.raises(OSError):
         load_arrays(tmp_path / "missing.features")
+
+
+def test_the_header_alone_is_read_without_the_arrays(tmp_path):
+    path = tmp_path / "a.features"
+    save_arrays_atomic(path, {"version": 3, "stamp": [10, 20]}, arrays())
+    assert read_header(path) == {"version": 3, "stamp": [10, 20]}
+    data = path.read_bytes()
+    path.write_bytes(data[:16 + int(np.frombuffer(data[8:16], "<u8")[0])])  # the arrays cut off, the header kept
+    assert read_header(path)["stamp"] == [10, 20]
+    with pytest.raises(ValueError):
+        load_arrays(path)
+    path.write_bytes(b"PK\x03\x04" + bytes(40))
+    with pytest.raises(ValueError):
+        read_header(path)

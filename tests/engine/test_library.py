@@ -239,6 +239,22 @@ def test_a_cache_with_a_bad_body_is_rebuilt(tmp_path, change):
     assert library.load_features(path, "key-c") is None
 
 
+def test_a_cache_is_current_only_for_its_files_stamp_and_settings(tmp_path):
+    b = body()
+    settings, stamp = {"rate": 30}, [1234, 5678]
+    path = library.cache_path(tmp_path, "c.bvh", settings)
+    features = features_of(b, walk(b, states=20, seed=12), "c")
+    features = dataclasses.replace(features, key=library.cache_key("digest", settings))
+    assert not library.cache_is_current(path, stamp, settings)  # none yet
+    library.save_features(path, features, stamp)
+    assert library.cache_is_current(path, stamp, settings)
+    assert library.load_features(path, stamp=stamp, settings=settings) is not None  # the same rule
+    assert not library.cache_is_current(path, [1234, 5679], settings)  # the file was touched
+    assert not library.cache_is_current(path, stamp, {"rate": 60})
+    rewrite(path, lambda header, arrays: header.update(version=library.FORMAT_VERSION - 1))
+    assert not library.cache_is_current(path, stamp, settings)
+
+
 def test_cache_key_follows_content_and_settings(tmp_path):
     clip = tmp_path / "a.bvh"
     clip.write_text("HIERARCHY\n")
