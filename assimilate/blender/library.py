@@ -104,20 +104,17 @@ def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Libr
 
 
 def folder_features(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions(),
-                    tally: Library | None = None, progress=None, read: dict | None = None):
+                    tally: Library | None = None, read: dict | None = None):
     """The features of every .bvh file in ``folder``, in name order, one at a time (a generator: a
     library of any size is ranked holding one clip's features). Cache use and the files skipped
     are counted in ``tally``; ``read`` maps file names to features already read (not read again).
-    A bad folder raises ``ValueError`` before the first clip."""
+    A bad folder raises ``ValueError`` at the first clip asked for."""
     preset = preset or standard_preset()
-    files = library_files(folder)
     tally = tally if tally is not None else Library()
-    for done, path in enumerate(files):
+    for path in library_files(folder):
         features = read[path.name] if read and path.name in read else _read_clip(path, preset, options, tally)
         if features is not None:
             yield features
-        if progress is not None:
-            progress(done + 1, len(files))
 
 
 def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()) -> list:

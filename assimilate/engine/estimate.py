@@ -6,7 +6,8 @@ nothing propagated between segments. So h of identify's windows, (I, I, S_k, S_k
 the window's states and the body's masses and inertias, with the same finite differences as
 :mod:`kinematics` (central at the window's two middle states). The sequence's world rotations,
 joint origins and COMs are laid out once (:func:`sequence_planes`); every candidate k is then a few
-vectorised products (its world inertia and half steps made only where h is evaluated in full). The numbers equal ``transition_costs(inverse_dynamics(window)).h[:, 1]`` to 1e-9 (tested).
+vectorised products (its world inertia and half steps made only where h is evaluated in full).
+The numbers equal ``transition_costs(inverse_dynamics(window)).h[:, 1]`` to 1e-9 (tested).
 
 Used by stage 1 (:mod:`stages.identify`) on the placed source and by the motion library
 (:mod:`library`) on every cached clip, so both choose S* and S** by the same code.

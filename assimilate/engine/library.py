@@ -26,14 +26,14 @@ states placed anew for each request. The distance from G to the clip's path, and
 ``run`` would refuse the clip, is that of the bent path (:func:`stages.experiment.nearest_bend`,
 which needs the root's path only), as ``run`` decides it.
 
-Cache files (:func:`files.save_arrays_atomic`: one read, no checksum) hold :data:`FORMAT_VERSION`, a key (the
-SHA-256 of the clip file's bytes plus the analysis settings: rate, cut-off, units, bone map, preset
-and its mass), the clip's states and world quantities, and its whole :class:`body.Body`: the array
-fields packed in one integer and one float array (fixed order, shapes from the segment count), the
-names, classes and host parts in the JSON header, the preset as its exact ``Preset.to_json``
-document (read back, and validated, by ``parts.preset_from_json``). Loading gives back a Body equal
-field by field to the analysis's. A file whose version, key, arrays, shapes or preset do not match
-is rebuilt, never trusted.
+Cache files (:func:`files.save_arrays_atomic`: one read, no checksum) hold :data:`FORMAT_VERSION`,
+a key (the SHA-256 of the clip file's bytes plus the analysis settings: rate, cut-off, units, bone
+map, preset and its mass), the clip's states and world rotations, joint origins and COMs, and its
+whole :class:`body.Body`: the array fields packed in one integer and one float array (fixed order,
+shapes from the segment count), the names, classes and host parts in the JSON header, the preset
+as its exact ``Preset.to_json`` document (read back, and validated, by ``parts.preset_from_json``).
+Loading gives back a Body equal field by field to the analysis's. A file whose version, key,
+arrays, shapes or preset do not match is rebuilt, never trusted.
 """
 from __future__ import annotations
 
