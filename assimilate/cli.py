@@ -302,6 +302,8 @@ def _print_run(report: dict, out: Path, report_path: Path) -> None:
               f"cm/state, penetration {q['penetration_cm']:.1f} cm, residual peak {q['residual_force_peak_N']:.0f} N")
     for name, summary in report.get("adaptation", {}).items():
         print(f"adapt      {name:15s} " + "; ".join(summary_lines(summary)))
+    for note in report.get("notes", []):
+        print(f"note       {note}")
     print(f"wrote      {out} and {report_path}")
 
 

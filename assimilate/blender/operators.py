@@ -16,7 +16,7 @@ import bpy
 from bpy.props import StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from ..engine.parts import PresetError, load_preset
+from ..engine.parts import PresetError, load_preset, proportions_note
 from ..engine.stages.experiment import STAGES
 from . import pipeline, properties, user_presets
 
@@ -342,7 +342,8 @@ class ASSIMILATE_OT_preset_load(_PresetOperator, bpy.types.Operator):
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         properties.set_character(settings, preset)
-        self.report({"INFO"}, f"Character '{preset.name}': {preset.mass:g} kg")
+        note = proportions_note(preset)
+        self.report({"WARNING"} if note else {"INFO"}, note or f"Character '{preset.name}': {preset.mass:g} kg")
         return {"FINISHED"}
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -136,6 +137,27 @@ def preset_from_json(data: dict, *, origin: str = "preset") -> Preset:
     if not isinstance(description, str):
         raise PresetError(f"{origin}: 'description' must be a string")
     return Preset(name, mass, height, parts, description)
+
+
+PROPORTION_TOLERANCE = 0.02  # part lengths' ratios to the standard's this close count as the same proportions
+
+
+def proportions_note(preset: Preset) -> str | None:
+    """A line for people when ``preset``'s part lengths are not in the standard character's
+    proportions (their ratios to the standard's lengths more than 2 % apart, e.g. a child's
+    shorter legs); None otherwise. A character keeps the source's geometry (:meth:`Body.with_preset`:
+    its result is an Action on the source's armature): only its masses and strengths apply."""
+    standard = standard_preset()
+    ratio = {part: preset.parts[part].length / standard.parts[part].length for part in PART_NAMES}
+    typical = statistics.median(ratio.values())
+    odd = {part.rsplit("_", 1)[0] if part.endswith(("_l", "_r")) else part: r / typical
+           for part, r in ratio.items() if abs(r / typical - 1.0) > PROPORTION_TOLERANCE}
+    if not odd:
+        return None
+    what = ", ".join(f"{part} {r:.2f}" for part, r in sorted(odd.items()))
+    return (f"{preset.name}: its proportions ({what} x the standard's length, for its size) are not applied: every "
+            "character keeps the source's bones (its result is an Action on the source's armature); its masses and "
+            "strengths are")
 
 
 def load_preset(name_or_path: str | Path, preset_dir: Path = PRESET_DIR) -> Preset:

@@ -236,6 +236,7 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
         line = next(x for x in result.stdout.splitlines() if x.split()[:2] == ["adapt", name])
         assert f"objective {chose['objective_before']:.3f} -> {chose['objective_after']:.3f}" in line
         assert f"bob {chose['bob']:.2f}" in line and "legs thigh" in line
+    assert report["notes"] == []  # the paper's characters have the standard's proportions
     for key in ("s_star", "s_star_star"):
         assert key in report["identify"]
     for key in ("M_R", "M_C0", "M_C1", "M_T"):
@@ -300,3 +301,12 @@ def test_a_source_shorter_than_four_states_is_refused(tmp_path):
     result = run("--source", short, "--out", out / "x.blend")
     assert result.returncode == 2 and "at least 4" in result.stderr, result.stderr
     assert list(out.iterdir()) == []
+
+
+def test_a_character_of_other_proportions_is_told_that_they_are_not_applied(tmp_path):
+    report_path = tmp_path / "child.json"
+    result = run("--preset", "child", "--out", tmp_path / "child.blend", "--report", report_path)
+    assert result.returncode == 0, result.stderr
+    notes = json.loads(report_path.read_text())["notes"]
+    assert len(notes) == 1 and notes[0].startswith("child: its proportions (calf 0.91, thigh 0.91 x")
+    assert f"note       {notes[0]}" in result.stdout

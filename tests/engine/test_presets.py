@@ -1,11 +1,12 @@
 """Character presets: the paper's standard character, the shipped presets, and refusal of bad ones."""
+import dataclasses
 import json
 import math
 
 import pytest
 
-from assimilate.engine.parts import PART_NAMES, PRESET_DIR, PresetError, list_presets, load_preset, \
-    preset_from_json, standard_preset
+from assimilate.engine.parts import PART_NAMES, PRESET_DIR, PartParameters, PresetError, list_presets, \
+    load_preset, preset_from_json, proportions_note, standard_preset
 
 # METHOD.md, Fig. 4 of the paper: part -> (kg, share, length m). Limb rows are per side.
 FIG4 = {"head": (7.8, 0.130, 0.18), "thoracic": (14.40, 0.240, 0.27), "lumbar": (7.44, 0.124, 0.13),
@@ -203,3 +204,14 @@ def test_shipped_preset_files_are_plain_json_objects():
         data = json.loads(path.read_text(encoding="utf-8"))
         assert isinstance(data, dict) and data["name"] == path.stem
         preset_from_json(data, origin=path.name)
+
+
+def test_only_a_preset_of_other_proportions_gets_a_note_naming_its_odd_parts():
+    assert "calf 0.91, thigh 0.91" in proportions_note(load_preset("child"))  # legs x0.62, the rest x0.68
+    for name in set(list_presets()) - {"child"}:  # the others are the standard's shape at their own size
+        assert proportions_note(load_preset(name)) is None, name
+    standard = standard_preset()
+    parts = dict(standard.parts)
+    parts["upperarm_l"] = PartParameters(parts["upperarm_l"].mass_share, parts["upperarm_l"].length * 1.1)
+    note = proportions_note(dataclasses.replace(standard, name="long arm", parts=parts))
+    assert note.startswith("long arm: its proportions (upperarm 1.10 x")

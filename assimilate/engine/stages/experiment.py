@@ -19,6 +19,7 @@ from ..contact import ContactModel, sole_positions
 from ..costs import transition_costs
 from ..kinematics import forward_kinematics
 from ..motion import Motion
+from ..parts import proportions_note
 from .adapt import adapt
 from .complement import DEFAULT_BUDGET, Pace, complement
 from .compose import Composition, compose
@@ -247,6 +248,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
 
     seconds["adapt"] = {}
     report["quality"], report["range_of_motion"], report["adaptation"] = {}, {}, {}
+    report["notes"] = [note for note in (proportions_note(body.preset) for body in characters.values()) if note]
     for done, (name, body) in enumerate(characters.items()):
         clock = time.perf_counter()
         if name == "standard" and body is standard:
