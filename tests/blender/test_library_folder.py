@@ -92,5 +92,7 @@ def test_bad_library_folders_and_start_get_one_line_and_exit_2(tmp_path, library
     assert nostart.returncode == 2 and "--start clip not found" in nostart.stderr
     outside = run("rank", "--library", library, "--start", "12_01_walk.bvh:99999")
     assert outside.returncode == 2 and "outside" in outside.stderr
+    no_workers = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--workers", "0")
+    assert no_workers.returncode == 2 and "--workers must be 1 or more" in no_workers.stderr
     for r in (missing, empty, nostart, outside):
         assert len(r.stderr.strip().splitlines()) == 1
