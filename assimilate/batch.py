@@ -117,7 +117,8 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
         stale = blender_library.stale_files(args.library, preset, options)
         if len(stale) > 1:
             processes = min(workers, len(stale))
-            analysed = cache_in_parallel(stale, preset, options, processes)
+            cache_in_parallel(stale, preset, options, processes)
+            analysed = len(set(stale) - set(blender_library.stale_files(args.library, preset, options)))
     candidates, tally, other, reference, start = blender_library.rank_folder(args.library, reference_path, frame,
                                                                              offset, preset, options)
     tally.hits, tally.misses = tally.hits - analysed, tally.misses + analysed  # read from the cache the workers made
@@ -283,18 +284,17 @@ def cache_task_here(task: dict) -> dict:
     return {"status": "ok", "hits": tally.hits, "misses": tally.misses, "skipped": tally.skipped}
 
 
-def cache_in_parallel(paths, preset, options, workers: int) -> int:
+def cache_in_parallel(paths, preset, options, workers: int) -> None:
     """Analyse and cache library files in ``workers`` fresh processes at once (a library's first
-    read is mostly Blender's BVH importer, about a second a clip, one core each): how many were
-    analysed and cached. A file a process could not analyse is left as it was (the reading that
-    follows analyses it again, and reports why it fails)."""
+    read is mostly Blender's BVH importer, about a second a clip, one core each). A file a process
+    could not analyse or cache is left as it was (the reading that follows analyses it again, and
+    reports why it fails)."""
     from dataclasses import asdict
 
     tasks = [{"kind": "cache", "files": [str(p) for p in paths[n::workers]], "preset": preset.to_json(exact=True),
               "options": asdict(options)} for n in range(workers) if paths[n::workers]]
     with concurrent.futures.ThreadPoolExecutor(max_workers=len(tasks)) as pool:  # each thread waits on one process
-        results = [result for result, _ in pool.map(_spawn, tasks) if result is not None and result["status"] == "ok"]
-    return sum(r["misses"] - len(r["skipped"]) for r in results)
+        list(pool.map(_spawn, tasks))
 
 
 def _task_main() -> int:

@@ -74,9 +74,9 @@ def bench_rank(count: int, repeats: int) -> dict:
               f"{build_s:.1f} s, {len(tally.skipped)} skipped")
         shutil.rmtree(folder / ".assimilate-cache")
         clock = time.perf_counter()
-        analysed = cache_in_parallel(blender_library.stale_files(folder, preset, options), preset, options, 2)
+        cache_in_parallel(blender_library.stale_files(folder, preset, options), preset, options, 2)
         parallel_s = time.perf_counter() - clock
-        assert analysed == count, analysed
+        assert not blender_library.stale_files(folder, preset, options)
         print(f"  first read with 2 worker processes (rank --workers 2): {parallel_s:.1f} s "
               f"({build_s / parallel_s:.2f} x faster)")
         times, load_times = [], []
