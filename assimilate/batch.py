@@ -99,6 +99,23 @@ def parse_start(text: str, library_dir) -> tuple:
 # rank
 
 
+class ReadingProgress:
+    """What reading a library does, on ``stream``: on a terminal one line kept up to date (the
+    clips read so far); otherwise a line per clip analysed (each takes about a second; those read
+    from the cache are too many and too quick to list)."""
+
+    def __init__(self, stream=sys.stderr):
+        self.stream = stream
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def __call__(self, done: int, total: int, name: str, analysed: bool) -> None:
+        if self.tty:
+            self.stream.write(f"\r\x1b[Kreading    {done}/{total} clips: {name}" + ("\n" if done == total else ""))
+        elif analysed:
+            self.stream.write(f"analysed   {name} ({done}/{total})\n")
+        self.stream.flush()
+
+
 def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
     """Rank the library (read through its cache, one clip at a time) for the reference:
     ``(candidates, tally, skipped, reference, start)``."""
@@ -117,10 +134,12 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
         stale = blender_library.stale_files(args.library, preset, options)
         if len(stale) > 1:
             processes = min(workers, len(stale))
+            print(f"analysing  {len(stale)} clips not cached yet, in {processes} processes", file=err, flush=True)
             cache_in_parallel(stale, preset, options, processes)
             analysed = len(set(stale) - set(blender_library.stale_files(args.library, preset, options)))
     candidates, tally, other, reference, start = blender_library.rank_folder(args.library, reference_path, frame,
-                                                                             offset, preset, options)
+                                                                             offset, preset, options,
+                                                                             ReadingProgress(err))
     tally.hits, tally.misses = tally.hits - analysed, tally.misses + analysed  # read from the cache the workers made
     skipped = tally.skipped + other
     by = f", {analysed} of them by {processes} processes" if processes else ""

@@ -104,15 +104,20 @@ def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Libr
 
 
 def folder_features(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions(),
-                    tally: Library | None = None, read: dict | None = None):
+                    tally: Library | None = None, read: dict | None = None, progress=None):
     """The features of every .bvh file in ``folder``, in name order, one at a time (a generator: a
     library of any size is ranked holding one clip's features). Cache use and the files skipped
-    are counted in ``tally``; ``read`` maps file names to features already read (not read again).
-    A bad folder raises ``ValueError`` at the first clip asked for."""
+    are counted in ``tally``; ``read`` maps file names to features already read (not read again);
+    ``progress(done, total, name, analysed)`` is called after each file (``analysed``: it was not
+    in the cache). A bad folder raises ``ValueError`` at the first clip asked for."""
     preset = preset or standard_preset()
     tally = tally if tally is not None else Library()
-    for path in library_files(folder):
+    files = library_files(folder)
+    for done, path in enumerate(files, start=1):
+        misses = tally.misses
         features = read[path.name] if read and path.name in read else _read_clip(path, preset, options, tally)
+        if progress is not None:
+            progress(done, len(files), path.name, tally.misses > misses)
         if features is not None:
             yield features
 
@@ -144,11 +149,12 @@ def cache_files(paths, preset: Preset | None = None, options: AnalysisOptions = 
 
 
 def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = None,
-                options: AnalysisOptions = AnalysisOptions()) -> tuple:
+                options: AnalysisOptions = AnalysisOptions(), progress=None) -> tuple:
     """Rank the library ``folder`` for I = ``frame`` (None: the first) of the clip ``reference_path``
     (one of the library's, or another file) and G = I moved by ``offset``, reading one clip at a
     time: ``(candidates, tally, other, reference, start)``; ``tally`` the cache use and the clips
-    that could not be read, ``other`` the clips of another body structure (name, reason)."""
+    that could not be read, ``other`` the clips of another body structure (name, reason).
+    ``progress``: as :func:`folder_features`'s."""
     preset = preset or standard_preset()
     folder, reference_path, tally = Path(folder), Path(reference_path), Library()
     read = {}
@@ -162,7 +168,7 @@ def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = N
         reference = bvh_features(reference_path, preset, options, key)
     start = reference.state(reference.state_index(frame))
     other = []
-    clips = with_structure(folder_features(folder, preset, options, tally, read=read), reference, other)
+    clips = with_structure(folder_features(folder, preset, options, tally, read, progress), reference, other)
     return engine_library.rank(clips, start, tuple(offset)), tally, other, reference, start
 
 

@@ -35,6 +35,8 @@ def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refresh
     first = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json", out)
     assert first.returncode == 0, first.stderr
     assert "3 clips (0 from the cache, 3 analysed)" in first.stdout
+    assert "analysed   01_01_jumps_trimmed.bvh (1/3)" in first.stderr  # a line per clip analysed in the stream
+    assert f"analysed   {WALK} (3/3)" in first.stderr
     ranking = json.loads(out.read_text())
     assert ranking["candidates"][0]["name"] == "12_01_walk.bvh" and ranking["candidates"][0]["rank"] == 1
     assert all("h(I, S*)" in c["why"] and "reuses" in c["why"] for c in ranking["candidates"])
@@ -42,7 +44,7 @@ def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refresh
     cache = sorted((library / ".assimilate-cache").glob("*.features"))
     assert len(cache) == 3
     second = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json", out)
-    assert "3 clips (3 from the cache, 0 analysed)" in second.stdout
+    assert "3 clips (3 from the cache, 0 analysed)" in second.stdout and "analysed   " not in second.stderr
     assert json.loads(out.read_text())["candidates"] == ranking["candidates"]  # the cache gives the same answer
     # a changed file is analysed again (its cache entry rewritten), an unchanged one is a hit
     text = (library / "01_01_jumps_trimmed.bvh").read_text()
