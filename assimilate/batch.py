@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from .engine.files import write_atomic
 
 REPORT_VERSION = 1
 SCHEDULER_TIMEOUT = 10.0  # s to reach a Dask scheduler
@@ -499,15 +500,7 @@ def command_batch(args) -> int:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w") as file:
-            file.write(text)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
+    write_atomic(path, lambda file: file.write(text.encode()))
 
 
 if __name__ == "__main__":

@@ -10,10 +10,12 @@ import numpy as np
 
 ARRAYS_MAGIC = b"ASSIMARR"  # then the JSON document's length (uint64, little-endian), the document, the data
 _ALIGN = 64  # bytes: the data and every array in it start on a multiple of this
+_HEAD = len(ARRAYS_MAGIC) + 8  # the magic word and the JSON document's length
 
 
-def _write_atomic(path, suffix: str, write) -> None:
-    """``write(file)`` into a temporary file in ``path``'s folder, renamed to ``path`` at the end."""
+def write_atomic(path, write, suffix: str = ".part") -> None:
+    """``write(file)`` (a binary file) into a temporary file in ``path``'s folder, renamed to
+    ``path`` at the end: a reader sees the old file or the whole new one, never half of one."""
     path = Path(path)
     handle, temporary = tempfile.mkstemp(suffix=suffix, dir=path.parent)
     os.close(handle)
@@ -28,7 +30,7 @@ def _write_atomic(path, suffix: str, write) -> None:
 
 def save_npz_atomic(path, arrays: dict, *, compressed: bool = False) -> None:
     """Write ``arrays`` to ``path`` (.npz) through a temporary file in the same folder, renamed at the end."""
-    _write_atomic(path, ".npz.part", lambda file: (np.savez_compressed if compressed else np.savez)(file, **arrays))
+    write_atomic(path, lambda file: (np.savez_compressed if compressed else np.savez)(file, **arrays), ".npz.part")
 
 
 def _padded(size: int) -> int:
@@ -53,33 +55,41 @@ def save_arrays_atomic(path, header: dict, arrays: dict) -> None:
         table.append([name, value.dtype.str, list(value.shape), offset])
         offset += _padded(value.nbytes)
     document = json.dumps({"header": header, "arrays": table}).encode()
-    start = _padded(len(ARRAYS_MAGIC) + 8 + len(document))
-    document = document.ljust(start - len(ARRAYS_MAGIC) - 8)
+    document = document.ljust(_padded(_HEAD + len(document)) - _HEAD)
 
     def write(file) -> None:
-        file.write(ARRAYS_MAGIC + np.uint64(len(document)).astype("<u8").tobytes() + document)
+        file.write(ARRAYS_MAGIC + len(document).to_bytes(8, "little") + document)
         for value in arrays.values():
             file.write(value.tobytes())
             file.write(b"\0" * (_padded(value.nbytes) - value.nbytes))
 
-    _write_atomic(path, ".part", write)
+    write_atomic(path, write)
+
+
+def _document_length(start: bytes, path) -> int:
+    """The JSON document's length, from a file's first :data:`_HEAD` bytes (``ValueError`` if the
+    file is not an arrays file)."""
+    if len(start) < _HEAD or start[:len(ARRAYS_MAGIC)] != ARRAYS_MAGIC:
+        raise ValueError(f"{path}: not an arrays file")
+    return int.from_bytes(start[len(ARRAYS_MAGIC):_HEAD], "little")
+
+
+def _document(raw: bytes, path) -> tuple:
+    """``(header, table)`` of a file's JSON document (``ValueError`` if it is not one)."""
+    try:
+        document = json.loads(raw.decode())
+        return document["header"], list(document["arrays"])
+    except (KeyError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: unreadable table ({error})") from None
 
 
 def read_header(path) -> dict:
     """The header of a file written by :func:`save_arrays_atomic`, reading nothing else (its arrays
     are not checked: :func:`load_arrays` does that). ``ValueError`` if it is not one; ``OSError``
     if it cannot be read."""
-    head = len(ARRAYS_MAGIC) + 8
     with open(path, "rb") as file:
-        start = file.read(head)
-        if len(start) < head or start[:len(ARRAYS_MAGIC)] != ARRAYS_MAGIC:
-            raise ValueError(f"{path}: not an arrays file")
-        length = int(np.frombuffer(start, "<u8", 1, len(ARRAYS_MAGIC))[0])
-        document = file.read(length)
-    try:
-        return json.loads(document.decode())["header"]
-    except (KeyError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path}: unreadable table ({error})") from None
+        length = _document_length(file.read(_HEAD), path)
+        return _document(file.read(length), path)[0]
 
 
 def load_arrays(path) -> tuple:
@@ -90,25 +100,21 @@ def load_arrays(path) -> tuple:
         data = np.empty(os.fstat(file.fileno()).st_size, np.uint8)  # not zeroed: the read fills it
         if file.readinto(data) != len(data):
             raise ValueError(f"{path}: changed while being read")
-    head = len(ARRAYS_MAGIC) + 8
-    if len(data) < head or data[:len(ARRAYS_MAGIC)].tobytes() != ARRAYS_MAGIC:
-        raise ValueError(f"{path}: not an arrays file")
-    length = int(data[len(ARRAYS_MAGIC):head].view("<u8")[0])
-    if length > len(data) - head:
+    length = _document_length(data[:_HEAD].tobytes(), path)
+    if length > len(data) - _HEAD:
         raise ValueError(f"{path}: cut short")
+    header, table = _document(data[_HEAD:_HEAD + length].tobytes(), path)
+    start, arrays = _HEAD + length, {}
     try:
-        document = json.loads(data[head:head + length].tobytes().decode())
-        header, table = document["header"], document["arrays"]
-        start, arrays = head + length, {}
         for name, dtype, shape, offset in table:
             dtype, shape, at = np.dtype(dtype), tuple(int(n) for n in shape), start + int(offset)
             size = int(np.prod(shape)) * dtype.itemsize
             if dtype.kind not in "biuf" or min(shape, default=0) < 0 or at < start or at + size > len(data):
                 raise ValueError(f"{path}: array '{name}' lies outside the file")
             arrays[str(name)] = data[at:at + size].view(dtype).reshape(shape)
-        end = start + sum(_padded(a.nbytes) for a in arrays.values())
-    except (KeyError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
+    except TypeError as error:  # a table row that is not [name, dtype, shape, offset]
         raise ValueError(f"{path}: unreadable table ({error})") from None
+    end = start + sum(_padded(a.nbytes) for a in arrays.values())
     if end != len(data):
         raise ValueError(f"{path}: {len(data)} bytes where its table says {end}")
     return header, arrays
