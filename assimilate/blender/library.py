@@ -70,11 +70,16 @@ def bvh_features(path, preset: Preset, options: AnalysisOptions, key: str) -> en
         _remove(obj)
 
 
+def _cache_file(path: Path, settings: dict) -> Path:
+    """Where a library file's features are cached (its folder's cache, these settings)."""
+    return engine_library.cache_path(path.parent / engine_library.CACHE_DIR, path.name, settings)
+
+
 def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Library):
     """One .bvh file's features, from the cache where it is valid, else analysed and cached; None
     if the file cannot be read (the reason goes to ``tally.skipped``; hits and misses are counted)."""
     settings = analysis_settings(preset, options)
-    where = engine_library.cache_path(path.parent / engine_library.CACHE_DIR, path.name, settings)
+    where = _cache_file(path, settings)
     try:
         stamp = engine_library.file_stamp(path)
         features = engine_library.load_features(where, stamp=stamp, settings=settings)  # unchanged since cached
@@ -129,9 +134,9 @@ def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions =
     settings = analysis_settings(preset or standard_preset(), options)
     stale = []
     for path in library_files(folder):
-        where = engine_library.cache_path(path.parent / engine_library.CACHE_DIR, path.name, settings)
         try:
-            current = engine_library.cache_is_current(where, engine_library.file_stamp(path), settings)
+            current = engine_library.cache_is_current(_cache_file(path, settings), engine_library.file_stamp(path),
+                                                      settings)
         except OSError:
             current = False
         if not current:
