@@ -292,16 +292,15 @@ def run_task(task: dict) -> dict:
 
 
 def cache_task_here(task: dict) -> dict:
-    """Analyse and cache some files of a library in this process (needs bpy): the cache use."""
+    """Analyse and cache some files of a library in this process (needs bpy)."""
     from .blender import library as blender_library
     from .blender.bvh import new_empty_scene
     from .blender.clips import AnalysisOptions
     from .engine.parts import preset_from_json
 
     new_empty_scene()
-    tally = blender_library.cache_files(task["files"], preset_from_json(task["preset"]),
-                                        AnalysisOptions(**task["options"]))
-    return {"status": "ok", "hits": tally.hits, "misses": tally.misses, "skipped": tally.skipped}
+    blender_library.cache_files(task["files"], preset_from_json(task["preset"]), AnalysisOptions(**task["options"]))
+    return {"status": "ok"}  # what was cached is read from the cache afterwards, not from here
 
 
 def cache_in_parallel(paths, preset, options, workers: int) -> None:

@@ -144,13 +144,12 @@ def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions =
     return stale
 
 
-def cache_files(paths, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()) -> Library:
-    """Analyse and cache the features of ``paths`` (library files) where their cache is not valid:
-    the cache use and the files skipped (the features are not kept)."""
-    tally = Library()
+def cache_files(paths, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()) -> None:
+    """Analyse and cache the features of ``paths`` (library files) where their cache is not valid
+    (the features are not kept; a file that cannot be read is left for the reading to report)."""
+    preset, tally = preset or standard_preset(), Library()
     for path in paths:
-        _read_clip(Path(path), preset or standard_preset(), options, tally)
-    return tally
+        _read_clip(Path(path), preset, options, tally)
 
 
 def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = None,
