@@ -92,14 +92,14 @@ def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_sourc
 
 
 def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_them():
-    from assimilate.engine.stages.adapt import _legs
+    from assimilate.engine.stages.legs import legs_of
     analysis, _, _, generation = experiment()
     body = analysis.body
     standard = generation.adapted["standard"]
     planted = Evaluator(body, generation.contact).dynamics(standard).planted.all(axis=-1)  # (T, 2) whole soles down
     _, frames, standard_position = forward_kinematics(body, standard)
     reference = sole_positions(body, standard_position, frames)  # (T, 2, 3, 3)
-    legs = _legs(body, frames, standard_position)
+    legs = legs_of(body, frames, standard_position)
     assert len(legs) == 2 and planted.sum() > 20  # the walk's feet are down most of the time
     for name in ("strong-muscles", "weak-segments"):
         motion = generation.adapted[name]
@@ -119,13 +119,13 @@ def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_th
 
 @pytest.mark.parametrize("path", [WALK, "12_01_walk.bvh"])
 def test_adapted_knees_never_fold_further_back_than_the_capture(path):
-    from assimilate.engine.stages.adapt import _legs, knee_flexion
+    from assimilate.engine.stages.legs import knee_flexion, legs_of
     if isinstance(path, str):
         path = require_clip("cmu", path)
     analysis, _, _, generation = experiment(path, offset=(0.0, 3.0 if path == WALK else 2.0, 0.0))
     body, standard = analysis.body, generation.composition.motion
     _, frames, position = forward_kinematics(body, standard)
-    legs = _legs(body, frames, position)
+    legs = legs_of(body, frames, position)
     assert len(legs) == 2
     def flexion(motion):  # (2, T) degrees
         quat, _, position = forward_kinematics(body, motion)

@@ -316,7 +316,7 @@ def test_a_stronger_part_never_moves_less_and_a_weaker_one_never_more():
 def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.rotations import matrix_to_quat
-    from assimilate.engine.stages.adapt import _flexion_to_take, _legs, _solve_legs, knee_flexion
+    from assimilate.engine.stages.legs import flexion_to_take, knee_flexion, legs_of, solve_legs
     b = body()
     motion = still(b, 10)
     calf = next(s for s in range(b.segment_count)
@@ -326,7 +326,7 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     rotation[5:, calf] = rotvec_to_quat(np.array([-0.023, 0.0, 0.0]))  # overextended by 1.3 degrees, as captures are
     motion = Motion(motion.dt, motion.root_position, rotation)
     quat, frames, position = forward_kinematics(b, motion)
-    legs = [leg for leg in _legs(b, frames, position) if leg.calf == calf]
+    legs = [leg for leg in legs_of(b, frames, position) if leg.calf == calf]
     assert len(legs) == 1
     leg = legs[0]
 
@@ -338,7 +338,7 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     for drop in (0.0, 0.03):  # the hip as it is, and lower: the leg must bend about 20 degrees more
         lowered = Motion(motion.dt, motion.root_position - [0.0, 0.0, drop], rotation)
         q, _, p = forward_kinematics(b, lowered)
-        solved = _solve_legs(b, [leg], matrix_to_quat(b.rest_rotation), rotation[None], q[None], p[None],
+        solved = solve_legs(b, [leg], matrix_to_quat(b.rest_rotation), rotation[None], q[None], p[None],
                              target, {0: np.ones(10)}, {0: knee_flexion(b, [leg], quat, position)[0]})[0]
         q, _, p = forward_kinematics(b, Motion(motion.dt, lowered.root_position, solved))
         np.testing.assert_allclose(p[:, leg.foot], position[:, leg.foot], atol=1e-6)  # the ankle where it was
@@ -349,7 +349,7 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
             assert np.all(bent > 15.0)  # forward, not overextended by as much
     # the flexion chosen is continuous in how far the knee must bend (no jump through straight)
     needed = np.linspace(0.0, 0.5, 501)
-    chosen = _flexion_to_take(needed, np.full_like(needed, -0.023))
+    chosen = flexion_to_take(needed, np.full_like(needed, -0.023))
     assert np.max(np.abs(np.diff(chosen))) < 0.01 and chosen[0] == 0.0 and chosen[-1] > 0.49
 
 
@@ -452,7 +452,8 @@ def test_the_bend_is_found_exactly_as_if_every_bend_of_the_whole_path_were_tried
 def test_a_wider_calf_swing_never_takes_a_knee_further_past_straight_than_the_capture():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.parts import PART_NAMES
-    from assimilate.engine.stages.adapt import VARIABLES, _legs, adaptation_problem, knee_flexion
+    from assimilate.engine.stages.adapt import VARIABLES, adaptation_problem
+    from assimilate.engine.stages.legs import knee_flexion, legs_of
     b = body()
     motion = still(b, 30)
     rotation = motion.rotation.copy()
@@ -462,7 +463,7 @@ def test_a_wider_calf_swing_never_takes_a_knee_further_past_straight_than_the_ca
         rotation[:, calf] = rotvec_to_quat(np.stack((flexion, 0 * flexion, 0 * flexion), -1))
     motion = Motion(motion.dt, motion.root_position + [0.0, 0.0, 0.5], rotation)  # in the air: the legs swing free
     quat, frames, position = forward_kinematics(b, motion)
-    legs = _legs(b, frames, position)
+    legs = legs_of(b, frames, position)
     assert len(legs) == 2
     captured = knee_flexion(b, legs, quat, position)  # (2, T)
     assert captured.min() < np.radians(-1.0)

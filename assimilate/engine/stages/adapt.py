@@ -28,7 +28,7 @@ Choices (docs/MODEL.md):
   scaled leg's own path (halfway) back to the next foothold (a cosine over the whole swing): the
   knee bends about the plane of thigh and shank until hip and ankle are as far apart as needed
   (always the way the knee bends: a captured knee overextended by a degree that must bend bends
-  forward, see :func:`_flexion_to_take`), then the leg turns about the hip by the least rotation onto
+  forward, see :func:`.legs.flexion_to_take`), then the leg turns about the hip by the least rotation onto
   the point; the toes go with the foot. A leg's amplitudes therefore shape its swing; its stance
   follows the pelvis, the bob and the surge. The feet keep M_T's contacts too: the ground
   reaction of every candidate is shared among the sole points M_T has planted (detecting them
@@ -69,13 +69,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body import Body
-from ..contact import sole_positions
 from ..costs import transition_costs
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import AXIAL_PARTS, LIMB_PARTS, PART_NAMES
 from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
-    quat_rotate, quat_to_rotvec, rotvec_to_quat
+    quat_to_rotvec, rotvec_to_quat
+from .legs import ik_flexion, legs_of, solve_legs
 from .transitions import Evaluator
 
 SMOOTHING = 0.5        # of the normalised residual (a load over its reference): smooth near the optimum
@@ -94,7 +94,6 @@ SINK_TOLERANCE = 1.5e-3  # m: no step may push a sole point deeper below the flo
 SMOOTH_SECONDS = 0.3   # the root's height and rotation are scaled about paths low-passed this much (Gaussian sigma)
 BOB, SURGE = len(PART_NAMES), len(PART_NAMES) + 1  # the root's variables, after the parts' amplitudes
 VARIABLES = len(PART_NAMES) + 2
-HINGE_SHARE = 0.02     # a knee bends about its plane's normal, plus this much of its hinge (for a straight leg)
 
 
 @dataclass(frozen=True)
@@ -257,151 +256,6 @@ def variable_bounds(standard: Body, character: Body) -> tuple:
     return low, high
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.maximum(norm, 1e-12)
-
-
-@dataclass(frozen=True)
-class _Leg:
-    """One leg's chain: the top segments of thigh, calf and foot (their joint origins are hip,
-    knee and ankle), their parents, the foot's index in ``planted`` and the knee's hinge axis in
-    the frame of the calf's parent (from M_T, for a leg too straight to say which way it bends)."""
-
-    side: int
-    thigh: int
-    calf: int
-    foot: int
-    hinge: np.ndarray
-    toes: np.ndarray  # the foot's other segments (toes): their rotations go to M_T's with the foot's
-
-
-def _legs(body: Body, rotation_frames: np.ndarray, position: np.ndarray) -> list:
-    """The legs of ``body`` whose thigh, calf and foot parts form a chain (M_T's world frames
-    ``(T, B, 3, 3)`` and joint origins ``(T, B, 3)`` give each knee's hinge)."""
-    legs = []
-    host, parents = body.host_part, body.parents
-    for side, suffix in enumerate(("_l", "_r")):
-        def top(part, parent_part):
-            tops = [b for b in range(body.segment_count)
-                    if host[b] == part + suffix and parents[b] >= 0 and host[parents[b]] == parent_part]
-            return tops[0] if len(tops) == 1 else None
-        thigh = top("thigh", "pelvis")
-        calf = top("calf", "thigh" + suffix)
-        foot = top("foot", "calf" + suffix)
-        if None in (thigh, calf, foot):
-            continue
-        hip, knee, ankle = position[:, thigh], position[:, calf], position[:, foot]
-        normal = np.cross(knee - hip, ankle - knee)  # (T, 3), longer the more the knee bends
-        local = np.einsum("tji,tj->i", rotation_frames[:, parents[calf]], normal)
-        if np.linalg.norm(local) < 1e-9:
-            continue  # a leg that never bends: nothing to say how it would
-        toes = np.array([b for b in range(body.segment_count) if host[b] == "foot" + suffix and b != foot], int)
-        legs.append(_Leg(side, thigh, calf, foot, local / np.linalg.norm(local), toes))
-    return legs
-
-
-def knee_flexion(body: Body, legs: list, quat: np.ndarray, position: np.ndarray) -> np.ndarray:
-    """``(len(legs), ..., T)`` rad: how far each leg's knee is bent the way it bends (< 0:
-    overextended), from world quaternions and joint origins ``(..., T, B, 4 | 3)``."""
-    out = []
-    for leg in legs:
-        v, u = position[..., leg.calf, :] - position[..., leg.thigh, :], \
-            position[..., leg.foot, :] - position[..., leg.calf, :]
-        hinge = quat_rotate(quat[..., body.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
-        out.append(np.arctan2(np.sum(np.cross(v, u) * hinge, -1), np.sum(v * u, -1)))
-    return np.array(out)
-
-
-def _knee_plane(body: Body, leg: _Leg, quat: np.ndarray, position: np.ndarray) -> tuple:
-    """The knee's geometry the leg IK bends it in, from world quaternions and joint origins
-    ``(..., T, B, 4 | 3)``: thigh ``v`` and shank ``u`` (hip to knee, knee to ankle), the unit
-    normal ``n`` it bends about (the plane of thigh and shank turned to the side the knee bends to,
-    plus :data:`HINGE_SHARE` of the hinge, for a leg too straight to have a plane), the shank's part
-    ``along`` it, and ``(a, b)``: the knee's flexion is ``-arctan2(b, a)``."""
-    v = position[..., leg.calf, :] - position[..., leg.thigh, :]
-    u = position[..., leg.foot, :] - position[..., leg.calf, :]
-    hinge = quat_rotate(quat[..., body.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
-    hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
-    plane = np.cross(v, u)  # turned to the side the knee bends to, even where it is overextended
-    plane *= np.where(np.sum(plane * hinge, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-    n = _unit(plane + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
-              * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
-    along = np.sum(n * u, axis=-1, keepdims=True) * n
-    across = u - along
-    return v, u, n, along, np.sum(v * across, axis=-1), np.sum(v * np.cross(n, across), axis=-1)
-
-
-def _flexion_to_take(needed: np.ndarray, captured: np.ndarray) -> np.ndarray:
-    """The knee's new flexion (rad; 0 straight, > 0 bent the way the knee bends), given how far it
-    must be from straight to put hip and ankle as far apart as needed (``needed`` >= 0, either
-    way) and its flexion in the capture (M_T's, ``captured``). A knee the capture bends bends to
-    ``needed``. One the capture overextends by h (captures have a degree or two) stays overextended
-    while the leg must be no shorter (``-needed``: as captured where the distance is as captured),
-    and where the leg must shorten it bends forward through straight, reaching ``needed`` at 3 h
-    (between, hip and ankle are up to a fraction of a millimetre off). Taking the smaller turn
-    instead folds it the wrong way by as much as it should bend. The capture's flexion, not the
-    candidate's, says how far a knee may overextend: a calf's amplitude above 1 scales a nearly
-    straight knee's deviation from its (bent) mean pose past straight, further than it ever went."""
-    over = np.maximum(-captured, 0.0)
-    through = np.minimum(-over + 2.0 * (needed - over), needed)  # continuous: -h at h, needed from 3 h
-    return np.where(needed <= over, -needed, through)
-
-
-def _solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
-                position: np.ndarray, target: dict, weight: dict, captured: dict) -> np.ndarray:
-    """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
-    goes ``weight`` (per leg, ``(T,)``) of the way from where the candidate (world quaternions
-    ``quat`` and joint origins from its forward kinematics) has it to ``target`` (M_T's
-    ankle position ``(T, 3)``, foot world rotation ``(T, 4)`` and toe rotations ``(T, n, 4)``):
-    the knee bends about its hinge until hip and ankle are as far apart as needed (as near as it
-    can, and no further past straight than ``captured``, M_T's knee flexion ``(T,)`` rad per leg,
-    has it: :func:`_flexion_to_take`), the leg then turns about the hip (the least rotation) onto
-    the point, and the foot's
-    world rotation and its toes' go the same share of the way to M_T's. Where ``weight`` is 1 and
-    the hip is near enough, the foot is exactly where and as M_T has it."""
-    out = rotation.copy()
-    parents = body.parents
-    for leg in legs:
-        w = weight[leg.side][:, None]
-        goal_ankle, goal_foot, goal_toes = target[leg.side]
-        hip, knee, ankle = position[..., leg.thigh, :], position[..., leg.calf, :], position[..., leg.foot, :]
-        aim = ankle + w * (goal_ankle - ankle)
-        # the knee: about the plane's normal (the hinge where the leg is nearly straight), by the
-        # angle that makes |hip -> ankle| = |hip -> aim|
-        v, u, n, along, a, b = _knee_plane(body, leg, quat, position)
-        wanted = 0.5 * (np.sum((aim - hip) ** 2, axis=-1) - np.sum(v * v, axis=-1) - np.sum(u * u, axis=-1)) \
-            - np.sum(v * along, axis=-1)
-        size = np.maximum(np.hypot(a, b), 1e-12)
-        phase, spread = np.arctan2(b, a), np.arccos(np.clip(wanted / size, -1.0, 1.0))
-        # the knee is straight at a turn of `phase`, so its flexion now is -phase; it may stay as far
-        # past straight as both it and M_T are
-        angle = (_flexion_to_take(spread, np.maximum(captured[leg.side], -phase)) + phase + np.pi) % (2 * np.pi) - np.pi
-        bend = np.concatenate((np.cos(0.5 * angle)[..., None], n * np.sin(0.5 * angle)[..., None]), axis=-1)
-        bent = knee + quat_rotate(bend, u)
-        # the leg about the hip: the least rotation taking the bent ankle onto the aim
-        e1, e2 = _unit(bent - hip), _unit(aim - hip)
-        swing = quat_normalize(np.concatenate(((1.0 + np.sum(e1 * e2, -1))[..., None], np.cross(e1, e2)), -1))
-        # back to rotations relative to each parent (world = parent * rest * rotation)
-        frame = quat_multiply(quat[..., parents[leg.thigh], :], rest[leg.thigh])
-        out[..., leg.thigh, :] = quat_multiply(quat_multiply(quat_conjugate(frame), quat_multiply(swing, frame)),
-                                               rotation[..., leg.thigh, :])
-        frame = quat_multiply(quat[..., parents[leg.calf], :], rest[leg.calf])
-        out[..., leg.calf, :] = quat_multiply(quat_multiply(quat_conjugate(frame), quat_multiply(bend, frame)),
-                                              rotation[..., leg.calf, :])
-        moved = quat_multiply(swing, bend)
-        foot = quat_multiply(moved, quat[..., leg.foot, :])
-        goal = goal_foot * np.where(np.sum(goal_foot * foot, -1, keepdims=True) < 0, -1.0, 1.0)
-        foot = quat_normalize(foot + w * (goal - foot))
-        frame = quat_multiply(quat_multiply(moved, quat[..., parents[leg.foot], :]), rest[leg.foot])
-        out[..., leg.foot, :] = quat_multiply(quat_conjugate(frame), foot)
-        if leg.toes.size:
-            toes = rotation[..., leg.toes, :]
-            goal = goal_toes * np.where(np.sum(goal_toes * toes, -1, keepdims=True) < 0, -1.0, 1.0)
-            out[..., leg.toes, :] = quat_normalize(toes + w[..., None] * (goal - toes))
-    return out
-
-
 @dataclass(frozen=True)
 class _Problem:
     """The adaptation objective in pieces (see :func:`adaptation_problem`).
@@ -463,15 +317,12 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
 
     quat0, frames0, position0 = forward_kinematics(body, motion)
-    legs = _legs(body, frames0, position0)
+    legs = legs_of(body, frames0, position0)
     rest = matrix_to_quat(body.rest_rotation)
     planted = std_dyn.planted.any(axis=-1)  # (T, 2) feet down in M_T
     stance = {leg.side: stance_weight(planted[:, leg.side]) for leg in legs}
     target = {leg.side: (position0[:, leg.foot], quat0[:, leg.foot], motion.rotation[:, leg.toes]) for leg in legs}
-    captured = {}  # M_T's knee flexion (T,) rad per leg, as the leg IK measures it
-    for leg in legs:
-        *_, a, b = _knee_plane(body, leg, quat0, position0)
-        captured[leg.side] = -np.arctan2(b, a)
+    captured = ik_flexion(body, legs, quat0, position0)  # M_T's knee flexion (T,) rad per leg
     part_segments = [np.flatnonzero(part_of == p) for p in range(len(PART_NAMES))]
     blocks = {}  # (part, amplitude) -> the part's segment rotations (T, n, 4): nudges change one part
 
@@ -495,7 +346,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         root's bob and surge), ramped to 1 at I and G.
 
         The root's deviation from its route is scaled, vertically by the bob and horizontally by
-        the surge; the legs then reach for M_T's footholds (see :func:`_solve_legs`).
+        the surge; the legs then reach for M_T's footholds (see :func:`.legs.solve_legs`).
         """
         amplitude = np.asarray(amplitude, float)
         n = len(amplitude)
@@ -509,7 +360,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         moved = np.flatnonzero(~unchanged)
         if moved.size and legs:
             quat, _, position = forward_kinematics(body, Motion(dt, new_root[moved], rotation[moved]))
-            rotation[moved] = _solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance, captured)
+            rotation[moved] = solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance, captured)
         return Motion(dt, new_root, rotation)
 
     def all_terms(amplitude: np.ndarray) -> np.ndarray:
