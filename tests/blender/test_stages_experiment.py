@@ -27,8 +27,8 @@ HIPS_AND_LEGS = LEGS + ("pelvis",)
 _cache = {}
 
 
-def experiment(path=WALK, offset=(0.0, 3.0, 0.0)):
-    key = (str(path), offset)
+def experiment(path=WALK, offset=(0.0, 3.0, 0.0), presets=("strong-muscles", "weak-segments")):
+    key = (str(path), offset, presets)
     if key not in _cache:
         new_empty_scene()
         _, analysis = analyse_bvh(path, load_preset("standard"))
@@ -36,7 +36,7 @@ def experiment(path=WALK, offset=(0.0, 3.0, 0.0)):
         start = take(analysis.motion, 0)
         goal = goal_from_offset(body, start, offset)
         characters = {"standard": body}
-        for name in ("strong-muscles", "weak-segments"):
+        for name in presets:
             characters[name] = body.with_preset(load_preset(name))
         generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, characters,
                               source_frames=analysis.info.source_frames)
@@ -202,6 +202,24 @@ def test_a_generated_motion_leaves_s_star_star_without_turning_a_leg_at_it(sub, 
     s_star_star = generation.composition.reused[1] - 1
     for character, quality in generation.report["quality"].items():
         assert quality["junction_jump_ratios"][str(s_star_star)] <= 1.0, character
+
+
+@pytest.mark.parametrize("sub, name", [(None, WALK), ("cmu", "12_01_walk.bvh"), ("accad", "Male1_B25_CrouchToWalk.bvh"),
+                                       ("accad", "Male1_B3_Walk.bvh")])
+def test_complemented_states_keep_the_feet_out_of_the_floor(sub, name):
+    # the search moves the root and joints towards G regardless of the floor: the walk's M_C1 (G
+    # 3 m ahead) had a foot 1.3 cm into it; with G 2 m ahead, 12_01's 2.3 cm, ACCAD's walk's 4.2 cm,
+    # and the crouch-to-walk's straight stance leg, lowered towards the crouch at G, 12 cm
+    from assimilate.engine.stages.legs import sole_depth
+    path, offset = (WALK, (0.0, 3.0, 0.0)) if sub is None else (require_clip(sub, name), (0.0, 2.0, 0.0))
+    analysis, _, _, generation = experiment(path, offset=offset)
+    composition = generation.composition
+    for character, motion in generation.adapted.items():
+        depth = sole_depth(analysis.body, generation.contact, motion)  # (T, 2) m below the planted height
+        T, (s_star, after_s_star_star) = motion.state_count, composition.reused
+        for ends, inner in (((0, s_star), slice(1, s_star)), ((after_s_star_star - 1, T - 1), slice(after_s_star_star, T - 1))):
+            deepest = np.maximum(depth[list(ends)].max(axis=0), 0.0)  # per foot, the gap's ends
+            assert np.all(depth[inner] <= deepest + 5e-3), (character, ends)  # within the capture's own scatter
 
 
 def run(*args):

@@ -353,6 +353,69 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     assert np.max(np.abs(np.diff(chosen))) < 0.01 and chosen[0] == 0.0 and chosen[-1] > 0.49
 
 
+def test_a_gap_s_floor_lifts_a_sinking_foot_straight_up_by_bending_the_knee():
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages.legs import legs_of, sole_depth
+    b = body()
+    stand = still(b, 1)
+    rotation = stand.rotation.copy()
+    for side in ("l", "r"):  # knees a little bent: this says which way they bend
+        calf = next(s for s in range(b.segment_count)
+                    if b.host_part[s] == f"calf_{side}" and b.host_part[b.parents[s]] == f"thigh_{side}")
+        rotation[:, calf] = rotvec_to_quat(np.array([0.2, 0.0, 0.0]))
+    stand = Motion(stand.dt, stand.root_position, rotation)
+    floor = ContactModel(floor=-float(sole_depth(b, FLOOR, stand).max()))  # the lowest sole point's height
+    assert sole_depth(b, floor, stand).max() == pytest.approx(0.0, abs=1e-12)
+    drop = np.array([0.0, 0.01, 0.02, 0.03, 0.02, 0.01])  # m: the root lowered, the legs as they were
+    inserted = Motion(stand.dt, np.repeat(stand.root_position, 6, axis=0) - drop[:, None] * [0.0, 0.0, 1.0],
+                      np.repeat(stand.rotation, 6, axis=0))
+    assert sole_depth(b, floor, inserted).max() == pytest.approx(0.03, abs=1e-9)  # through the floor
+    _, frames, position = forward_kinematics(b, stand)
+    legs = legs_of(b, frames, position)
+    assert len(legs) == 2
+    footing = C.Footing(tuple(legs), root_jump=0.0)
+    lifted = C.Floor.of_gap(Evaluator(b, floor), footing, stand, stand)(inserted)
+    depth = sole_depth(b, floor, lifted)  # (T, 2) m
+    assert np.all(depth <= 1e-9) and np.all(depth[1:] >= -1e-6)  # on the floor, not above it
+    np.testing.assert_array_equal(lifted.root_position, inserted.root_position)
+    np.testing.assert_array_equal(lifted.rotation[0], inserted.rotation[0])  # not sinking: as it was
+    q0, _, p0 = forward_kinematics(b, inserted)
+    q1, _, p1 = forward_kinematics(b, lifted)
+    feet = [s for s in range(b.segment_count) if b.host_part[s] in ("foot_l", "foot_r")
+            and b.host_part[b.parents[s]] != b.host_part[s]]
+    np.testing.assert_allclose(p1[:, feet, :2], p0[:, feet, :2], atol=1e-6)  # straight up: same place on the floor
+    np.testing.assert_allclose(p1[:, feet, 2] - p0[:, feet, 2], np.repeat(drop[:, None], 2, axis=1), atol=1e-6)
+    np.testing.assert_allclose(np.abs(np.sum(q1[:, feet] * q0[:, feet], axis=-1)), 1.0, atol=1e-9)  # feet as turned
+    # lifted part of the way: the rest of the depth stays
+    np.testing.assert_allclose(sole_depth(b, floor, C.Floor.of_gap(Evaluator(b, floor), footing, stand, stand)(
+        inserted, strength=0.25)).max(axis=1), 0.75 * drop, atol=1e-6)
+    # a gap whose end sinks is held only to that depth
+    low = Motion(stand.dt, stand.root_position - [0.0, 0.0, 0.014], stand.rotation)
+    floor_of_gap = C.Floor.of_gap(Evaluator(b, floor), footing, low, stand)
+    np.testing.assert_allclose(floor_of_gap.allowed, 0.014, atol=1e-9)
+    np.testing.assert_allclose(sole_depth(b, floor, floor_of_gap(inserted)).max(axis=1), np.minimum(drop, 0.014),
+                               atol=1e-6)
+
+
+def test_settling_lets_the_root_s_height_go_on_as_it_came_into_s0_and_fade_out():
+    b = body()
+    s0 = still(b, 1)
+    before = Motion(s0.dt, s0.root_position - [0.0, 0.0, 0.01], s0.rotation)  # rising 1 cm a state into s0
+    drop = 0.03 * np.arange(1, 7)  # the chain falls 3 cm a state from s0
+    inserted = Motion(s0.dt, np.repeat(s0.root_position, 6, axis=0) - drop[:, None] * [0.0, 0.0, 1.0],
+                      np.repeat(s0.rotation, 6, axis=0))
+    evaluator = Evaluator(b, FLOOR)
+    settled = C.Floor.of_gap(evaluator, C.Footing((), root_jump=0.0), s0, s0).settle(before, s0, inserted)
+    z = settled.root_position[:, 2] - s0.root_position[0, 2]
+    assert z[0] == pytest.approx(0.01, abs=1e-12)  # the first state goes on as the root came
+    assert abs(z[-1] + drop[-1]) < 0.1 * drop[-1]  # the last is nearly where the chain had it
+    np.testing.assert_array_equal(settled.rotation, inserted.rotation)
+    np.testing.assert_array_equal(settled.root_position[:, :2], inserted.root_position[:, :2])
+    # a change of pace (here 0.04 m a state, 1.2 m/s) within 0.9 of the source's own is left as it is
+    calm = C.Floor.of_gap(evaluator, C.Footing((), root_jump=2.0), s0, s0).settle(before, s0, inserted)
+    np.testing.assert_allclose(calm.root_position, inserted.root_position, atol=1e-12)
+
+
 def test_the_adaptation_summary_reads_part_by_part_with_sides_apart_only_where_they_differ():
     from assimilate.engine.parts import PART_NAMES
     from assimilate.engine.stages.adapt import summary_lines

@@ -30,10 +30,15 @@ Steepest descent then refines the states found (:func:`refine`): block coordinat
 at a time), batched forward-difference gradients of the chain's total g over the parameters that
 carry its gradient (the root's, and the few segments a screening picks), a batched line search.
 
-Last, a chain that turns a segment abruptly where it leaves s0 (a swinging leg at S** sent
+Then a chain that turns a segment abruptly where it leaves s0 (a swinging leg at S** sent
 straight towards G's pose) is eased out of it (:func:`ease_departure`, inertialization): the
 segment goes on as it came and turns over the gap instead, as far as that keeps the chain
 natural.
+
+Last, a foot the chain pushes into the floor (the successors move the root and the joints towards
+s1 regardless of it) is lifted straight up by the leg IK, no deeper than the gap's ends
+(:class:`Floor`), with the root's height as it is or eased out of s0 as segments are, as far as
+the chain still leaves s0 and reaches s1 as smoothly and costs at most a tenth more.
 """
 from __future__ import annotations
 
@@ -42,9 +47,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..body import Body
+from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from .identify import StageError
+from .legs import legs_of, lift_feet, sole_depth
 from .states import batch, interpolate, join, slerp, take
 from .transitions import Evaluator
 
@@ -60,6 +68,9 @@ REFINE_STEPS = tuple(np.geomspace(3e-4, 0.1, 8))  # line search, m / rad along t
 REFINE_MIN_GAIN = 0.01     # stop sweeping when a sweep lowers the chain's g by less than this fraction
 EASE_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of the offsets that ease a chain out of s0, strongest first
 EASE_MARGIN = 0.9          # easing aims a segment's velocity change at s0 at this share of the limit
+FLOOR_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of a sinking foot's lift out of the floor, strongest first
+FLOOR_EFFORT = 1.1         # a chain lifted out of the floor may cost this many times its g (last transition, all)
+FOOTING_STATES = 256       # the source's knees are read from this many states spread over it
 PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
 
 
@@ -138,6 +149,68 @@ class Pace:
         relative = quat_multiply(quat_conjugate(a.rotation[..., 0, :, :]), b.rotation[..., 0, :, :])
         angle = np.linalg.norm(quat_to_rotvec(relative), axis=-1)[..., self.moving] / self.joint[self.moving]
         return np.maximum(np.ceil(np.maximum(root, angle.max(axis=-1, initial=0.0)) - 1e-9), 1.0)
+
+
+@dataclass(frozen=True)
+class Footing:
+    """What keeps inserted states' feet on the floor, taken from the source: its legs (which way
+    each knee bends, :func:`~.legs.legs_of`) and how abruptly its root's height changes pace (95th
+    percentile of the change of its vertical velocity at a state, m/s)."""
+
+    legs: tuple
+    root_jump: float
+
+    @classmethod
+    def of(cls, body: Body, source: Motion) -> "Footing":
+        """From the source ``(T)`` (its knees from at most :data:`FOOTING_STATES` states spread over it)."""
+        climb = np.diff(source.root_position[:, 2]) / source.dt
+        jump = float(np.percentile(np.abs(np.diff(climb)), 95)) if len(climb) > 1 else 0.0
+        spread = np.unique(np.linspace(0, source.state_count - 1, FOOTING_STATES).astype(int))
+        _, frames, position = forward_kinematics(body, take(source, spread))
+        return cls(tuple(legs_of(body, frames, position)), jump)
+
+
+@dataclass(frozen=True)
+class Floor:
+    """Keeps the feet of a gap's inserted states out of the floor: no foot deeper below its
+    planted height (:func:`~.legs.sole_depth`) than ``allowed`` ``(2,)`` m, the deeper of the gap's
+    two ends (0 where both are above it); a sinking foot is raised straight up by the leg IK
+    (:func:`~.legs.lift_feet`: the knee bends, the foot keeps its place and turn). The successors
+    move the root and the joints towards s1 regardless of the floor: 12_01's walk towards G 2 m
+    ahead sank a foot 2.3 cm into it, and the crouch-to-walk's, lowered towards the crouch at G,
+    12 cm, its root dropping at once at 0.9 m/s where the capture had it rising."""
+
+    evaluator: Evaluator
+    footing: Footing
+    allowed: np.ndarray
+
+    @classmethod
+    def of_gap(cls, evaluator: Evaluator, footing: Footing, s0: Motion, s1: Motion) -> "Floor":
+        ends = sole_depth(evaluator.body, evaluator.contact, join(s0, s1))  # (2 states, 2 feet)
+        return cls(evaluator, footing, np.maximum(ends.max(axis=0), 0.0))
+
+    def sinks(self, states: Motion) -> bool:
+        """Whether a foot of the states ``(T)`` is deeper than allowed."""
+        return bool(np.any(sole_depth(self.evaluator.body, self.evaluator.contact, states) > self.allowed))
+
+    def __call__(self, states: Motion, strength: float = 1.0) -> Motion:
+        """States ``(T)`` with every sinking foot lifted ``strength`` of the way out of the floor
+        (the same arrays when none sinks)."""
+        body, contact = self.evaluator.body, self.evaluator.contact
+        allowed = np.maximum(self.allowed, (1.0 - strength) * sole_depth(body, contact, states))
+        return lift_feet(body, list(self.footing.legs), contact, states, allowed)
+
+    def settle(self, before: Motion, s0: Motion, states: Motion) -> Motion:
+        """The states with the root's height eased out of s0 (as :func:`ease_departure` eases a
+        segment): where its vertical velocity changes at s0 by more than the source's
+        :attr:`Footing.root_jump`, the excess goes on as it came and fades out over the gap. A
+        stance leg then bends as the body lowers instead of all at once at s0."""
+        climb_in = s0.root_position[0, 2] - before.root_position[0, 2]
+        mismatch = climb_in - (states.root_position[0, 2] - s0.root_position[0, 2])  # m per state
+        excess = np.sign(mismatch) * max(abs(mismatch) - EASE_MARGIN * self.footing.root_jump * s0.dt, 0.0)
+        root = states.root_position.copy()
+        root[:, 2] += _fade(states.state_count) * excess
+        return Motion(states.dt, root, states.rotation)
 
 
 def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
@@ -329,10 +402,15 @@ def ease_departure(before: Motion, s0: Motion, inserted: Motion, jump_limit: flo
     mismatch = step(before.rotation[0], s0.rotation[0]) - step(s0.rotation[0], inserted.rotation[0])  # (B, 3)
     change = np.linalg.norm(mismatch, axis=-1) / s0.dt  # rad/s
     excess = np.clip(1.0 - EASE_MARGIN * jump_limit / np.maximum(change, 1e-12), 0.0, 1.0)  # (B,)
-    i = np.arange(1, k + 1)
-    share = i * (1.0 - (i - 1) / k) ** 3  # (k,)
-    offset = share[:, None, None] * (strength * excess[:, None] * mismatch)[None]
+    offset = _fade(k)[:, None, None] * (strength * excess[:, None] * mismatch)[None]
     return Motion(inserted.dt, inserted.root_position.copy(), quat_multiply(inserted.rotation, rotvec_to_quat(offset)))
+
+
+def _fade(k: int) -> np.ndarray:
+    """``(k,)`` how much of a change at s0 inserted state i (1..k) carries: ``i (1 - (i - 1) / k)^3``,
+    all of it at the first (so the chain goes on as it came), none and flat at s1."""
+    i = np.arange(1, k + 1)
+    return i * (1.0 - (i - 1) / k) ** 3
 
 
 def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
@@ -453,8 +531,8 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
                pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2,
-               jump_limit: float = np.inf) -> Complement:
-    """Search, then refine: the inserted states of the gap (s0, s1).
+               jump_limit: float = np.inf, footing: Footing | None = None) -> Complement:
+    """Search, then refine, ease and lift: the inserted states of the gap (s0, s1).
 
     A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within
     ``jump_limit``, see :func:`search`) gets no states (what the search would return), without
@@ -465,6 +543,12 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
     is then eased out of s0 where it turns there (:func:`ease_departure`), as strongly as
     :data:`EASE_STRENGTHS` allow without arriving less smoothly or unnaturally, or adding more than
     one natural transition's cost (``threshold``) to the chain.
+    With a ``footing``, a foot the chain sinks into the floor is then lifted out of it
+    (:class:`Floor`), the root's height first as it is, then eased out of s0
+    (:meth:`Floor.settle`), as far as :data:`FLOOR_STRENGTHS` allow: the chain must leave s0
+    within ``jump_limit`` or no more abruptly, arrive as smoothly, and cost at most a tenth more,
+    its last transition and all of it (a foot through the floor is no motion, its loads no
+    baseline to hold it to).
     """
     g, jumps = chain_figures(evaluator, before, s0, take(s0, []), s1, after)
     cost_before = float(g.sum())
@@ -501,8 +585,28 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
     for strength in EASE_STRENGTHS if np.isfinite(jump_limit) else ():
         eased = ease_departure(before, s0, states, jump_limit, strength)
         g_eased, jumps_eased = chain_figures(evaluator, before, s0, eased, s1, after)
-        if jumps_eased[:2].max() < leaving and jumps_eased[-1] <= max(jump_limit, jumps[-1]) \
-                and g_eased[-1] <= max(threshold, g[-1]) and g_eased.sum() <= g.sum() + threshold:
-            states, g = eased, g_eased
+        if jumps_eased[:2].max() < leaving and _still_arrives(g_eased, jumps_eased, g, jumps, threshold, jump_limit):
+            states, g, jumps = eased, g_eased, jumps_eased
             break
+    # the feet out of the floor, as far as the chain still leaves s0 within the limit or no more
+    # abruptly, and arrives as before
+    floor = Floor.of_gap(evaluator, footing, s0, s1) if footing is not None else None
+    if floor is not None and floor.sinks(states):
+        bases = (states, floor.settle(before, s0, states))
+        for lifted in (floor(base, strength) for strength in FLOOR_STRENGTHS for base in bases):
+            g_lifted, jumps_lifted = chain_figures(evaluator, before, s0, lifted, s1, after)
+            if jumps_lifted[:2].max() <= max(jump_limit, jumps[:2].max()) \
+                    and _still_arrives(g_lifted, jumps_lifted, g, jumps, threshold, jump_limit, FLOOR_EFFORT):
+                states, g = lifted, g_lifted
+                break
     return Complement(states, expanded, path_cost, cost_before, float(g.sum()))
+
+
+def _still_arrives(g_new: np.ndarray, jumps_new: np.ndarray, g: np.ndarray, jumps: np.ndarray, threshold: float,
+                   jump_limit: float, effort: float = 1.0) -> bool:
+    """Whether a changed chain (its :func:`chain_figures`) still arrives at s1 within ``jump_limit``
+    or no more abruptly than before, with a last transition as natural (within ``threshold``, or
+    no costlier than before, times ``effort``), and costs in all at most one natural transition's
+    worth more, or ``effort`` times as much."""
+    return jumps_new[-1] <= max(jump_limit, jumps[-1]) and g_new[-1] <= effort * max(threshold, g[-1]) \
+        and g_new.sum() <= max(g.sum() + threshold, effort * g.sum())

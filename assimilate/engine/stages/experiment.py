@@ -21,7 +21,7 @@ from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import proportions_note
 from .adapt import adapt
-from .complement import DEFAULT_BUDGET, Pace, complement
+from .complement import DEFAULT_BUDGET, Footing, Pace, complement
 from .compose import Composition, compose
 from .identify import Identification, StageError, identify
 from .quality import quality, range_of_motion
@@ -218,10 +218,11 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     clock = time.perf_counter()
     i, j = ident.s_star, ident.s_star_star
     pace = Pace.of(placed, source_dynamics.kinematics.joint_step)
+    footing = Footing.of(standard, placed)
     c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget,
-                    jump_limit=jump_limit)
+                    jump_limit=jump_limit, footing=footing)
     c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget,
-                    jump_limit=jump_limit)
+                    jump_limit=jump_limit, footing=footing)
     seconds["complement"] = time.perf_counter() - clock
     generation.complements = (c0, c1)
     report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})

@@ -15,7 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body import Body
-from ..rotations import quat_conjugate, quat_multiply, quat_normalize, quat_rotate
+from ..contact import ContactModel, sole_positions
+from ..kinematics import forward_kinematics
+from ..motion import Motion
+from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_normalize, quat_rotate
 
 HINGE_SHARE = 0.02     # a knee bends about its plane's normal, plus this much of its hinge (for a straight leg)
 
@@ -174,3 +177,30 @@ def solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, q
             out[..., leg.toes, :] = quat_normalize(toes + w[..., None] * (goal - toes))
     return out
 
+
+def sole_depth(body: Body, contact: ContactModel, motion: Motion) -> np.ndarray:
+    """``(..., T, 2)`` m: how far each foot's deepest sole point is below its planted height
+    (``contact.clearance`` above the floor); < 0 where the foot is above it."""
+    _, frames, position = forward_kinematics(body, motion)
+    soles = sole_positions(body, position, frames)  # (..., T, 2, 3, 3)
+    return (contact.floor_height(soles[..., :2]) + contact.clearance - soles[..., 2]).max(axis=-1)
+
+
+def lift_feet(body: Body, legs: list, contact: ContactModel, motion: Motion, allowed: np.ndarray) -> Motion:
+    """``motion (T)`` with every foot that sinks deeper than ``allowed`` (m, ``(2,)`` or ``(T, 2)``)
+    below its planted height (:func:`sole_depth`) raised straight up by the leg IK until it is that
+    deep: the hip stays, the knee bends (the way ``legs``, :func:`legs_of`, say it bends), the foot
+    keeps its world rotation and its place on the floor. Each state on its own: the other states
+    and legs are as they were (the same arrays when nothing sinks)."""
+    depth = sole_depth(body, contact, motion)
+    lift = np.maximum(depth - allowed, 0.0)  # (T, 2)
+    if not legs or not np.any(lift > 0.0):
+        return motion
+    quat, _, position = forward_kinematics(body, motion)
+    up = np.array([0.0, 0.0, 1.0])
+    target = {leg.side: (position[:, leg.foot] + lift[:, leg.side, None] * up, quat[:, leg.foot],
+                         motion.rotation[:, leg.toes]) for leg in legs}
+    weight = {leg.side: (lift[:, leg.side] > 0.0).astype(float) for leg in legs}
+    rotation = solve_legs(body, legs, matrix_to_quat(body.rest_rotation), motion.rotation[None], quat[None],
+                          position[None], target, weight, ik_flexion(body, legs, quat, position))[0]
+    return Motion(motion.dt, motion.root_position, rotation)
