@@ -222,6 +222,20 @@ def test_complemented_states_keep_the_feet_out_of_the_floor(sub, name):
             assert np.all(depth[inner] <= deepest + 5e-3), (character, ends)  # within the capture's own scatter
 
 
+@pytest.mark.parametrize("sub, name, offset", [("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
+                                              ("accad", "Male1_B25_CrouchToWalk.bvh", (0.0, 4.0, 0.0)),
+                                              ("cmu", "01_01_jumps.bvh", (0.0, 2.0, 0.0))])
+def test_adapted_characters_keep_the_junctions_as_smooth_as_m_t(sub, name, offset):
+    # the loads do not see a junction pop: adapted, the heavy build's left knee turned at S** of
+    # the ACCAD walk at 2.2 times the capture's 95th percentile of velocity change (M_T: 0.97),
+    # the child's on the crouch-to-walk at 2.25 (0.93), the heavy one's on the jumps at 1.9 (0.90)
+    _, _, _, generation = experiment(require_clip(sub, name), offset, presets=("heavy", "child", "light-slender"))
+    standard = generation.report["quality"]["standard"]["junction_jump_ratios"]
+    for character, quality in generation.report["quality"].items():
+        for state, ratio in quality["junction_jump_ratios"].items():
+            assert ratio <= max(1.0, standard[state]) + 1e-6, (character, state)
+
+
 def run(*args):
     return subprocess.run([sys.executable, "-m", "assimilate", "run", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=600)

@@ -46,7 +46,10 @@ Choices (docs/MODEL.md):
   (``sqrt(x^2 + d^2) - d``, d = 0.5), and a weak pull, 0.01 x sum (a - 1)^2, keeps a variable the
   loads do not care about (a foot's rotation in the air) where M_T has it. Sole points are kept
   from sinking deeper into the floor than in M_T: a soft term in the objective, and no step may
-  push one more than 1.5 mm deeper.
+  push one more than 1.5 mm deeper. Nor may a step make a junction of M_T (where its pieces meet)
+  pop: change a joint's angular velocity more abruptly than the source's own 95th percentile of
+  that change, or than M_T does there. The loads hardly see it (a knee near straight that the
+  scaled swing and the leg IK turn at once), an animator does.
 - Optimiser: Gauss-Newton steps within bounds (amplitudes 0.25-3 or the part's one-sided bound, at
   most 0.3 per step). Each
   iteration linearises every term of the objective (each muscle's and segment's normalised load
@@ -76,7 +79,7 @@ from ..parts import AXIAL_PARTS, LIMB_PARTS, PART_NAMES
 from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
     quat_to_rotvec, rotvec_to_quat
 from .legs import ik_flexion, legs_of, solve_legs
-from .transitions import Evaluator
+from .transitions import Evaluator, velocity_jumps
 
 SMOOTHING = 0.5        # of the normalised residual (a load over its reference): smooth near the optimum
 PEAK_PERCENTILE = 90   # a load's reference: this percentile over M_T's transitions (a peak that spikes do not decide)
@@ -263,9 +266,11 @@ class _Problem:
     ``terms(amplitude (N, V)) -> (N, R)``: every term before it is summed: the normalised load
     mismatch of each muscle and segment in each transition (the first ``smooth_count``, smoothed
     absolute values), each sole point's depth below the floor beyond M_T's in each state (the next
-    ``depth_count``, squared where positive) and each variable's distance from 1 times
-    ``sqrt(PULL)`` (the last :data:`VARIABLES`, squared). ``value(terms (N, R)) -> (N,)`` sums
-    them into the objective.
+    ``depth_count``, squared where positive), each variable's distance from 1 times
+    ``sqrt(PULL)`` (the next :data:`VARIABLES`, squared), and last how far the largest change of
+    joint angular velocity at each of M_T's inner junctions exceeds what is allowed there (rad/s,
+    ``jump_count`` of them: a bound on steps, not part of the objective). ``value(terms (N, R)) ->
+    (N,)`` sums the first three blocks into the objective.
     """
 
     candidates: object
@@ -274,11 +279,12 @@ class _Problem:
     depth_count: int
     norm: float        # the smoothed terms' sum is divided by this
     floor_scale: float  # the squared depths' sum is multiplied by this
+    jump_count: int
 
     def split(self, terms: np.ndarray) -> tuple:
-        """The three blocks of ``terms``: load mismatches, sole depths, pulls."""
+        """The three blocks of ``terms`` the objective sums: load mismatches, sole depths, pulls."""
         k, d = self.smooth_count, self.smooth_count + self.depth_count
-        return terms[..., :k], terms[..., k:d], terms[..., d:]
+        return terms[..., :k], terms[..., k:d], terms[..., d:terms.shape[-1] - self.jump_count]
 
     def value(self, terms: np.ndarray) -> np.ndarray:
         x, depth, pull = self.split(terms)
@@ -293,8 +299,15 @@ class _Problem:
         """``(N,)`` m, how much deeper than in M_T the deepest sole point goes (0 if none does)."""
         return np.maximum(self.split(terms)[1].max(axis=-1), 0.0)
 
+    def popping(self, terms: np.ndarray) -> np.ndarray:
+        """``(N,)`` rad/s, how far the most abrupt inner junction goes beyond what it is allowed
+        (0 if none does)."""
+        excess = terms[..., terms.shape[-1] - self.jump_count:]
+        return np.maximum(excess.max(axis=-1, initial=0.0), 0.0)
 
-def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Problem:
+
+def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junctions=(),
+             jump_limit: float = np.inf) -> _Problem:
     body_std, body = standard.body, character.body
     T, dt = motion.state_count, motion.dt
     part_of = _part_index(body)
@@ -313,6 +326,8 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
     scale_tau, scale_phi = load_references(target_tau, target_phi, part_of)
     terms = (T - 1) * (body.segment_count - 1)
     floor = character.contact
+    inner = np.array([j for j in junctions if 0 < j < T - 1], int)  # I and G stay as they are
+    allowed_jumps = np.maximum(velocity_jumps(std_dyn)[inner], jump_limit)  # within the limit, or as M_T
     std_soles = std_dyn.soles
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
 
@@ -374,16 +389,18 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion) -> _Prob
         soles = dyn.soles
         depth = (floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth).reshape(n, -1)
         pull = np.sqrt(PULL) * (np.asarray(amplitude, float) - 1.0)
-        return np.concatenate((r_tau, r_phi, depth, pull), axis=1)
+        popping = velocity_jumps(dyn)[:, inner] - allowed_jumps
+        return np.concatenate((r_tau, r_phi, depth, pull, popping), axis=1)
 
-    return _Problem(candidates, all_terms, 2 * terms, std_depth.size, float(terms), FLOOR_WEIGHT / T)
+    return _Problem(candidates, all_terms, 2 * terms, std_depth.size, float(terms), FLOOR_WEIGHT / T, len(inner))
 
 
-def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion) -> tuple:
+def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion, junctions=(),
+                       jump_limit: float = np.inf) -> tuple:
     """``(objective, candidates)``: the batched objective of variables ``(N, VARIABLES) -> (N,)`` (the
     paper's normalised mismatch summed over transitions, plus the floor term) and the motions
     ``(N, T)`` they give."""
-    problem = _problem(standard, character, motion)
+    problem = _problem(standard, character, motion, junctions, jump_limit)
     return problem.objective, problem.candidates
 
 
@@ -453,8 +470,8 @@ def _model_steps_alone(problem: _Problem, terms: np.ndarray, jacobian: np.ndarra
     return step
 
 
-def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iterations: int = 6,
-          tolerance: float = TOLERANCE) -> Adaptation:
+def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, junctions=(), jump_limit: float = np.inf,
+          iterations: int = 6, tolerance: float = TOLERANCE) -> Adaptation:
     """Adapt ``motion`` (made for ``standard.body``) to ``character.body``.
 
     The search runs over the variable groups (:func:`variable_groups`: like sides share a value).
@@ -462,14 +479,17 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
     free group's value nudged up, linearises the objective's terms; the model's best step is
     evaluated at full, half and quarter length in a second batch, and the best is taken when it
     lowers the objective without pushing a sole point more than :data:`SINK_TOLERANCE` deeper
-    below the floor than M_T has it (or than it already is). When none does, the model's best
+    below the floor than M_T has it (or than it already is), nor making any of M_T's
+    ``junctions`` (states of M_T where its pieces meet) other than I and G change a joint's
+    angular velocity more abruptly than ``jump_limit`` rad/s, or than M_T does there (or than it
+    already does). When none does, the model's best
     step of each free group alone is tried instead (one batch); the best is taken if it helps,
     and the groups whose own step does not help are held from then on (the objective is not
     smooth in them there: feet touch down or lift off).
     Stops after ``iterations``, when nothing helps, or when an iteration gains less than the
     fraction ``tolerance`` of the objective.
     """
-    problem = _problem(standard, character, motion)
+    problem = _problem(standard, character, motion, junctions, jump_limit)
     group = variable_groups(standard.body, character.body)
 
     def terms_of(values: np.ndarray) -> np.ndarray:  # (N, groups) or (groups,) -> the terms of their variables
@@ -504,9 +524,11 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, iteratio
             break
         trial = np.clip(amplitude[None] + np.array(TRIAL_LENGTHS)[:, None] * step[None], floor, ceiling)
         allowed = max(float(problem.sinking(terms)), SINK_TOLERANCE)
+        allowed_pop = float(problem.popping(terms))
 
-        def admissible(trial_terms):  # the objective, or inf where a sole point sinks deeper
-            return np.where(problem.sinking(trial_terms) <= allowed, problem.value(trial_terms), np.inf)
+        def admissible(trial_terms):  # the objective, or inf where a sole point sinks deeper or a junction pops
+            ok = (problem.sinking(trial_terms) <= allowed) & (problem.popping(trial_terms) <= allowed_pop)
+            return np.where(ok, problem.value(trial_terms), np.inf)
 
         trial_terms = terms_of(trial)
         values = admissible(trial_terms)

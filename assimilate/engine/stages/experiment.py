@@ -255,7 +255,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
         if name == "standard" and body is standard:
             adapted = motion
         else:
-            adaptation = adapt(evaluator, Evaluator(body, contact), motion)
+            adaptation = adapt(evaluator, Evaluator(body, contact), motion, junctions=composition.junctions,
+                               jump_limit=jump_limit)
             adapted = adaptation.motion
             report["adaptation"][name] = adaptation.summary()
         seconds["adapt"][name] = time.perf_counter() - clock
