@@ -182,6 +182,11 @@ def sole_depth(body: Body, contact: ContactModel, motion: Motion) -> np.ndarray:
     """``(..., T, 2)`` m: how far each foot's deepest sole point is below its planted height
     (``contact.clearance`` above the floor); < 0 where the foot is above it."""
     _, frames, position = forward_kinematics(body, motion)
+    return _depth(body, contact, frames, position)
+
+
+def _depth(body: Body, contact: ContactModel, frames: np.ndarray, position: np.ndarray) -> np.ndarray:
+    """:func:`sole_depth` from the motion's world frames and joint origins."""
     soles = sole_positions(body, position, frames)  # (..., T, 2, 3, 3)
     return (contact.floor_height(soles[..., :2]) + contact.clearance - soles[..., 2]).max(axis=-1)
 
@@ -192,11 +197,10 @@ def lift_feet(body: Body, legs: list, contact: ContactModel, motion: Motion, all
     deep: the hip stays, the knee bends (the way ``legs``, :func:`legs_of`, say it bends), the foot
     keeps its world rotation and its place on the floor. Each state on its own: the other states
     and legs are as they were (the same arrays when nothing sinks)."""
-    depth = sole_depth(body, contact, motion)
-    lift = np.maximum(depth - allowed, 0.0)  # (T, 2)
+    quat, frames, position = forward_kinematics(body, motion)
+    lift = np.maximum(_depth(body, contact, frames, position) - allowed, 0.0)  # (T, 2)
     if not legs or not np.any(lift > 0.0):
         return motion
-    quat, _, position = forward_kinematics(body, motion)
     up = np.array([0.0, 0.0, 1.0])
     target = {leg.side: (position[:, leg.foot] + lift[:, leg.side, None] * up, quat[:, leg.foot],
                          motion.rotation[:, leg.toes]) for leg in legs}
