@@ -68,11 +68,13 @@ Choices (docs/MODEL.md):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from ..body import Body
 from ..costs import transition_costs
+from ..dynamics import Dynamics
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import AXIAL_PARTS, LIMB_PARTS, PART_NAMES
@@ -268,8 +270,8 @@ class _Problem:
     absolute values), each sole point's depth below the floor beyond M_T's in each state (the next
     ``depth_count``, squared where positive), each variable's distance from 1 times
     ``sqrt(PULL)`` (the next :data:`VARIABLES`, squared), and last how far the largest change of
-    joint angular velocity at each of M_T's inner junctions exceeds what is allowed there (rad/s,
-    ``jump_count`` of them: a bound on steps, not part of the objective). ``value(terms (N, R)) ->
+    joint angular velocity at each of M_T's junctions exceeds what is allowed there (rad/s,
+    ``jump_count`` of them, :func:`_junction_jumps`: a bound on steps, not part of the objective). ``value(terms (N, R)) ->
     (N,)`` sums the first three blocks into the objective.
     """
 
@@ -300,7 +302,7 @@ class _Problem:
         return np.maximum(self.split(terms)[1].max(axis=-1), 0.0)
 
     def popping(self, terms: np.ndarray) -> np.ndarray:
-        """``(N,)`` rad/s, how far the most abrupt inner junction goes beyond what it is allowed
+        """``(N,)`` rad/s, how far the most abrupt junction goes beyond what it is allowed
         (0 if none does)."""
         excess = terms[..., terms.shape[-1] - self.jump_count:]
         return np.maximum(excess.max(axis=-1, initial=0.0), 0.0)
@@ -326,8 +328,9 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
     scale_tau, scale_phi = load_references(target_tau, target_phi, part_of)
     terms = (T - 1) * (body.segment_count - 1)
     floor = character.contact
-    inner = np.array([j for j in junctions if 0 < j < T - 1], int)  # I and G stay as they are
-    allowed_jumps = np.maximum(velocity_jumps(std_dyn)[inner], jump_limit)  # within the limit, or as M_T
+    junction_jumps = partial(_junction_jumps, inner=np.array([j for j in junctions if 0 < j < T - 1], int),
+                             ends=bool(len(junctions)))
+    allowed_jumps = np.maximum(junction_jumps(std_dyn), jump_limit)  # within the limit, or as M_T
     std_soles = std_dyn.soles
     std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
 
@@ -389,10 +392,22 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
         soles = dyn.soles
         depth = (floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth).reshape(n, -1)
         pull = np.sqrt(PULL) * (np.asarray(amplitude, float) - 1.0)
-        popping = velocity_jumps(dyn)[:, inner] - allowed_jumps
+        popping = junction_jumps(dyn) - allowed_jumps
         return np.concatenate((r_tau, r_phi, depth, pull, popping), axis=1)
 
-    return _Problem(candidates, all_terms, 2 * terms, std_depth.size, float(terms), FLOOR_WEIGHT / T, len(inner))
+    return _Problem(candidates, all_terms, 2 * terms, std_depth.size, float(terms), FLOOR_WEIGHT / T,
+                    allowed_jumps.shape[-1])
+
+
+def _junction_jumps(dyn: Dynamics, inner: np.ndarray, ends: bool) -> np.ndarray:
+    """``(..., J)`` rad/s, the largest change of joint angular velocity at each ``inner`` state of a
+    motion (or batch), then, with ``ends``, at its first and last states as the quality figures
+    take them (held still before I and after G: the joints' largest speed leaving I and reaching G)."""
+    jumps = velocity_jumps(dyn)[..., inner]
+    if not ends:
+        return jumps
+    speed = np.linalg.norm(dyn.kinematics.joint_step, axis=-1).max(axis=-1) / dyn.kinematics.dt  # (..., T-1)
+    return np.concatenate((jumps, speed[..., :1], speed[..., -1:]), axis=-1)
 
 
 def adaptation_problem(standard: Evaluator, character: Evaluator, motion: Motion, junctions=(),
@@ -480,9 +495,9 @@ def adapt(standard: Evaluator, character: Evaluator, motion: Motion, *, junction
     evaluated at full, half and quarter length in a second batch, and the best is taken when it
     lowers the objective without pushing a sole point more than :data:`SINK_TOLERANCE` deeper
     below the floor than M_T has it (or than it already is), nor making any of M_T's
-    ``junctions`` (states of M_T where its pieces meet) other than I and G change a joint's
-    angular velocity more abruptly than ``jump_limit`` rad/s, or than M_T does there (or than it
-    already does). When none does, the model's best
+    ``junctions`` (states of M_T where its pieces meet; I and G held still before and after) change
+    a joint's angular velocity more abruptly than ``jump_limit`` rad/s, or than M_T does there (or
+    than it already does). When none does, the model's best
     step of each free group alone is tried instead (one batch); the best is taken if it helps,
     and the groups whose own step does not help are held from then on (the objective is not
     smooth in them there: feet touch down or lift off).
