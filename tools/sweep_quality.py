@@ -1,0 +1,99 @@
+"""Quality over many runs: every clip of a folder x several goals x several characters, through
+the engine's stages as `run` does them (needs bpy: run with a blender-* env's Python).
+
+    .venv/blender-5.2/bin/python tools/sweep_quality.py [FOLDER ...] [--goal X,Y,Z ...] [--preset NAME ...]
+
+Defaults: the clips of ../shared/mocap (cmu and accad) and data/mocap/cmu, goals 1, 2 and 4 m
+ahead, 2 m ahead and 1 m to the right, 1.5 m ahead and 1.5 m to the left, and all shipped
+presets. A line per run (a goal the source cannot get near is refused, as `run` refuses it):
+the largest junction jump of M_T and of any character (over the source's 95th percentile), the
+deepest sole point of the complements below its planted height (cm), the largest foot skate
+(cm per state) and penetration (cm) of any character. The last line is JSON: the worst of each
+over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
+what adapt allows there (the limit, or M_T's own where M_T's is larger; <= 1 means no pop).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from assimilate.blender.bvh import new_empty_scene  # noqa: E402
+from assimilate.blender.clips import analyse_bvh  # noqa: E402
+from assimilate.engine.parts import list_presets, load_preset  # noqa: E402
+from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
+from assimilate.engine.stages.identify import StageError  # noqa: E402
+from assimilate.engine.stages.legs import sole_depth  # noqa: E402
+from assimilate.engine.stages.states import take  # noqa: E402
+
+FOLDERS = (REPO.parent / "shared" / "mocap" / "cmu", REPO.parent / "shared" / "mocap" / "accad", REPO / "data" / "mocap" / "cmu")
+GOALS = ("0,1,0", "0,2,0", "0,4,0", "1,2,0", "-1.5,1.5,0")
+
+
+def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
+    """The runs of one clip: a dict of figures per goal the source can reach."""
+    new_empty_scene()
+    _, analysis = analyse_bvh(path, load_preset("standard"))
+    body = analysis.body
+    start = take(analysis.motion, 0)
+    characters = {"standard": body} | {name: body.with_preset(load_preset(name)) for name in presets if name != "standard"}
+    runs = []
+    for text in goals:
+        offset = tuple(float(v) for v in text.split(","))
+        try:
+            generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start,
+                                  goal_from_offset(body, start, offset), characters,
+                                  source_frames=analysis.info.source_frames)
+        except StageError as error:
+            print(f"{path.name:36s} {text:>11s}  refused: {error}", file=out)
+            continue
+        quality = generation.report["quality"]
+        composition = generation.composition
+        motion = composition.motion
+        s_star, after = composition.reused
+        depth = sole_depth(body, generation.contact, motion).max(axis=1)  # (T,) m
+        inserted = np.r_[1:s_star, after:motion.state_count - 1]
+        allowed = {j: max(1.0, r) for j, r in quality["standard"]["junction_jump_ratios"].items()}
+        run = {"clip": path.name, "goal": text,
+               "m_t_junction": quality["standard"]["junction_jump_ratio"],
+               "junction": max(q["junction_jump_ratio"] for q in quality.values()),
+               "junction_over_m_t": max(r / allowed[j] for q in quality.values()
+                                        for j, r in q["junction_jump_ratios"].items()),
+               "complement_depth_cm": float(100 * depth[inserted].max()) if inserted.size else 0.0,
+               "skate_cm": max(q["foot_skate_cm_per_frame"] for q in quality.values()),
+               "penetration_cm": max(q["penetration_cm"] for q in quality.values())}
+        runs.append(run)
+        print(f"{path.name:36s} {text:>11s}  junction M_T {run['m_t_junction']:.2f}, characters {run['junction']:.2f} "
+              f"({run['junction_over_m_t']:.2f} of allowed); complement depth {run['complement_depth_cm']:.1f} cm; "
+              f"skate {run['skate_cm']:.2f} cm/state; penetration {run['penetration_cm']:.1f} cm", file=out)
+    return runs
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="*", type=Path, default=[f for f in FOLDERS if f.is_dir()])
+    parser.add_argument("--goal", action="append", default=None, help="X,Y,Z (m, as run's --goal-offset)")
+    parser.add_argument("--preset", action="append", default=None, help="a shipped preset (default: all)")
+    args = parser.parse_args(argv)
+    presets = args.preset or list_presets()
+    runs, seen = [], set()
+    for folder in args.folders:
+        for path in sorted(folder.glob("*.bvh")):
+            if path.name not in seen:  # the bundled clips are also in ../shared/mocap
+                seen.add(path.name)
+                runs += sweep_clip(path, args.goal or GOALS, presets)
+    worst = {key: max((r[key] for r in runs), default=0.0)
+             for key in ("m_t_junction", "junction", "junction_over_m_t", "complement_depth_cm", "skate_cm",
+                         "penetration_cm")}
+    print(json.dumps({"runs": len(runs), "presets": len(presets), "worst": worst}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
