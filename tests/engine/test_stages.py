@@ -397,6 +397,87 @@ def test_a_gap_s_floor_lifts_a_sinking_foot_straight_up_by_bending_the_knee():
                                atol=1e-6)
 
 
+def _standing_with_bent_knees(b):
+    """The rest pose with both knees bent 0.2 rad (which says which way they bend), its legs, and
+    a floor under its lowest sole point."""
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages.legs import legs_of, sole_depth
+    stand = still(b, 1)
+    rotation = stand.rotation.copy()
+    for side in ("l", "r"):
+        calf = next(s for s in range(b.segment_count)
+                    if b.host_part[s] == f"calf_{side}" and b.host_part[b.parents[s]] == f"thigh_{side}")
+        rotation[:, calf] = rotvec_to_quat(np.array([0.2, 0.0, 0.0]))
+    stand = Motion(stand.dt, stand.root_position, rotation)
+    _, frames, position = forward_kinematics(b, stand)
+    floor = ContactModel(floor=-float(sole_depth(b, FLOOR, stand).max()))
+    return stand, tuple(legs_of(b, frames, position)), floor
+
+
+def test_feet_that_must_move_between_a_gap_s_ends_step_there_one_at_a_time():
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)  # the same stance 30 cm on
+    stepping = steps.Stepping.of_gap(b, legs, stand, ahead)
+    assert stepping.moves.tolist() == [True, True] and len(stepping.orders()) == 2
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))  # both feet slide along with the root
+    count = 29
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead, stepping.orders())
+    assert chains.root_position.shape == (2, count, 3)
+    feet = [leg.foot for leg in legs]
+    _, _, start = forward_kinematics(b, stand)
+    _, _, end = forward_kinematics(b, ahead)
+    for order, root, rotation in zip(stepping.orders(), chains.root_position, chains.rotation):
+        _, _, position = forward_kinematics(b, Motion(stand.dt, root, rotation))
+        ankle = position[:, feet]  # (T, 2, 3)
+        at_start = np.linalg.norm(ankle - start[0, feet], axis=-1) < 1e-6
+        at_end = np.linalg.norm(ankle - end[0, feet], axis=-1) < 1e-6
+        down = at_start | at_end  # (T, 2): each foot exactly on one of its footholds
+        assert np.all(down.any(axis=1))  # never both in the air
+        first, second = order
+        # the first foot leaves s0's foothold and lands on s1's before the second one leaves
+        assert at_start[0].all() and at_end[-1].all()
+        assert np.flatnonzero(~down[:, first]).max() < np.flatnonzero(~down[:, second]).min()
+        assert np.all(np.diff(at_end[:, first].astype(int)) >= 0)  # once down, it stays down
+        # each step rises 0.2 of its length (6 cm) at mid-swing, straight between the footholds
+        for foot in order:
+            lift = ankle[:, foot, 2] - start[0, feet[foot], 2]
+            assert lift.max() == pytest.approx(0.06, abs=2e-3) and lift.min() >= -1e-9
+            np.testing.assert_allclose(ankle[:, foot, 0], start[0, feet[foot], 0], atol=1e-6)
+        # the root goes on as the feet do (halfway when one has stepped), never back, never higher
+        assert np.all(np.diff(root[:, 1]) >= -1e-12) and np.all(root[:, 2] <= stand.root_position[0, 2] + 1e-12)
+        middle = np.flatnonzero(at_end[:, first] & at_start[:, second])
+        np.testing.assert_allclose(root[middle, 1], 0.15, atol=1e-9)
+
+
+def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    evaluator = Evaluator(b, floor)
+    footing = C.Footing(legs, root_jump=0.0)
+
+    def support(states):  # planted feet at each of s0 ... s1, and the RMS residual force there
+        dyn = evaluator.dynamics(join(stand, stand, states, ahead, ahead))
+        residual = np.linalg.norm(dyn.residual_force[1:-1], axis=-1)
+        return dyn.planted[1:-1].any(axis=-1), float(np.sqrt(np.mean(residual ** 2)))
+
+    gliding, held = support(glide)
+    assert not gliding[1:-1].any() and held > 100.0  # nothing planted: the residual holds the body up
+    stepped = C.step_in_turn(evaluator, footing, stand, stand, glide, ahead, ahead, 1e6, np.inf)
+    assert stepped.state_count > glide.state_count  # two steps take longer than the glide
+    planted, borne = support(stepped)
+    assert np.all(planted.any(axis=1)) and borne <= C.STEP_SUPPORT * held
+    # feet that need not move do not step: the chain stays as it is
+    still_chain = join(*(take(stand, 0) for _ in range(4)))
+    assert C.step_in_turn(evaluator, footing, stand, stand, still_chain, stand, stand, 1e6, np.inf) is still_chain
+
+
 def test_settling_lets_the_root_s_height_go_on_as_it_came_into_s0_and_fade_out():
     b = body()
     s0 = still(b, 1)

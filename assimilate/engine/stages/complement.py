@@ -35,6 +35,10 @@ straight towards G's pose) is eased out of it (:func:`ease_departure`, inertiali
 segment goes on as it came and turns over the gap instead, as far as that keeps the chain
 natural.
 
+Then, where the chain has states that no foot bears (feet gliding from s0's footholds to s1's
+together), the feet step there one at a time (:func:`step_in_turn`, :mod:`.steps`), the chain
+taking longer, as far as it still leaves s0 and reaches s1 as smoothly.
+
 Last, a foot the chain pushes into the floor (the successors move the root and the joints towards
 s1 regardless of it) is lifted straight up by the leg IK, no deeper than the gap's ends
 (:class:`Floor`), with the root's height as it is or eased out of s0 as segments are, as far as
@@ -48,13 +52,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body import Body
+from ..costs import transition_costs
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from .identify import StageError
 from .legs import legs_of, lift_feet, sole_depth
 from .states import batch, interpolate, join, slerp, take
-from .transitions import Evaluator
+from .steps import STEP_STRETCHES, Stepping, stretched
+from .transitions import Evaluator, velocity_jumps
 
 DEFAULT_BUDGET = 400
 TOP_JOINTS = 2
@@ -70,6 +76,7 @@ EASE_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of the offsets that ease a chain out 
 EASE_MARGIN = 0.9          # easing aims a segment's velocity change at s0 at this share of the limit
 FLOOR_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of a sinking foot's lift out of the floor, strongest first
 FLOOR_EFFORT = 1.1         # a chain lifted out of the floor may cost this many times its g (last transition, all)
+STEP_SUPPORT = 0.5         # a stepping chain is kept where its RMS residual force is at most this share of the glide's
 FOOTING_STATES = 256       # the source's knees are read from this many states spread over it
 PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
 
@@ -531,7 +538,7 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
                pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2,
-               jump_limit: float = np.inf, footing: Footing | None = None) -> Complement:
+               jump_limit: float = np.inf, footing: Footing | None = None, lead_in: Motion | None = None) -> Complement:
     """Search, then refine, ease and lift: the inserted states of the gap (s0, s1).
 
     A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within
@@ -548,7 +555,9 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
     (:meth:`Floor.settle`), as far as :data:`FLOOR_STRENGTHS` allow: the chain must leave s0
     within ``jump_limit`` or no more abruptly, arrive as smoothly, and cost at most a tenth more,
     its last transition and all of it (a foot through the floor is no motion, its loads no
-    baseline to hold it to).
+    baseline to hold it to). Before that, feet that must go from one foothold to another step
+    there in turn (:func:`step_in_turn`); ``lead_in`` (the states before s0 in the whole motion,
+    ending with ``before``) says which of s0's feet are down.
     """
     g, jumps = chain_figures(evaluator, before, s0, take(s0, []), s1, after)
     cost_before = float(g.sum())
@@ -588,6 +597,12 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
         if jumps_eased[:2].max() < leaving and _still_arrives(g_eased, jumps_eased, g, jumps, threshold, jump_limit):
             states, g, jumps = eased, g_eased, jumps_eased
             break
+    if footing is not None:
+        stepped = step_in_turn(evaluator, footing, before if lead_in is None else lead_in, s0, states, s1, after,
+                               threshold, jump_limit)
+        if stepped is not states:
+            states = stepped
+            g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
     # the feet out of the floor, as far as the chain still leaves s0 within the limit or no more
     # abruptly, and arrives as before
     floor = Floor.of_gap(evaluator, footing, s0, s1) if footing is not None else None
@@ -600,6 +615,54 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
                 states, g = lifted, g_lifted
                 break
     return Complement(states, expanded, path_cost, cost_before, float(g.sum()))
+
+
+def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Motion, inserted: Motion, s1: Motion,
+                 after: Motion, threshold: float, jump_limit: float) -> Motion:
+    """The inserted states with the feet that must move between s0's footholds and s1's stepping
+    there in turn (:class:`~.steps.Stepping`), or the states as they are (the same object).
+
+    The chain is resampled to :data:`~.steps.STEP_STRETCHES` times its length (two steps take
+    longer than a glide), each foot that must move taking its turn first or second. Only a chain
+    with states where no foot is down is stepped; a stepping chain may replace it if it leaves s0
+    and reaches s1 within ``jump_limit`` or no more abruptly, has fewer such states, and an RMS
+    residual force over s0 ... s1 at most :data:`STEP_SUPPORT` of the chain's. Of those, the one
+    with the fewest states no foot bears, then the one the search would take (the least path
+    cost, sum of ``1 + g / threshold``). Contacts are detected over ``lead_in`` (the
+    states before s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
+    stepping = Stepping.of_gap(evaluator.body, footing.legs, s0, s1)
+    if not stepping.moves.any():
+        return inserted
+    lead = lead_in.state_count
+
+    def figures(states: Motion) -> tuple:
+        """Of a batch ``(N, k)``: junction jumps ``(N, k + 2)`` at s0 ... s1, how many of those
+        states no foot bears ``(N,)``, their RMS residual force ``(N,)`` and the path cost ``(N,)``."""
+        count = states.state_count
+        dyn = evaluator.dynamics(batch(join(lead_in, s0, Motion(states.dt, root, rotation), s1, after)
+                                       for root, rotation in zip(states.root_position, states.rotation)))
+        chain = slice(lead, lead + count + 2)
+        unborne = np.sum(~dyn.planted[:, chain].any(axis=(-1, -2)), axis=-1)
+        residual = np.sqrt(np.mean(np.sum(dyn.residual_force[:, chain] ** 2, axis=-1), axis=-1))
+        cost = np.sum(1.0 + transition_costs(dyn).g[:, lead:lead + count + 1] / threshold, axis=-1)
+        return velocity_jumps(dyn)[:, chain], unborne, residual, cost
+
+    jumps, unborne, held, _ = figures(batch([inserted]))
+    if not unborne[0]:
+        return inserted  # the floor bears the chain already
+    leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
+    best, best_key = inserted, (unborne[0], np.inf)
+    orders = stepping.orders()
+    for stretch in STEP_STRETCHES:
+        count = min(int(round(stretch * (inserted.state_count + 1))) - 1, MAX_INSERTED)
+        candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, orders)
+        jumps, unborne, residual, cost = figures(candidates)
+        for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
+                                & (residual <= STEP_SUPPORT * held[0])):
+            if (unborne[n], cost[n]) < best_key:
+                best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), \
+                    (unborne[n], cost[n])
+    return best
 
 
 def _still_arrives(g_new: np.ndarray, jumps_new: np.ndarray, g: np.ndarray, jumps: np.ndarray, threshold: float,

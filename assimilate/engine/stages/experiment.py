@@ -31,6 +31,7 @@ from .transitions import Evaluator, hold_ends, natural_jump, natural_threshold
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
 GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it stands on the floor;
                    # a sole point this high still bears weight: ContactModel.height_off)
+LEAD_IN = 30      # states of M_R before S** whose contacts say which of its feet are down (hysteresis)
 BEND_LIMIT = np.radians(30.0)  # the most the source is bent toward G
 BEND_PER_STATE = 2e-3  # rad: a planted foot half a metre from the root slides at most 1 mm a state
 BEND_STEPS = 241       # bends tried from -limit to +limit (a quarter of a degree apart at 30 degrees)
@@ -222,7 +223,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget,
                     jump_limit=jump_limit, footing=footing)
     c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget,
-                    jump_limit=jump_limit, footing=footing)
+                    jump_limit=jump_limit, footing=footing,
+                    lead_in=take(placed, np.arange(max(i, j - LEAD_IN), j)))
     seconds["complement"] = time.perf_counter() - clock
     generation.complements = (c0, c1)
     report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})

@@ -1,0 +1,170 @@
+"""Steps: a gap's feet set down one at a time, so that one of them always bears the body.
+
+The search moves the root and every joint towards the gap's end at once, so feet that must go
+from one foothold to another glide there together, neither of them planted, and only the
+residual force holds the body up: the bundled walk stops in a wide stance 30 cm short of G's
+narrow one, and its M_C1 slid both feet 30-50 cm in 0.27 s with a residual of 590-760 N (about
+the body's weight) throughout. The costs g hardly see that: the residual's power is its force
+(mostly up) times the root's velocity (mostly along the floor).
+
+A :class:`Stepping` reads the footholds at the gap's two ends (each foot's ankle, world rotation
+and toes). A foot whose ankle moves more than :data:`STEP_MIN` between them takes a step; the
+others stay planted, easing from s0's foothold to s1's. Steps take turns: both feet are down for
+:data:`DOUBLE_SUPPORT` of the gap's time at its start, between two steps and at its end, and a
+step moves its foot along a minimum-jerk profile (at rest at lift-off and touch-down), lifting it
+by :data:`STEP_LIFT` of the step's length (within :data:`STEP_LIFT_RANGE`) at mid-swing. The
+root goes from s0's to s1's as the feet go on average, and no higher than every leg reaches
+(:data:`REACH`); the other joints keep the search's path, resampled to the chain's new length
+(:func:`stretched`: two steps need more time than a glide). The leg IK
+(:func:`~.legs.solve_legs`) puts each foot where the schedule says, from the hip where the root
+and pelvis put it. Which chain is kept is the complement's choice
+(:func:`~.complement.step_in_turn`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import minimum_filter1d, uniform_filter1d
+
+from ..body import Body
+from ..kinematics import forward_kinematics
+from ..motion import Motion
+from ..rotations import matrix_to_quat
+from .legs import ik_flexion, solve_legs
+from .states import join, slerp
+
+STEP_MIN = 0.03              # m: a foot whose ankle moves less between the gap's ends stays planted
+STEP_LIFT = 0.2              # of a step's length: how high its ankle rises at mid-swing ...
+STEP_LIFT_RANGE = (0.02, 0.06)   # m: ... within these
+DOUBLE_SUPPORT = 0.15        # of the gap's time: both feet down at its start, between steps and at its end
+REACH = 0.995                # of a leg's length: the farthest its hip may be from its ankle
+STEP_STRETCHES = (1.0, 1.5, 2.0, 3.0, 4.0, 5.0)  # chain lengths tried, in transitions, times the search's
+
+
+def minimum_jerk(x: np.ndarray) -> np.ndarray:
+    """``x`` in [0, 1] (clipped) to the share of the way covered: 10 x^3 - 15 x^4 + 6 x^5, at rest
+    at both ends."""
+    x = np.clip(x, 0.0, 1.0)
+    return x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
+def stretched(s0: Motion, inserted: Motion, s1: Motion, count: int) -> Motion:
+    """The chain s0, ``inserted (k)``, s1 resampled to ``count`` inserted states along its own
+    states (evenly in time: root linear, rotations slerped between neighbours)."""
+    chain = join(s0, inserted, s1)
+    k = inserted.state_count
+    at = np.arange(1, count + 1) * (k + 1) / (count + 1)  # in the chain's own state index
+    i = np.minimum(np.floor(at).astype(int), k)
+    frac = at - i
+    root = chain.root_position[i] + frac[:, None] * (chain.root_position[i + 1] - chain.root_position[i])
+    rotation = slerp(chain.rotation[i], chain.rotation[i + 1],
+                     np.broadcast_to(frac[:, None], (count, chain.rotation.shape[1])))
+    return Motion(s0.dt, root, rotation)
+
+
+@dataclass(frozen=True)
+class Stepping:
+    """The footholds of a gap's two ends, and which feet must step between them.
+
+    Attributes:
+        body: the character. legs: its legs (:func:`~.legs.legs_of`).
+        ankle: ``(2, L, 3)`` m, each leg's ankle at s0 and s1 (world). foot: ``(2, L, 4)`` its
+            foot's world rotation. toes: per leg ``(2, n, 4)``, its toes' rotations (relative).
+        moves: ``(L,)`` bool, the legs whose ankle moves more than :data:`STEP_MIN` along the floor.
+        length: ``(L,)`` m, each leg's thigh and shank. reach: ``(2, L)`` how far each leg's hip
+            is from its ankle at s0 and s1, over its length.
+    """
+
+    body: Body
+    legs: tuple
+    ankle: np.ndarray
+    foot: np.ndarray
+    toes: tuple
+    moves: np.ndarray
+    length: np.ndarray
+    reach: np.ndarray
+
+    @classmethod
+    def of_gap(cls, body: Body, legs, s0: Motion, s1: Motion) -> "Stepping":
+        ends = join(s0, s1)
+        quat, _, position = forward_kinematics(body, ends)
+        feet = [leg.foot for leg in legs]
+        ankle, foot = position[:, feet], quat[:, feet]
+        moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
+        hip, knee = position[:, [leg.thigh for leg in legs]], position[:, [leg.calf for leg in legs]]
+        length = (np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(ankle - knee, axis=-1))[0]
+        reach = np.linalg.norm(ankle - hip, axis=-1) / length
+        return cls(body, tuple(legs), ankle, foot, tuple(ends.rotation[:, leg.toes] for leg in legs), moves,
+                   length, reach)
+
+    def orders(self) -> list:
+        """The orders the stepping legs may take turns in (indices into :attr:`legs`)."""
+        stepping = [int(leg) for leg in np.flatnonzero(self.moves)]
+        return [stepping] if len(stepping) < 2 else [stepping, stepping[::-1]]
+
+    def schedule(self, count: int, order) -> tuple:
+        """``(share (L, T), lift (L, T) m)`` at ``count`` inserted states when the legs of
+        ``order`` step in turn: how far each leg's foot has gone from s0's foothold to s1's, and
+        how high it is lifted."""
+        time = np.arange(1, count + 1) / (count + 1)
+        d = DOUBLE_SUPPORT
+        swing = (1.0 - (len(order) + 1) * d) / max(len(order), 1)
+        share = np.broadcast_to(minimum_jerk(time), (len(self.legs), count)).copy()
+        lift = np.zeros((len(self.legs), count))
+        for turn, index in enumerate(order):
+            phase = np.clip((time - d - turn * (swing + d)) / swing, 0.0, 1.0)
+            share[index] = minimum_jerk(phase)
+            length = np.linalg.norm(self.ankle[1, index, :2] - self.ankle[0, index, :2])
+            lift[index] = np.clip(STEP_LIFT * length, *STEP_LIFT_RANGE) * 16.0 * (phase * (1.0 - phase)) ** 2
+        return share, lift
+
+    def targets(self, share: np.ndarray, lift: np.ndarray) -> dict:
+        """``{side: (ankle (..., T, 3), foot (..., T, 4), toes (..., T, n, 4))}``: each foot at
+        ``share`` of the way from s0's foothold to s1's, lifted by ``lift`` (both ``(..., L, T)``,
+        :meth:`schedule`)."""
+        out = {}
+        for index, leg in enumerate(self.legs):
+            s = share[..., index, :]
+            ankle = self.ankle[0, index] + s[..., None] * (self.ankle[1, index] - self.ankle[0, index])
+            ankle[..., 2] += lift[..., index, :]
+            foot = slerp(np.broadcast_to(self.foot[0, index], s.shape + (4,)),
+                         np.broadcast_to(self.foot[1, index], s.shape + (4,)), s)
+            toes0, toes1 = self.toes[index]
+            toes = slerp(np.broadcast_to(toes0, s.shape + toes0.shape), np.broadcast_to(toes1, s.shape + toes1.shape),
+                         np.broadcast_to(s[..., None], s.shape + toes0.shape[:1]))
+            out[leg.side] = (ankle, foot, toes)
+        return out
+
+    def __call__(self, s0: Motion, states: Motion, s1: Motion, orders) -> Motion:
+        """A batch ``(N, T)``, one per order of ``orders``: ``states (T)`` stepping, each foot where
+        :meth:`targets` puts it; the root going from s0's to s1's as the feet go on average, and no
+        higher than every leg reaches (:data:`REACH` of its length, or as far as it reaches at the
+        gap's ends); the other joints as the states have them."""
+        body, legs = self.body, list(self.legs)
+        count = states.state_count
+        share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order in orders)))  # (N, L, T)
+        targets = self.targets(share, lift)
+        root = s0.root_position + share.mean(axis=1)[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
+        # moving the root moves every joint origin with it (the rotations stay)
+        quat, _, position = forward_kinematics(body, states)
+        position = position + (root - states.root_position)[..., None, :]  # (N, T, B, 3)
+        lowest = np.zeros(root.shape[:2])
+        for index, leg in enumerate(legs):
+            hip, ankle = position[..., leg.thigh, :], targets[leg.side][0]
+            length = max(REACH, *self.reach[:, index]) * self.length[index]
+            across = np.minimum(np.linalg.norm(hip[..., :2] - ankle[..., :2], axis=-1), length)
+            lowest = np.minimum(lowest, ankle[..., 2] + np.sqrt(length ** 2 - across ** 2) - hip[..., 2])
+        # as smooth as the steps: the deepest drop within a double support's time either side,
+        # averaged over as long (never less than each state needs)
+        reach = max(1, int(round(DOUBLE_SUPPORT * (count + 1))))
+        deepest = minimum_filter1d(lowest, 2 * reach + 1, axis=-1, mode="constant", cval=0.0)
+        drop = uniform_filter1d(deepest, 2 * reach + 1, axis=-1, mode="constant", cval=0.0)
+        root[..., 2] += drop
+        position[..., 2] += drop[..., None]
+        quat = np.broadcast_to(quat, position.shape[:-1] + (4,))
+        rotation = np.broadcast_to(states.rotation, quat.shape)
+        weight = {leg.side: np.ones(count) for leg in legs}
+        rotation = solve_legs(body, legs, matrix_to_quat(body.rest_rotation), rotation, quat, position, targets,
+                              weight, ik_flexion(body, legs, quat, position))
+        return Motion(states.dt, root, rotation)
