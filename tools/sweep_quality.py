@@ -8,7 +8,9 @@ ahead, 2 m ahead and 1 m to the right, 1.5 m ahead and 1.5 m to the left, and al
 presets. A line per run (a goal the source cannot get near is refused, as `run` refuses it):
 the largest junction jump of M_T and of any character (over the source's 95th percentile), the
 deepest sole point of the complements below its planted height (cm), the largest foot skate
-(cm per state) and penetration (cm) of any character. The last line is JSON: the worst of each
+(cm per state) and penetration (cm) of any character, the standard character's RMS residual
+force over the whole motion and over the complements' states (N: what no contact explains, so
+what holds a body up that nothing bears) and the complements' lengths. The last line is JSON: the worst of each
 over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
 what adapt allows there (the limit, or M_T's own where M_T's is larger; <= 1 means no pop).
 """
@@ -31,6 +33,7 @@ from assimilate.engine.stages.experiment import generate, goal_from_offset  # no
 from assimilate.engine.stages.identify import StageError  # noqa: E402
 from assimilate.engine.stages.legs import sole_depth  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
+from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 
 FOLDERS = (REPO.parent / "shared" / "mocap" / "cmu", REPO.parent / "shared" / "mocap" / "accad", REPO / "data" / "mocap" / "cmu")
 GOALS = ("0,1,0", "0,2,0", "0,4,0", "1,2,0", "-1.5,1.5,0")
@@ -59,6 +62,8 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
         s_star, after = composition.reused
         depth = sole_depth(body, generation.contact, motion).max(axis=1)  # (T,) m
         inserted = np.r_[1:s_star, after:motion.state_count - 1]
+        dyn = Evaluator(body, generation.contact).dynamics(hold_ends(motion))
+        residual = np.linalg.norm(dyn.residual_force[1:-1], axis=-1)  # (T,) N
         allowed = {j: max(1.0, r) for j, r in quality["standard"]["junction_jump_ratios"].items()}
         run = {"clip": path.name, "goal": text,
                "m_t_junction": quality["standard"]["junction_jump_ratio"],
@@ -67,11 +72,16 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
                                         for j, r in q["junction_jump_ratios"].items()),
                "complement_depth_cm": float(100 * depth[inserted].max()) if inserted.size else 0.0,
                "skate_cm": max(q["foot_skate_cm_per_frame"] for q in quality.values()),
-               "penetration_cm": max(q["penetration_cm"] for q in quality.values())}
+               "penetration_cm": max(q["penetration_cm"] for q in quality.values()),
+               "residual_rms_N": quality["standard"]["residual_force_rms_N"],
+               "complement_residual_rms_N": float(np.sqrt(np.mean(residual[inserted] ** 2))) if inserted.size else 0.0,
+               "complement_states": [gap.states.state_count for gap in generation.complements]}
         runs.append(run)
         print(f"{path.name:36s} {text:>11s}  junction M_T {run['m_t_junction']:.2f}, characters {run['junction']:.2f} "
               f"({run['junction_over_m_t']:.2f} of allowed); complement depth {run['complement_depth_cm']:.1f} cm; "
-              f"skate {run['skate_cm']:.2f} cm/state; penetration {run['penetration_cm']:.1f} cm", file=out)
+              f"skate {run['skate_cm']:.2f} cm/state; penetration {run['penetration_cm']:.1f} cm; residual RMS "
+              f"{run['residual_rms_N']:.0f} N, complements' {run['complement_residual_rms_N']:.0f} N "
+              f"({'+'.join(map(str, run['complement_states']))} states)", file=out)
     return runs
 
 
@@ -90,7 +100,7 @@ def main(argv=None) -> int:
                 runs += sweep_clip(path, args.goal or GOALS, presets)
     worst = {key: max((r[key] for r in runs), default=0.0)
              for key in ("m_t_junction", "junction", "junction_over_m_t", "complement_depth_cm", "skate_cm",
-                         "penetration_cm")}
+                         "penetration_cm", "residual_rms_N", "complement_residual_rms_N")}
     print(json.dumps({"runs": len(runs), "presets": len(presets), "worst": worst}))
     return 0
 

@@ -18,7 +18,7 @@ from assimilate.engine.parts import load_preset  # noqa: E402
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
 from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
-from assimilate.engine.stages.transitions import Evaluator  # noqa: E402
+from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
 ARMS = ("upperarm_l", "upperarm_r", "forearm_l", "forearm_r")
@@ -220,6 +220,23 @@ def test_complemented_states_keep_the_feet_out_of_the_floor(sub, name):
         for ends, inner in (((0, s_star), slice(1, s_star)), ((after_s_star_star - 1, T - 1), slice(after_s_star_star, T - 1))):
             deepest = np.maximum(depth[list(ends)].max(axis=0), 0.0)  # per foot, the gap's ends
             assert np.all(depth[inner] <= deepest + 5e-3), (character, ends)  # within the capture's own scatter
+
+
+@pytest.mark.parametrize("sub, name", [(None, WALK), ("accad", "Male1_B3_Walk.bvh")])
+def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_body(sub, name):
+    # the search moves both feet towards G's footholds at once: the bundled walk's M_C1 slid them
+    # 30-50 cm in 8 states with neither planted, and only the residual force held the body up
+    # (RMS 723 N, about its weight); the ACCAD walk's (G 2 m ahead) 601 N
+    path, offset = (WALK, (0.0, 3.0, 0.0)) if sub is None else (require_clip(sub, name), (0.0, 2.0, 0.0))
+    analysis, _, _, generation = experiment(path, offset=offset)
+    _, after_s_star_star = generation.composition.reused
+    for character, motion in generation.adapted.items():
+        body = analysis.body if character == "standard" else analysis.body.with_preset(load_preset(character))
+        dyn = Evaluator(body, generation.contact).dynamics(hold_ends(motion))
+        inner = slice(after_s_star_star + 1, motion.state_count + 1)  # M_C1 and G (dyn holds the ends still)
+        assert np.all(dyn.planted[inner].any(axis=(-1, -2))), character  # a foot down at every state
+        residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
+        assert np.sqrt(np.mean(residual ** 2)) < 0.1 * body.total_mass * 9.81, character
 
 
 @pytest.mark.parametrize("sub, name, offset", [("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
