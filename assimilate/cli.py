@@ -299,7 +299,8 @@ def _print_run(report: dict, out: Path, report_path: Path) -> None:
     for name, q in report["quality"].items():
         print(f"quality    {name:15s} goal {q['goal_root_error_cm']:.2f} cm / {q['goal_joint_error_deg']:.2f} deg, "
               f"junction jump {q['junction_jump_ratio']:.2f} x source p95, skate {q['foot_skate_cm_per_frame']:.2f} "
-              f"cm/state, penetration {q['penetration_cm']:.1f} cm, residual peak {q['residual_force_peak_N']:.0f} N")
+              f"cm/state, penetration {q['penetration_cm']:.1f} cm, residual peak {q['residual_force_peak_N']:.0f} N, "
+              f"rms {q['residual_force_rms_N']:.0f} N")
     for name, summary in report.get("adaptation", {}).items():
         print(f"adapt      {name:15s} " + "; ".join(summary_lines(summary)))
     for note in report.get("notes", []):

@@ -154,7 +154,7 @@ def test_strong_muscles_widen_the_arm_swing():
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (0.998); with M_T's "
+@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (1.004); with M_T's "
                    "footholds, route and contact timing kept, a strong leg's own swing stays as it is (docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
