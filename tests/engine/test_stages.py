@@ -420,12 +420,13 @@ def test_feet_that_must_move_between_a_gap_s_ends_step_there_one_at_a_time():
     b = body()
     stand, legs, floor = _standing_with_bent_knees(b)
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)  # the same stance 30 cm on
-    stepping = steps.Stepping.of_gap(b, legs, stand, ahead)
+    stepping = steps.Stepping.of_gap(b, legs, stand, stand, ahead)
     assert stepping.moves.tolist() == [True, True] and len(stepping.orders()) == 2
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))  # both feet slide along with the root
     count = 29
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead, stepping.orders())
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead,
+                      [(order, 0) for order in stepping.orders()])
     assert chains.root_position.shape == (2, count, 3)
     feet = [leg.foot for leg in legs]
     _, _, start = forward_kinematics(b, stand)
@@ -451,6 +452,31 @@ def test_feet_that_must_move_between_a_gap_s_ends_step_there_one_at_a_time():
         assert np.all(np.diff(root[:, 1]) >= -1e-12) and np.all(root[:, 2] <= stand.root_position[0, 2] + 1e-12)
         middle = np.flatnonzero(at_end[:, first] & at_start[:, second])
         np.testing.assert_allclose(root[middle, 1], 0.15, atol=1e-9)
+
+
+def test_a_stepping_chain_can_go_on_as_it_came_into_s0():
+    # leaving a walk, the root need not stop dead at s0: with a horizon it goes on at the pace it
+    # came in (the first inserted state one step on), the feet standing still where they stood
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)
+    came = np.array([0.0, 0.04, 0.0])  # m per state: 1.2 m/s
+    before = Motion(stand.dt, stand.root_position - came, stand.rotation)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
+    np.testing.assert_allclose(stepping.root_step, came)
+    np.testing.assert_allclose(stepping.ankle_step, np.tile(came, (2, 1)), atol=1e-12)  # feet carried along
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    count = 29
+    order = stepping.orders()[0]
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead, [(order, 0), (order, 5)])
+    first = chains.root_position[:, 0] - stand.root_position[0]
+    assert np.linalg.norm(first[0]) < 1e-3  # no horizon: from rest
+    np.testing.assert_allclose(first[1], came, atol=1e-12)  # horizon 5: one step on, as it came
+    assert np.all(np.diff(chains.root_position[1, :, 1]) > -1e-12)  # and never back
+    np.testing.assert_allclose(chains.root_position[:, -1, :2], np.tile(ahead.root_position[0, :2], (2, 1)), atol=1e-3)
 
 
 def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():

@@ -77,6 +77,8 @@ EASE_MARGIN = 0.9          # easing aims a segment's velocity change at s0 at th
 FLOOR_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of a sinking foot's lift out of the floor, strongest first
 FLOOR_EFFORT = 1.1         # a chain lifted out of the floor may cost this many times its g (last transition, all)
 STEP_SUPPORT = 0.5         # a stepping chain is kept where its RMS residual force is at most this share of the glide's
+STEP_DEPTH = 0.005         # m: how much deeper than the chain a stepping chain's soles may go (capture scatter)
+STEP_RESIDUAL_BAND = 0.05  # of the body's weight: stepping chains whose residuals are this close count as alike
 FOOTING_STATES = 256       # the source's knees are read from this many states spread over it
 PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
 
@@ -623,17 +625,22 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     there in turn (:class:`~.steps.Stepping`), or the states as they are (the same object).
 
     The chain is resampled to :data:`~.steps.STEP_STRETCHES` times its length (two steps take
-    longer than a glide), each foot that must move taking its turn first or second. Only a chain
+    longer than a glide), each foot that must move taking its turn first or second, the root and
+    feet going on as they came into s0 over each horizon (:meth:`~.steps.Stepping.variants`). Only a chain
     with states where no foot is down is stepped; a stepping chain may replace it if it leaves s0
-    and reaches s1 within ``jump_limit`` or no more abruptly, has fewer such states, and an RMS
+    and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper below its planted
+    height than the chain does (and :data:`STEP_DEPTH`; the floor lift comes after), has fewer
+    such states, and an RMS
     residual force over s0 ... s1 at most :data:`STEP_SUPPORT` of the chain's. Of those, the one
-    with the fewest states no foot bears, then the one the search would take (the least path
-    cost, sum of ``1 + g / threshold``). Contacts are detected over ``lead_in`` (the
+    with the fewest states no foot bears, then the least residual (in bands of
+    :data:`STEP_RESIDUAL_BAND` of the body's weight: a slower chain always needs a little less
+    force), then the one the search would take (the least path cost, sum of
+    ``1 + g / threshold``). Contacts are detected over ``lead_in`` (the
     states before s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
-    stepping = Stepping.of_gap(evaluator.body, footing.legs, s0, s1)
+    lead = lead_in.state_count
+    stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1)
     if not stepping.moves.any():
         return inserted
-    lead = lead_in.state_count
 
     def figures(states: Motion) -> tuple:
         """Of a batch ``(N, k)``: junction jumps ``(N, k + 2)`` at s0 ... s1, how many of those
@@ -645,23 +652,27 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         unborne = np.sum(~dyn.planted[:, chain].any(axis=(-1, -2)), axis=-1)
         residual = np.sqrt(np.mean(np.sum(dyn.residual_force[:, chain] ** 2, axis=-1), axis=-1))
         cost = np.sum(1.0 + transition_costs(dyn).g[:, lead:lead + count + 1] / threshold, axis=-1)
-        return velocity_jumps(dyn)[:, chain], unborne, residual, cost
+        soles = dyn.soles[:, chain]
+        depth = (evaluator.contact.floor_height(soles[..., :2]) + evaluator.contact.clearance
+                 - soles[..., 2]).max(axis=-1)  # (N, k + 2, 2) m below the planted height
+        return velocity_jumps(dyn)[:, chain], unborne, residual, cost, depth
 
-    jumps, unborne, held, _ = figures(batch([inserted]))
+    jumps, unborne, held, _, depth = figures(batch([inserted]))
     if not unborne[0]:
         return inserted  # the floor bears the chain already
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
-    best, best_key = inserted, (unborne[0], np.inf)
-    orders = stepping.orders()
+    deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
+    band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * 9.81
+    best, best_key = inserted, (unborne[0], np.inf, np.inf)
     for stretch in STEP_STRETCHES:
         count = min(int(round(stretch * (inserted.state_count + 1))) - 1, MAX_INSERTED)
-        candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, orders)
-        jumps, unborne, residual, cost = figures(candidates)
+        candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count))
+        jumps, unborne, residual, cost, depth = figures(candidates)
         for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
-                                & (residual <= STEP_SUPPORT * held[0])):
-            if (unborne[n], cost[n]) < best_key:
-                best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), \
-                    (unborne[n], cost[n])
+                                & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))):
+            key = (unborne[n], np.floor(residual[n] / band), cost[n])
+            if key < best_key:
+                best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key
     return best
 
 

@@ -14,8 +14,10 @@ others stay planted, easing from s0's foothold to s1's. Steps take turns: both f
 step moves its foot along a minimum-jerk profile (at rest at lift-off and touch-down), lifting it
 by :data:`STEP_LIFT` of the step's length (within :data:`STEP_LIFT_RANGE`) at mid-swing. The
 root goes from s0's to s1's as the feet go on average, and no higher than every leg reaches
-(:data:`REACH`); the other joints keep the search's path, resampled to the chain's new length
-(:func:`stretched`: two steps need more time than a glide). The leg IK
+(:data:`REACH`); the root and the feet may go on as they came into s0, slowing down
+(:func:`carried`: inertialization, as the complement eases a segment out of s0); the other
+joints keep the search's path, resampled to the chain's new length (:func:`stretched`: two steps
+need more time than a glide). The leg IK
 (:func:`~.legs.solve_legs`) puts each foot where the schedule says, from the hip where the root
 and pelvis put it. Which chain is kept is the complement's choice
 (:func:`~.complement.step_in_turn`).
@@ -30,7 +32,7 @@ from scipy.ndimage import minimum_filter1d, uniform_filter1d
 from ..body import Body
 from ..kinematics import forward_kinematics
 from ..motion import Motion
-from ..rotations import matrix_to_quat
+from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from .legs import ik_flexion, solve_legs
 from .states import join, slerp
 
@@ -39,7 +41,8 @@ STEP_LIFT = 0.2              # of a step's length: how high its ankle rises at m
 STEP_LIFT_RANGE = (0.02, 0.06)   # m: ... within these
 DOUBLE_SUPPORT = 0.15        # of the gap's time: both feet down at its start, between steps and at its end
 REACH = 0.995                # of a leg's length: the farthest its hip may be from its ankle
-STEP_STRETCHES = (1.0, 1.5, 2.0, 3.0, 4.0, 5.0)  # chain lengths tried, in transitions, times the search's
+STEP_STRETCHES = (2.0, 3.0, 4.0, 5.0)  # chain lengths tried, in transitions, times the search's (37 runs
+                                        # of tools/sweep_quality.py kept 3 to 5; shorter ones are too quick to step)
 
 
 def minimum_jerk(x: np.ndarray) -> np.ndarray:
@@ -47,6 +50,18 @@ def minimum_jerk(x: np.ndarray) -> np.ndarray:
     at both ends."""
     x = np.clip(x, 0.0, 1.0)
     return x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
+def carried(mismatch: np.ndarray, horizons: np.ndarray, share: np.ndarray) -> np.ndarray:
+    """``(N, T, 3)`` offsets that carry a point on as it came into s0: ``mismatch (N, 1, 3)`` (m or
+    rad per state: how it moved into s0, less how the chain moves it on) added at the first
+    state, its pace falling linearly to nothing over ``horizons (N,)`` states (0: not at all), and
+    given back as the point's ``share (N, T)`` of its way from s0 to s1 goes to 1: so it slows
+    down, never goes back while the chain goes on, and arrives where the chain does."""
+    count = share.shape[-1]
+    i = np.arange(count)
+    pace = np.clip(1.0 - i[None, :] / np.maximum(horizons, 1)[:, None], 0.0, 1.0) * (horizons > 0)[:, None]
+    return np.cumsum(pace, axis=-1)[..., None] * (1.0 - share)[..., None] * mismatch
 
 
 def stretched(s0: Motion, inserted: Motion, s1: Motion, count: int) -> Motion:
@@ -74,6 +89,9 @@ class Stepping:
         moves: ``(L,)`` bool, the legs whose ankle moves more than :data:`STEP_MIN` along the floor.
         length: ``(L,)`` m, each leg's thigh and shank. reach: ``(2, L)`` how far each leg's hip
             is from its ankle at s0 and s1, over its length.
+        root_step: ``(3,)`` m, how the root moved into s0 (from the state before it). ankle_step:
+            ``(L, 3)`` m, how each ankle did. foot_step: ``(L, 3)`` rad, how each foot turned (about
+            its own axes).
     """
 
     body: Body
@@ -84,19 +102,26 @@ class Stepping:
     moves: np.ndarray
     length: np.ndarray
     reach: np.ndarray
+    root_step: np.ndarray
+    ankle_step: np.ndarray
+    foot_step: np.ndarray
 
     @classmethod
-    def of_gap(cls, body: Body, legs, s0: Motion, s1: Motion) -> "Stepping":
-        ends = join(s0, s1)
-        quat, _, position = forward_kinematics(body, ends)
+    def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion) -> "Stepping":
+        """From the gap's ends s0 and s1 and the state ``before`` s0 (single states)."""
+        quat, _, position = forward_kinematics(body, join(before, s0, s1))
         feet = [leg.foot for leg in legs]
+        came_ankle, came_foot = position[0, feet], quat[0, feet]
+        ends = join(s0, s1)
+        quat, position = quat[1:], position[1:]
         ankle, foot = position[:, feet], quat[:, feet]
         moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
         hip, knee = position[:, [leg.thigh for leg in legs]], position[:, [leg.calf for leg in legs]]
         length = (np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(ankle - knee, axis=-1))[0]
         reach = np.linalg.norm(ankle - hip, axis=-1) / length
         return cls(body, tuple(legs), ankle, foot, tuple(ends.rotation[:, leg.toes] for leg in legs), moves,
-                   length, reach)
+                   length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
+                   quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])))
 
     def orders(self) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`)."""
@@ -119,6 +144,17 @@ class Stepping:
             lift[index] = np.clip(STEP_LIFT * length, *STEP_LIFT_RANGE) * 16.0 * (phase * (1.0 - phase)) ** 2
         return share, lift
 
+    @staticmethod
+    def double_support(count: int) -> int:
+        """States of a double support in a chain of ``count`` inserted states (at least 1)."""
+        return max(1, int(round(DOUBLE_SUPPORT * (count + 1))))
+
+    def variants(self, count: int) -> list:
+        """``(order, horizon)`` pairs to try on a chain of ``count`` inserted states: each order the
+        stepping legs may take turns in (:meth:`orders`), the root and feet going on as they came
+        into s0 not at all, or slowing down over the first double support."""
+        return [(order, horizon) for order in self.orders() for horizon in (0, self.double_support(count))]
+
     def targets(self, share: np.ndarray, lift: np.ndarray) -> dict:
         """``{side: (ankle (..., T, 3), foot (..., T, 4), toes (..., T, n, 4))}``: each foot at
         ``share`` of the way from s0's foothold to s1's, lifted by ``lift`` (both ``(..., L, T)``,
@@ -136,16 +172,32 @@ class Stepping:
             out[leg.side] = (ankle, foot, toes)
         return out
 
-    def __call__(self, s0: Motion, states: Motion, s1: Motion, orders) -> Motion:
-        """A batch ``(N, T)``, one per order of ``orders``: ``states (T)`` stepping, each foot where
-        :meth:`targets` puts it; the root going from s0's to s1's as the feet go on average, and no
-        higher than every leg reaches (:data:`REACH` of its length, or as far as it reaches at the
-        gap's ends); the other joints as the states have them."""
+    def __call__(self, s0: Motion, states: Motion, s1: Motion, variants) -> Motion:
+        """A batch ``(N, T)``, one per ``(order, horizon)`` of ``variants``: ``states (T)`` stepping,
+        the legs of ``order`` in turn, each foot where :meth:`targets` puts it; the root going from
+        s0's to s1's as the feet go on average, and no higher than every leg reaches (:data:`REACH`
+        of its length, or as far as it reaches at the gap's ends); the root and the feet going on
+        as they came into s0, slowing down over ``horizon`` states (:func:`carried`; 0: not at
+        all); the other joints as the states have them."""
         body, legs = self.body, list(self.legs)
         count = states.state_count
-        share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order in orders)))  # (N, L, T)
+        share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order, _ in variants)))  # (N, L, T)
         targets = self.targets(share, lift)
         root = s0.root_position + share.mean(axis=1)[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
+        # inertialization: a chain that leaves a walk need not stop its root, or a foot rolling onto
+        # its toes, dead at s0; a foot coming down stops at its foothold's height
+        horizons = np.array([horizon for _, horizon in variants])
+        mean = share.mean(axis=1)  # (N, T)
+        root = root + carried(self.root_step - (root[:, :1] - s0.root_position), horizons, mean)
+        for index, leg in enumerate(legs):
+            ankle, foot, toes = targets[leg.side]
+            ankle = ankle + carried(self.ankle_step[index] - (ankle[:, :1] - self.ankle[0, index]), horizons,
+                                    share[:, index])
+            ankle[..., 2] = np.maximum(ankle[..., 2], self.ankle[:, index, 2].min())
+            going = quat_to_rotvec(quat_multiply(quat_conjugate(self.foot[0, index]), foot[:, :1]))
+            turn = carried(self.foot_step[index] - going, horizons, share[:, index])
+            foot = quat_multiply(foot, rotvec_to_quat(turn))
+            targets[leg.side] = (ankle, foot, toes)
         # moving the root moves every joint origin with it (the rotations stay)
         quat, _, position = forward_kinematics(body, states)
         position = position + (root - states.root_position)[..., None, :]  # (N, T, B, 3)
@@ -157,9 +209,9 @@ class Stepping:
             lowest = np.minimum(lowest, ankle[..., 2] + np.sqrt(length ** 2 - across ** 2) - hip[..., 2])
         # as smooth as the steps: the deepest drop within a double support's time either side,
         # averaged over as long (never less than each state needs)
-        reach = max(1, int(round(DOUBLE_SUPPORT * (count + 1))))
-        deepest = minimum_filter1d(lowest, 2 * reach + 1, axis=-1, mode="constant", cval=0.0)
-        drop = uniform_filter1d(deepest, 2 * reach + 1, axis=-1, mode="constant", cval=0.0)
+        window = self.double_support(count)
+        deepest = minimum_filter1d(lowest, 2 * window + 1, axis=-1, mode="constant", cval=0.0)
+        drop = uniform_filter1d(deepest, 2 * window + 1, axis=-1, mode="constant", cval=0.0)
         root[..., 2] += drop
         position[..., 2] += drop[..., None]
         quat = np.broadcast_to(quat, position.shape[:-1] + (4,))
