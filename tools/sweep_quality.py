@@ -10,8 +10,8 @@ the largest junction jump of M_T and of any character (over the source's 95th pe
 deepest sole point of the complements below its planted height (cm), the largest foot skate
 (cm per state) and penetration (cm) of any character, the standard character's RMS residual
 force over the whole motion and over the complements' states (N: what no contact explains, so
-what holds a body up that nothing bears) and the complements' lengths. The last line is JSON: the worst of each
-over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
+what holds a body up that nothing bears) and the complements' lengths. The last line is JSON:
+the worst of each over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
 what adapt allows there (the limit, or M_T's own where M_T's is larger; <= 1 means no pop).
 """
 from __future__ import annotations

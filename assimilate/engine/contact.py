@@ -51,6 +51,11 @@ class ContactModel:
         """Floor height (m) below horizontal positions ``(..., 2)``."""
         return self.floor + xy @ self.slope
 
+    def depth(self, soles: np.ndarray) -> np.ndarray:
+        """``(..., 2, 3)`` m: how far each sole point of ``soles (..., 2, 3, 3)`` is below its
+        planted height (``clearance`` above the floor); < 0 where it is above it."""
+        return self.floor_height(soles[..., :2]) + self.clearance - soles[..., 2]
+
 
 def sole_positions(body: Body, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """World positions ``(..., T, 2, 3, 3)`` of the sole points, from joint origins and frames."""
@@ -159,7 +164,7 @@ def detect(model: ContactModel, soles: np.ndarray, dt: float) -> np.ndarray:
 
 def _detect(model: ContactModel, soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> np.ndarray:
     """:func:`detect`, given (optionally) ``_horizontal_speed(soles, dt)`` already computed."""
-    height = soles[..., 2] - model.floor_height(soles[..., :2]) - model.clearance
+    height = -model.depth(soles)
     if speed is None:
         speed = _horizontal_speed(soles, dt)
     on = (height < model.height_on) & (speed < model.speed_on)

@@ -332,7 +332,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
                              ends=bool(len(junctions)))
     allowed_jumps = np.maximum(junction_jumps(std_dyn), jump_limit)  # within the limit, or as M_T
     std_soles = std_dyn.soles
-    std_depth = np.clip(floor.floor_height(std_soles[..., :2]) + floor.clearance - std_soles[..., 2], 0.0, None)
+    std_depth = np.clip(floor.depth(std_soles), 0.0, None)
 
     quat0, frames0, position0 = forward_kinematics(body, motion)
     legs = legs_of(body, frames0, position0)
@@ -390,7 +390,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
         r_tau = ((costs.g_tau / body.C_m - target_tau) / scale_tau)[..., 1:].reshape(n, -1)
         r_phi = ((costs.g_phi / body.C_b - target_phi) / scale_phi)[..., 1:].reshape(n, -1)
         soles = dyn.soles
-        depth = (floor.floor_height(soles[..., :2]) + floor.clearance - soles[..., 2] - std_depth).reshape(n, -1)
+        depth = (floor.depth(soles) - std_depth).reshape(n, -1)
         pull = np.sqrt(PULL) * (np.asarray(amplitude, float) - 1.0)
         popping = junction_jumps(dyn) - allowed_jumps
         return np.concatenate((r_tau, r_phi, depth, pull, popping), axis=1)

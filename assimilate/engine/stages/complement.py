@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..body import Body
+from ..body import GRAVITY, Body
 from ..costs import transition_costs
 from ..kinematics import forward_kinematics
 from ..motion import Motion
@@ -626,17 +626,17 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
 
     The chain is resampled to :data:`~.steps.STEP_STRETCHES` times its length (two steps take
     longer than a glide), each foot that must move taking its turn first or second, the root and
-    feet going on as they came into s0 over each horizon (:meth:`~.steps.Stepping.variants`). Only a chain
-    with states where no foot is down is stepped; a stepping chain may replace it if it leaves s0
-    and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper below its planted
-    height than the chain does (and :data:`STEP_DEPTH`; the floor lift comes after), has fewer
-    such states, and an RMS
-    residual force over s0 ... s1 at most :data:`STEP_SUPPORT` of the chain's. Of those, the one
-    with the fewest states no foot bears, then the least residual (in bands of
-    :data:`STEP_RESIDUAL_BAND` of the body's weight: a slower chain always needs a little less
-    force), then the one the search would take (the least path cost, sum of
-    ``1 + g / threshold``). Contacts are detected over ``lead_in`` (the
-    states before s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
+    feet going on as they came into s0 over each horizon (:meth:`~.steps.Stepping.variants`).
+
+    Only a chain with states where no foot is down is stepped. A stepping chain may replace it if
+    it leaves s0 and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper
+    below its planted height than the chain does (and :data:`STEP_DEPTH`; the floor lift comes
+    after), has fewer states no foot bears, and an RMS residual force over s0 ... s1 at most
+    :data:`STEP_SUPPORT` of the chain's. Of those, the one with the fewest states no foot bears,
+    then the least residual (in bands of :data:`STEP_RESIDUAL_BAND` of the body's weight: a slower
+    chain always needs a little less force), then the one the search would take (the least path
+    cost, sum of ``1 + g / threshold``). Contacts are detected from ``lead_in`` (the states before
+    s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
     lead = lead_in.state_count
     stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1)
     if not stepping.moves.any():
@@ -652,9 +652,7 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         unborne = np.sum(~dyn.planted[:, chain].any(axis=(-1, -2)), axis=-1)
         residual = np.sqrt(np.mean(np.sum(dyn.residual_force[:, chain] ** 2, axis=-1), axis=-1))
         cost = np.sum(1.0 + transition_costs(dyn).g[:, lead:lead + count + 1] / threshold, axis=-1)
-        soles = dyn.soles[:, chain]
-        depth = (evaluator.contact.floor_height(soles[..., :2]) + evaluator.contact.clearance
-                 - soles[..., 2]).max(axis=-1)  # (N, k + 2, 2) m below the planted height
+        depth = evaluator.contact.depth(dyn.soles[:, chain]).max(axis=-1)  # (N, k + 2, 2) m below the planted height
         return velocity_jumps(dyn)[:, chain], unborne, residual, cost, depth
 
     jumps, unborne, held, _, depth = figures(batch([inserted]))
@@ -662,7 +660,7 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         return inserted  # the floor bears the chain already
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
     deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
-    band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * 9.81
+    band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
     for stretch in STEP_STRETCHES:
         count = min(int(round(stretch * (inserted.state_count + 1))) - 1, MAX_INSERTED)

@@ -278,7 +278,7 @@ def rest_state(body: Body, contact: ContactModel, at: np.ndarray) -> Motion:
     state = Motion(1.0, np.array([[at[0], at[1], 0.0]]), rotation)
     _, frames, position = forward_kinematics(body, state)
     soles = sole_positions(body, position, frames)[0]
-    lift = float(np.max(contact.floor_height(soles[..., :2]) + contact.clearance - soles[..., 2]))
+    lift = float(np.max(contact.depth(soles)))
     return Motion(1.0, state.root_position + [0.0, 0.0, lift], rotation)
 
 

@@ -188,7 +188,7 @@ def sole_depth(body: Body, contact: ContactModel, motion: Motion) -> np.ndarray:
 def _depth(body: Body, contact: ContactModel, frames: np.ndarray, position: np.ndarray) -> np.ndarray:
     """:func:`sole_depth` from the motion's world frames and joint origins."""
     soles = sole_positions(body, position, frames)  # (..., T, 2, 3, 3)
-    return (contact.floor_height(soles[..., :2]) + contact.clearance - soles[..., 2]).max(axis=-1)
+    return contact.depth(soles).max(axis=-1)
 
 
 def lift_feet(body: Body, legs: list, contact: ContactModel, motion: Motion, allowed: np.ndarray) -> Motion:

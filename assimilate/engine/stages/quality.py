@@ -45,7 +45,7 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
     both = planted[1:] & planted[:-1]
     slide = np.linalg.norm(np.diff(soles[..., :2], axis=0), axis=-1)
     model = dyn.contact_model
-    depth = model.floor_height(soles[..., :2]) + model.clearance - soles[..., 2]
+    depth = model.depth(soles)
     residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
     return {
         "goal_root_error_cm": float(100 * root_error),
