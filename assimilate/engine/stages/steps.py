@@ -41,8 +41,8 @@ STEP_LIFT = 0.2              # of a step's length: how high its ankle rises at m
 STEP_LIFT_RANGE = (0.02, 0.06)   # m: ... within these
 DOUBLE_SUPPORT = 0.15        # of the gap's time: both feet down at its start, between steps and at its end
 REACH = 0.995                # of a leg's length: the farthest its hip may be from its ankle
-STEP_STRETCHES = (2.0, 3.0, 4.0, 5.0)  # chain lengths tried, in transitions, times the search's (37 runs
-                                        # of tools/sweep_quality.py kept 3 to 5; shorter ones are too quick to step)
+STEP_STRETCHES = (3.0, 4.0, 5.0)  # chain lengths tried, in transitions, times the search's (the 37 runs of
+                                   # tools/sweep_quality.py kept these of 1 to 5; shorter is too quick to step)
 
 
 def minimum_jerk(x: np.ndarray) -> np.ndarray:
