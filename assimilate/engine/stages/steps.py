@@ -109,17 +109,17 @@ class Stepping:
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion) -> "Stepping":
         """From the gap's ends s0 and s1 and the state ``before`` s0 (single states)."""
-        quat, _, position = forward_kinematics(body, join(before, s0, s1))
+        states = join(before, s0, s1)
+        quat, _, position = forward_kinematics(body, states)
         feet = [leg.foot for leg in legs]
         came_ankle, came_foot = position[0, feet], quat[0, feet]
-        ends = join(s0, s1)
-        quat, position = quat[1:], position[1:]
+        quat, position, rotation = quat[1:], position[1:], states.rotation[1:]  # s0 and s1
         ankle, foot = position[:, feet], quat[:, feet]
         moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
         hip, knee = position[:, [leg.thigh for leg in legs]], position[:, [leg.calf for leg in legs]]
         length = (np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(ankle - knee, axis=-1))[0]
         reach = np.linalg.norm(ankle - hip, axis=-1) / length
-        return cls(body, tuple(legs), ankle, foot, tuple(ends.rotation[:, leg.toes] for leg in legs), moves,
+        return cls(body, tuple(legs), ankle, foot, tuple(rotation[:, leg.toes] for leg in legs), moves,
                    length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
                    quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])))
 
@@ -183,11 +183,11 @@ class Stepping:
         count = states.state_count
         share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order, _ in variants)))  # (N, L, T)
         targets = self.targets(share, lift)
-        root = s0.root_position + share.mean(axis=1)[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
+        mean = share.mean(axis=1)  # (N, T): how far the feet have gone on average
+        root = s0.root_position + mean[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
         # inertialization: a chain that leaves a walk need not stop its root, or a foot rolling onto
         # its toes, dead at s0; a foot coming down stops at its foothold's height
         horizons = np.array([horizon for _, horizon in variants])
-        mean = share.mean(axis=1)  # (N, T)
         root = root + carried(self.root_step - (root[:, :1] - s0.root_position), horizons, mean)
         for index, leg in enumerate(legs):
             ankle, foot, toes = targets[leg.side]
