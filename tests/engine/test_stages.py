@@ -4,7 +4,7 @@ import pytest
 
 from assimilate.engine.contact import ContactModel
 from assimilate.engine.motion import Motion
-from assimilate.engine.rotations import rotvec_to_quat
+from assimilate.engine.rotations import quat_multiply, rotvec_to_quat
 from assimilate.engine.stages import complement as C
 from assimilate.engine.stages.adapt import adapt
 from assimilate.engine.stages.compose import compose
@@ -479,6 +479,84 @@ def test_a_stepping_chain_can_go_on_as_it_came_into_s0():
     np.testing.assert_allclose(chains.root_position[:, -1, :2], np.tile(ahead.root_position[0, :2], (2, 1)), atol=1e-3)
 
 
+def test_a_stepping_chain_turns_every_joint_on_as_it_came_into_s0():
+    # the chain is slower than the search's glide: without the carry, an arm swinging into s0
+    # would stop dead there, whatever the glide did
+    from assimilate.engine.rotations import quat_conjugate, quat_to_rotvec
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)
+    arm = b.segment_class.index("upperarm_l")
+    came = np.array([0.05, 0.0, 0.0])  # rad per state into s0
+    before = with_rotation(stand, arm, -came)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
+    np.testing.assert_allclose(stepping.turn_step[arm], came, atol=1e-12)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))  # the arm held where s0 has it
+    order = stepping.orders()[0]
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [(order, 0), (order, 5)])
+    turned = quat_to_rotvec(quat_multiply(quat_conjugate(stand.rotation[0, arm]), chains.rotation[:, :, arm]))
+    np.testing.assert_allclose(turned[0], 0.0, atol=1e-12)      # no horizon: as the glide has it
+    np.testing.assert_allclose(turned[1, 0], came, atol=1e-12)  # horizon 5: one step on, as it came
+    assert np.all(turned[1, :, 0] >= -1e-12)  # never back past s0
+    assert turned[1, :, 0].max() > 2 * came[0]  # it slows down over the horizon ...
+    assert abs(turned[1, -1, 0]) < 0.01 * turned[1, :, 0].max()  # ... and is given back by s1
+
+
+def test_a_stepping_root_leaves_s0_s_height_smoothly_where_a_straight_leg_makes_it_come_down():
+    # the rest pose's legs are straight: a root carried on from s0 must come down for the feet to
+    # stay on their footholds, and it eases down from s0's height, where it came in level (it had
+    # dropped 6 % of the way at the first state; leaving a walk's straight leg, half of it)
+    from assimilate.engine.stages import steps
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages.legs import legs_of
+    b = body()
+    stand = still(b, 1)
+    _, frames, position = forward_kinematics(b, _standing_with_bent_knees(b)[0])
+    legs = tuple(legs_of(b, frames, position))  # which way the knees bend
+    came = np.array([0.0, 0.04, 0.0])
+    before = Motion(stand.dt, stand.root_position - came, stand.rotation)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
+    assert np.all(stepping.reach > 0.999)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [(stepping.orders()[0], 5)])
+    height = np.concatenate(([0.0], chain.root_position[0, :, 2] - stand.root_position[0, 2], [0.0]))
+    assert height.min() < -0.003  # it comes down a few millimetres or more ...
+    assert -height[1] < 0.01 * -height.min() and -height[-2] < 0.01 * -height.min()  # ... not at once
+    assert np.abs(np.diff(height, 2)).max() < 0.25 * -height.min()
+
+
+def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
+    # carried on, a foot turning its toes down into s0 would go on into the floor
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    from assimilate.engine.stages.legs import foot_soles
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)
+    leg = legs[0]
+    quat, _, position = forward_kinematics(b, stand)
+    soles = foot_soles(b, leg, position[0, leg.foot], quat[0, leg.foot], stand.rotation[0, leg.toes])
+
+    def tip(turn):  # the toe tip's height with the foot turned by ``turn`` (rad, its own axes)
+        turned = quat_multiply(quat[0, leg.foot], rotvec_to_quat(turn))
+        return foot_soles(b, leg, position[0, leg.foot], turned, stand.rotation[0, leg.toes])[2, 2]
+    down = np.array([0.05, 0.0, 0.0]) * (1.0 if tip([0.05, 0.0, 0.0]) < soles[2, 2] else -1.0)
+    before = with_rotation(stand, leg.foot, -down)  # toes up a state before: flattening into s0
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    order = [leg.side] + [other.side for other in legs if other is not leg]
+    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [(order[::-1], 5)])
+    quat, _, position = forward_kinematics(b, Motion(stand.dt, chain.root_position[0], chain.rotation[0]))
+    held = foot_soles(b, leg, position[:, leg.foot], quat[:, leg.foot], chain.rotation[0, :, leg.toes])
+    assert tip(3 * down) < soles[2, 2] - 0.01  # carried on unchecked, the tip would sink a centimetre
+    assert held[..., 2].min() > soles[..., 2].min() - 1e-3 and held[:, 2, 2].min() > soles[2, 2] - 1e-3
+
+
 def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
     b = body()
     stand, legs, floor = _standing_with_bent_knees(b)
@@ -502,6 +580,22 @@ def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
     # feet that need not move do not step: the chain stays as it is
     still_chain = join(*(take(stand, 0) for _ in range(4)))
     assert C.step_in_turn(evaluator, footing, stand, stand, still_chain, stand, stand, 1e6, np.inf) is still_chain
+
+
+def test_a_foot_s_soles_placed_alone_are_where_the_whole_body_s_kinematics_put_them():
+    from assimilate.engine.contact import sole_positions
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages.legs import foot_soles, legs_of
+    b = body()
+    motion = smooth_random(b, states=20, batch=(2,))
+    quat, frames, position = forward_kinematics(b, motion)
+    legs = legs_of(b, frames[0], position[0])
+    soles = sole_positions(b, position, frames)  # (2, T, 2, 3, 3)
+    assert len(legs) == 2 and all(leg.toes.size for leg in legs)
+    for leg in legs:
+        alone = foot_soles(b, leg, position[..., leg.foot, :], quat[..., leg.foot, :],
+                           motion.rotation[..., leg.toes, :])
+        np.testing.assert_allclose(alone, soles[..., leg.side, :, :], atol=1e-12)
 
 
 def test_settling_lets_the_root_s_height_go_on_as_it_came_into_s0_and_fade_out():

@@ -178,6 +178,21 @@ def solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, q
     return out
 
 
+def foot_soles(body: Body, leg: Leg, ankle: np.ndarray, foot: np.ndarray, toes: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)`` m: the leg's heel, ball and toe-tip points (world) where its foot's origin
+    is ``ankle (..., 3)``, its world rotation ``foot (..., 4)`` and its toes' rotations ``toes
+    (..., n, 4)`` (as :func:`~..kinematics.forward_kinematics` places them, for the foot alone)."""
+    rest = matrix_to_quat(body.rest_rotation)
+    world, origin = {leg.foot: foot}, {leg.foot: ankle}
+    for k in np.argsort(body.depth[leg.toes], kind="stable"):
+        b = int(leg.toes[k])
+        parent = int(body.parents[b])
+        origin[b] = origin[parent] + quat_rotate(world[parent], np.broadcast_to(body.joint_offset[b], ankle.shape))
+        world[b] = quat_multiply(world[parent], quat_multiply(np.broadcast_to(rest[b], foot.shape), toes[..., k, :]))
+    return np.stack([origin[int(b)] + quat_rotate(world[int(b)], np.broadcast_to(point, ankle.shape))
+                     for b, point in zip(body.sole_segment[leg.side], body.sole_point[leg.side])], axis=-2)
+
+
 def sole_depth(body: Body, contact: ContactModel, motion: Motion) -> np.ndarray:
     """``(..., T, 2)`` m: how far each foot's deepest sole point is below its planted height
     (``contact.clearance`` above the floor); < 0 where the foot is above it."""

@@ -14,10 +14,10 @@ others stay planted, easing from s0's foothold to s1's. Steps take turns: both f
 step moves its foot along a minimum-jerk profile (at rest at lift-off and touch-down), lifting it
 by :data:`STEP_LIFT` of the step's length (within :data:`STEP_LIFT_RANGE`) at mid-swing. The
 root goes from s0's to s1's as the feet go on average, and no higher than every leg reaches
-(:data:`REACH`); the root and the feet may go on as they came into s0, slowing down
-(:func:`carried`: inertialization, as the complement eases a segment out of s0); the other
-joints keep the search's path, resampled to the chain's new length (:func:`stretched`: two steps
-need more time than a glide). The leg IK
+(:data:`REACH`); the root, every joint and the feet may go on as they came into s0, slowing down
+(:func:`carried`: inertialization, as the complement eases a segment out of s0), a foot that
+lands flattening only until it is flat; the other joints keep the search's path, resampled to
+the chain's new length (:func:`stretched`: two steps need more time than a glide). The leg IK
 (:func:`~.legs.solve_legs`) puts each foot where the schedule says, from the hip where the root
 and pelvis put it. Which chain is kept is the complement's choice
 (:func:`~.complement.step_in_turn`).
@@ -33,7 +33,7 @@ from ..body import Body
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
-from .legs import ik_flexion, solve_legs
+from .legs import foot_soles, ik_flexion, solve_legs
 from .states import join, slerp
 
 STEP_MIN = 0.03              # m: a foot whose ankle moves less between the gap's ends stays planted
@@ -53,7 +53,7 @@ def minimum_jerk(x: np.ndarray) -> np.ndarray:
 
 
 def carried(mismatch: np.ndarray, horizons: np.ndarray, share: np.ndarray) -> np.ndarray:
-    """``(N, T, 3)`` offsets that carry a point on as it came into s0: ``mismatch (N, 1, 3)`` (m or
+    """``(N, T, D)`` offsets that carry a point on as it came into s0: ``mismatch (N, 1, D)`` (m or
     rad per state: how it moved into s0, less how the chain moves it on) added at the first
     state, its pace falling linearly to nothing over ``horizons (N,)`` states (0: not at all), and
     given back as the point's ``share (N, T)`` of its way from s0 to s1 goes to 1: so it slows
@@ -91,7 +91,8 @@ class Stepping:
             is from its ankle at s0 and s1, over its length.
         root_step: ``(3,)`` m, how the root moved into s0 (from the state before it). ankle_step:
             ``(L, 3)`` m, how each ankle did. foot_step: ``(L, 3)`` rad, how each foot turned (about
-            its own axes).
+            its own axes). turn_step: ``(B, 3)`` rad, how each segment's rotation turned (about its
+            own axes).
     """
 
     body: Body
@@ -105,6 +106,7 @@ class Stepping:
     root_step: np.ndarray
     ankle_step: np.ndarray
     foot_step: np.ndarray
+    turn_step: np.ndarray
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion) -> "Stepping":
@@ -121,7 +123,8 @@ class Stepping:
         reach = np.linalg.norm(ankle - hip, axis=-1) / length
         return cls(body, tuple(legs), ankle, foot, tuple(rotation[:, leg.toes] for leg in legs), moves,
                    length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
-                   quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])))
+                   quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])),
+                   quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])))
 
     def orders(self) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`)."""
@@ -172,35 +175,66 @@ class Stepping:
             out[leg.side] = (ankle, foot, toes)
         return out
 
+    def _rolled(self, index: int, ankle: np.ndarray, foot: np.ndarray, toes: np.ndarray, foot_roll: np.ndarray,
+                toes_roll: np.ndarray, window: int) -> np.ndarray:
+        """``(N, T)`` in [0, 1]: how much of its roll (``foot_roll (N, T, 3)``, ``toes_roll (N, T,
+        n, 3)`` rad, :func:`carried`) the foot of leg ``index`` may go on with where :meth:`targets`
+        put it (``ankle``, ``foot``, ``toes``): none of its sole points lower than at both s0 and
+        s1 (a foot landing flattens until it is flat, and stops there), smoothed over ``window``
+        states either side as the root's drop is."""
+        leg = self.legs[index]
+        lowest = foot_soles(self.body, leg, self.ankle[:, index], self.foot[:, index], self.toes[index])[..., 2].min(0)
+        still = foot_soles(self.body, leg, ankle, foot, toes)[..., 2]  # (N, T, 3)
+        rolling = foot_soles(self.body, leg, ankle, quat_multiply(foot, rotvec_to_quat(foot_roll)),
+                             quat_multiply(toes, rotvec_to_quat(toes_roll)))[..., 2]
+        sinks = rolling < lowest - 1e-9
+        room = np.where(sinks, np.clip((still - lowest) / np.where(sinks, still - rolling, 1.0), 0.0, 1.0), 1.0)
+        rolled = minimum_filter1d(room.min(axis=-1), 2 * window + 1, axis=-1, mode="nearest")
+        return uniform_filter1d(rolled, 2 * window + 1, axis=-1, mode="nearest")
+
     def __call__(self, s0: Motion, states: Motion, s1: Motion, variants) -> Motion:
         """A batch ``(N, T)``, one per ``(order, horizon)`` of ``variants``: ``states (T)`` stepping,
         the legs of ``order`` in turn, each foot where :meth:`targets` puts it; the root going from
         s0's to s1's as the feet go on average, and no higher than every leg reaches (:data:`REACH`
-        of its length, or as far as it reaches at the gap's ends); the root and the feet going on
-        as they came into s0, slowing down over ``horizon`` states (:func:`carried`; 0: not at
-        all); the other joints as the states have them."""
+        of its length, or as far as it reaches at the gap's ends, coming down and up again
+        smoothly); the root, every joint and the feet going on as they came into s0, slowing down
+        over ``horizon`` states (:func:`carried`; 0: not at all); the other joints as the states
+        have them."""
         body, legs = self.body, list(self.legs)
         count = states.state_count
         share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order, _ in variants)))  # (N, L, T)
         targets = self.targets(share, lift)
         mean = share.mean(axis=1)  # (N, T): how far the feet have gone on average
         root = s0.root_position + mean[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
-        # inertialization: a chain that leaves a walk need not stop its root, or a foot rolling onto
-        # its toes, dead at s0; a foot coming down stops at its foothold's height
+        # inertialization: a chain that leaves a walk need not stop its root, its joints, or a foot
+        # rolling onto its toes, dead at s0; a foot coming down stops at its foothold's height, and
+        # a foot flattening where it is flat (:meth:`_rolled`)
         horizons = np.array([horizon for _, horizon in variants])
         root = root + carried(self.root_step - (root[:, :1] - s0.root_position), horizons, mean)
+        # every segment too (the chain is slower than the search's: without it, each joint of the
+        # glide would slow down at once at s0), as far as the feet have gone on average
+        turning = quat_to_rotvec(quat_multiply(quat_conjugate(s0.rotation[0]), states.rotation[0]))  # (B, 3)
+        turned = carried((self.turn_step - turning).reshape(1, 1, -1), horizons, mean)
+        turned = turned.reshape(mean.shape + turning.shape)  # (N, T, B, 3)
+        rotation = quat_multiply(states.rotation, rotvec_to_quat(turned))  # (N, T, B, 4)
+        window = self.double_support(count)
         for index, leg in enumerate(legs):
             ankle, foot, toes = targets[leg.side]
             ankle = ankle + carried(self.ankle_step[index] - (ankle[:, :1] - self.ankle[0, index]), horizons,
                                     share[:, index])
             ankle[..., 2] = np.maximum(ankle[..., 2], self.ankle[:, index, 2].min())
             going = quat_to_rotvec(quat_multiply(quat_conjugate(self.foot[0, index]), foot[:, :1]))
-            turn = carried(self.foot_step[index] - going, horizons, share[:, index])
-            foot = quat_multiply(foot, rotvec_to_quat(turn))
+            foot_roll = carried(self.foot_step[index] - going, horizons, share[:, index])  # (N, T, 3)
+            toes_roll = np.zeros(toes.shape[:-1] + (3,))  # (N, T, n, 3)
+            if leg.toes.size:
+                going = quat_to_rotvec(quat_multiply(quat_conjugate(s0.rotation[0, leg.toes]), toes[:, :1]))
+                toes_roll = carried((self.turn_step[leg.toes] - going).reshape(len(going), 1, -1), horizons,
+                                    share[:, index]).reshape(toes_roll.shape)
+            rolled = self._rolled(index, ankle, foot, toes, foot_roll, toes_roll, window)[..., None]
+            foot = quat_multiply(foot, rotvec_to_quat(rolled * foot_roll))
+            toes = quat_multiply(toes, rotvec_to_quat(rolled[..., None] * toes_roll))
             targets[leg.side] = (ankle, foot, toes)
-        # moving the root moves every joint origin with it (the rotations stay)
-        quat, _, position = forward_kinematics(body, states)
-        position = position + (root - states.root_position)[..., None, :]  # (N, T, B, 3)
+        quat, _, position = forward_kinematics(body, Motion(states.dt, root, rotation))  # (N, T, B, ...)
         lowest = np.zeros(root.shape[:2])
         for index, leg in enumerate(legs):
             hip, ankle = position[..., leg.thigh, :], targets[leg.side][0]
@@ -208,14 +242,15 @@ class Stepping:
             across = np.minimum(np.linalg.norm(hip[..., :2] - ankle[..., :2], axis=-1), length)
             lowest = np.minimum(lowest, ankle[..., 2] + np.sqrt(length ** 2 - across ** 2) - hip[..., 2])
         # as smooth as the steps: the deepest drop within a double support's time either side,
-        # averaged over as long (never less than each state needs)
-        window = self.double_support(count)
+        # averaged over as long (never less than each state needs), and eased in after s0 and out
+        # before s1 over as long, so that the root leaves and reaches their heights smoothly (a leg
+        # straight at s0 then reaches a little short until the root has come down)
         deepest = minimum_filter1d(lowest, 2 * window + 1, axis=-1, mode="constant", cval=0.0)
         drop = uniform_filter1d(deepest, 2 * window + 1, axis=-1, mode="constant", cval=0.0)
+        i = np.arange(count)
+        drop *= minimum_jerk((i + 1) / (window + 1)) * minimum_jerk((count - i) / (window + 1))
         root[..., 2] += drop
         position[..., 2] += drop[..., None]
-        quat = np.broadcast_to(quat, position.shape[:-1] + (4,))
-        rotation = np.broadcast_to(states.rotation, quat.shape)
         weight = {leg.side: np.ones(count) for leg in legs}
         rotation = solve_legs(body, legs, matrix_to_quat(body.rest_rotation), rotation, quat, position, targets,
                               weight, ik_flexion(body, legs, quat, position))
