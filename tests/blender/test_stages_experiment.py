@@ -154,7 +154,7 @@ def test_strong_muscles_widen_the_arm_swing():
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (1.004); with M_T's "
+@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (1.007); with M_T's "
                    "footholds, route and contact timing kept, a strong leg's own swing stays as it is (docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
@@ -222,12 +222,15 @@ def test_complemented_states_keep_the_feet_out_of_the_floor(sub, name):
             assert np.all(depth[inner] <= deepest + 5e-3), (character, ends)  # within the capture's own scatter
 
 
-@pytest.mark.parametrize("sub, name", [(None, WALK), ("accad", "Male1_B3_Walk.bvh")])
-def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_body(sub, name):
+@pytest.mark.parametrize("sub, name, offset", [(None, WALK, (0.0, 3.0, 0.0)),
+                                              ("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
+                                              ("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0))])
+def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_body(sub, name, offset):
     # the search moves both feet towards G's footholds at once: the bundled walk's M_C1 slid them
     # 30-50 cm in 8 states with neither planted, and only the residual force held the body up
-    # (RMS 723 N, about its weight); the ACCAD walk's (G 2 m ahead) 601 N
-    path, offset = (WALK, (0.0, 3.0, 0.0)) if sub is None else (require_clip(sub, name), (0.0, 2.0, 0.0))
+    # (RMS 723 N, about its weight); the ACCAD walk's (G 2 m ahead) 601 N. 12_01 leaves its walk
+    # mid-stride for a G 1 m to the side (483 N): the steps go on as the walk came into S**
+    path = WALK if sub is None else require_clip(sub, name)
     analysis, _, _, generation = experiment(path, offset=offset)
     _, after_s_star_star = generation.composition.reused
     for character, motion in generation.adapted.items():
