@@ -10,7 +10,8 @@ the largest junction jump of M_T and of any character (over the source's 95th pe
 deepest sole point of the complements below its planted height (cm), the largest foot skate
 (cm per state) and penetration (cm) of any character, the standard character's RMS residual
 force over the whole motion and over the complements' states (N: what no contact explains, so
-what holds a body up that nothing bears) and the complements' lengths. The last line is JSON:
+what holds a body up that nothing bears), the complements' lengths and how far their root goes
+below the lower of their ends (cm: a lunge). The last line is JSON:
 the worst of each over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
 what adapt allows there (the limit, or M_T's own where M_T's is larger; <= 1 means no pop).
 """
@@ -64,6 +65,8 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
         inserted = np.r_[1:s_star, after:motion.state_count - 1]
         dyn = Evaluator(body, generation.contact).dynamics(hold_ends(motion))
         residual = np.linalg.norm(dyn.residual_force[1:-1], axis=-1)  # (T,) N
+        z = motion.root_position[:, 2]
+        gaps = [(a, b) for a, b in ((0, s_star), (after - 1, motion.state_count - 1)) if b > a + 1]  # their ends
         allowed = {j: max(1.0, r) for j, r in quality["standard"]["junction_jump_ratios"].items()}
         run = {"clip": path.name, "goal": text,
                "m_t_junction": quality["standard"]["junction_jump_ratio"],
@@ -75,13 +78,15 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
                "penetration_cm": max(q["penetration_cm"] for q in quality.values()),
                "residual_rms_N": quality["standard"]["residual_force_rms_N"],
                "complement_residual_rms_N": float(np.sqrt(np.mean(residual[inserted] ** 2))) if inserted.size else 0.0,
-               "complement_states": [gap.states.state_count for gap in generation.complements]}
+               "complement_states": [gap.states.state_count for gap in generation.complements],
+               "complement_dip_cm": float(100 * max((min(z[a], z[b]) - z[a + 1:b].min() for a, b in gaps), default=0.0))}
         runs.append(run)
         print(f"{path.name:36s} {text:>11s}  junction M_T {run['m_t_junction']:.2f}, characters {run['junction']:.2f} "
               f"({run['junction_over_m_t']:.2f} of allowed); complement depth {run['complement_depth_cm']:.1f} cm; "
               f"skate {run['skate_cm']:.2f} cm/state; penetration {run['penetration_cm']:.1f} cm; residual RMS "
               f"{run['residual_rms_N']:.0f} N, complements' {run['complement_residual_rms_N']:.0f} N "
-              f"({'+'.join(map(str, run['complement_states']))} states)", file=out)
+              f"({'+'.join(map(str, run['complement_states']))} states), the root {run['complement_dip_cm']:.1f} cm "
+              f"below their ends", file=out)
     return runs
 
 
@@ -100,7 +105,7 @@ def main(argv=None) -> int:
                 runs += sweep_clip(path, args.goal or GOALS, presets)
     worst = {key: max((r[key] for r in runs), default=0.0)
              for key in ("m_t_junction", "junction", "junction_over_m_t", "complement_depth_cm", "skate_cm",
-                         "penetration_cm", "residual_rms_N", "complement_residual_rms_N")}
+                         "penetration_cm", "residual_rms_N", "complement_residual_rms_N", "complement_dip_cm")}
     print(json.dumps({"runs": len(runs), "presets": len(presets), "worst": worst}))
     return 0
 

@@ -454,6 +454,58 @@ def test_feet_that_must_move_between_a_gap_s_ends_step_there_one_at_a_time():
         np.testing.assert_allclose(root[middle, 1], 0.15, atol=1e-9)
 
 
+def test_feet_that_must_go_far_take_as_many_steps_as_keep_them_within_a_stride_of_each_other():
+    # 1 m to the side in one step each: the first foot to step would stand 1 m and more from the
+    # other, and the body would lunge to reach both (27 cm on CMU 08_01 with G 1 m to the side)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)
+    side = Motion(stand.dt, stand.root_position + [1.0, 0.0, 0.0], stand.rotation)
+    stepping = steps.Stepping.of_gap(b, legs, stand, stand, side)
+    allowed = steps.STEP_SPREAD * stepping.length.mean()
+    assert all(steps.widest(stepping.ankle, order) > allowed for order in ([0, 1], [1, 0]))
+    assert stepping.steps == 2 and stepping.orders() and all(
+        order == order[:2] * 2 and steps.widest(stepping.ankle, order) <= allowed for order in stepping.orders())
+    glide = join(*(Motion(stand.dt, stand.root_position + [1.0 * f, 0.0, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    chains = stepping(stand, steps.stretched(stand, glide, side, 59), side,
+                      [(order, 0) for order in stepping.orders()])
+    feet = [leg.foot for leg in legs]
+    for root, rotation in zip(chains.root_position, chains.rotation):
+        _, _, position = forward_kinematics(b, Motion(stand.dt, root, rotation))
+        ankle = position[:, feet]  # (T, 2, 3)
+        on = []  # (T, 2): which of its footholds each foot stands on (-1: in the air)
+        for index in range(2):
+            holds, _ = stepping.footholds(index)
+            near = np.linalg.norm(ankle[:, index, None] - holds[None], axis=-1) < 1e-6  # (T, 3)
+            assert near.any(axis=0).all()  # it stands on each of its three footholds in turn
+            on.append(np.where(near.any(axis=1), near.argmax(axis=1), -1))
+        on = np.array(on).T
+        assert np.all((on >= 0).any(axis=1))  # one foot down at every state
+        both = (on >= 0).all(axis=1)
+        assert np.linalg.norm(ankle[both, 0, :2] - ankle[both, 1, :2], axis=-1).max() <= allowed + 1e-6
+
+
+def test_a_foot_in_the_air_at_s0_steps_down_onto_the_floor_on_its_way():
+    # a foot mid-swing at s0 is not a foothold: halfway to s1's, it would stand in the air
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)
+    leg = legs[0]
+    swinging = with_rotation(stand, leg.calf, [0.9, 0.0, 0.0])  # its knee bent: the foot up and tilted
+    side = Motion(stand.dt, stand.root_position + [1.0, 0.0, 0.0], stand.rotation)
+    stepping = steps.Stepping.of_gap(b, legs, swinging, swinging, side)
+    quat, _, position = forward_kinematics(b, join(swinging, side))
+    assert position[0, leg.foot, 2] > position[1, leg.foot, 2] + 0.05 and stepping.steps == 2
+    ankles, feet = stepping.footholds(0)
+    np.testing.assert_allclose(ankles[[0, -1]], position[:, leg.foot], atol=1e-12)
+    assert ankles[1, 2] == pytest.approx(position[1, leg.foot, 2], abs=1e-12)  # down on the floor
+    np.testing.assert_allclose(ankles[1, :2], position[:, leg.foot, :2].mean(axis=0), atol=1e-12)  # halfway
+    assert abs(np.sum(feet[1] * quat[1, leg.foot])) == pytest.approx(1.0, abs=1e-12)  # flat, as at s1
+
+
 def test_a_stepping_chain_can_go_on_as_it_came_into_s0():
     # leaving a walk, the root need not stop dead at s0: with a horizon it goes on at the pace it
     # came in (the first inserted state one step on), the feet standing still where they stood

@@ -625,8 +625,9 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     there in turn (:class:`~.steps.Stepping`), or the states as they are (the same object).
 
     The chain is resampled to :data:`~.steps.STEP_STRETCHES` times its length (two steps take
-    longer than a glide), each foot that must move taking its turn first or second, the root and
-    feet going on as they came into s0 over each horizon (:meth:`~.steps.Stepping.variants`).
+    longer than a glide; where each foot takes more steps, each is quicker), each foot that must
+    move taking its turn first or second, the root and feet going on as they came into s0 over
+    each horizon (:meth:`~.steps.Stepping.variants`).
 
     Only a chain with states where no foot is down is stepped. A stepping chain may replace it if
     it leaves s0 and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper
@@ -663,7 +664,7 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
     for stretch in STEP_STRETCHES:
-        count = min(int(round(stretch * (inserted.state_count + 1))) - 1, MAX_INSERTED)
+        count = min(int(round(stretch * (inserted.state_count + 1))) - 1, stepping.steps * MAX_INSERTED)
         candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count))
         jumps, unborne, residual, cost, depth = figures(candidates)
         for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)

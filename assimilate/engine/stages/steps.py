@@ -32,7 +32,7 @@ from scipy.ndimage import minimum_filter1d, uniform_filter1d
 from ..body import Body
 from ..kinematics import forward_kinematics
 from ..motion import Motion
-from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
+from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_normalize, quat_to_rotvec, rotvec_to_quat
 from .legs import foot_soles, ik_flexion, solve_legs
 from .states import join, slerp
 
@@ -41,6 +41,9 @@ STEP_LIFT = 0.2              # of a step's length: how high its ankle rises at m
 STEP_LIFT_RANGE = (0.02, 0.06)   # m: ... within these
 DOUBLE_SUPPORT = 0.15        # of the gap's time: both feet down at its start, between steps and at its end
 REACH = 0.995                # of a leg's length: the farthest its hip may be from its ankle
+STEP_SPREAD = 0.8            # of a leg's length: how far apart the feet may be when both are down (or as
+                             # far as at the gap's ends) ...
+STEP_COUNTS = (1, 2, 3)      # ... with each foot taking this many steps, the fewest that keep them so
 STEP_STRETCHES = (3.0, 4.0, 5.0)  # chain lengths tried, in transitions, times the search's (the 37 runs of
                                    # tools/sweep_quality.py kept these of 1 to 5; shorter is too quick to step)
 
@@ -78,6 +81,34 @@ def stretched(s0: Motion, inserted: Motion, s1: Motion, count: int) -> Motion:
     return Motion(s0.dt, root, rotation)
 
 
+def widest(ankle: np.ndarray, order) -> float:
+    """m: how far apart (along the floor) two feet going from ``ankle[0]`` to ``ankle[1]`` (``(2,
+    2, 3)``: s0 and s1, per leg) are when both are down between the turns of ``order``."""
+    start, change = ankle[0, :, :2], ankle[1, :, :2] - ankle[0, :, :2]
+    share, spreads = np.zeros(2), []
+    for leg in order:
+        share[leg] += 1.0 / order.count(leg)
+        where = start + share[:, None] * change
+        spreads.append(np.linalg.norm(where[0] - where[1]))
+    return max(spreads)
+
+
+def _turns(ankle: np.ndarray, moves: np.ndarray, length: np.ndarray) -> tuple:
+    """:meth:`Stepping.orders`, from the footholds ``ankle (2, L, 3)``, the legs that move ``(L,)``
+    and their lengths ``(L,)``."""
+    stepping = [int(leg) for leg in np.flatnonzero(moves)]
+    if len(stepping) < 2:
+        return (tuple(stepping),)
+    ends = np.linalg.norm(ankle[:, 0, :2] - ankle[:, 1, :2], axis=-1)  # (2,) at s0 and s1
+    allowed = max(STEP_SPREAD * float(length.mean()), *ends) + 1e-9
+    for steps in STEP_COUNTS:
+        orders = [tuple(pair * steps) for pair in (stepping, stepping[::-1])]
+        fitting = tuple(order for order in orders if widest(ankle, order) <= allowed)
+        if fitting:
+            return fitting
+    return tuple(orders)
+
+
 @dataclass(frozen=True)
 class Stepping:
     """The footholds of a gap's two ends, and which feet must step between them.
@@ -93,6 +124,7 @@ class Stepping:
             ``(L, 3)`` m, how each ankle did. foot_step: ``(L, 3)`` rad, how each foot turned (about
             its own axes). turn_step: ``(B, 3)`` rad, how each segment's rotation turned (about its
             own axes).
+        turns: the orders the stepping legs may take turns in (:meth:`orders`).
     """
 
     body: Body
@@ -107,6 +139,7 @@ class Stepping:
     ankle_step: np.ndarray
     foot_step: np.ndarray
     turn_step: np.ndarray
+    turns: tuple
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion) -> "Stepping":
@@ -124,33 +157,48 @@ class Stepping:
         return cls(body, tuple(legs), ankle, foot, tuple(rotation[:, leg.toes] for leg in legs), moves,
                    length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
                    quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])),
-                   quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])))
+                   quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])),
+                   _turns(ankle, moves, length))
 
     def orders(self) -> list:
-        """The orders the stepping legs may take turns in (indices into :attr:`legs`)."""
-        stepping = [int(leg) for leg in np.flatnonzero(self.moves)]
-        return [stepping] if len(stepping) < 2 else [stepping, stepping[::-1]]
+        """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
+        often as it steps): each one first, its feet taking the fewest steps of
+        :data:`STEP_COUNTS` that keep them within :data:`STEP_SPREAD` of a leg's length of each
+        other whenever both are down (or as far apart as at the gap's ends), so that no wide
+        stance makes the body lunge; the orders that do."""
+        return [list(order) for order in self.turns]
+
+    @property
+    def steps(self) -> int:
+        """How many steps each stepping foot takes."""
+        return max(1, len(self.turns[0]) // max(int(self.moves.sum()), 1))
+
+    def _double_share(self) -> float:
+        """Of the gap's time, each double support's: :data:`DOUBLE_SUPPORT` for up to two steps,
+        shorter where there are more (as many as the steps, plus one)."""
+        return DOUBLE_SUPPORT * min(1.0, 2.0 / max(len(self.turns[0]), 1))
 
     def schedule(self, count: int, order) -> tuple:
         """``(share (L, T), lift (L, T) m)`` at ``count`` inserted states when the legs of
-        ``order`` step in turn: how far each leg's foot has gone from s0's foothold to s1's, and
-        how high it is lifted."""
+        ``order`` step in turn: how far each leg's foot has gone from s0's foothold to s1's (an
+        even part of the way at each of its steps), and how high it is lifted."""
         time = np.arange(1, count + 1) / (count + 1)
-        d = DOUBLE_SUPPORT
+        d = self._double_share()
         swing = (1.0 - (len(order) + 1) * d) / max(len(order), 1)
         share = np.broadcast_to(minimum_jerk(time), (len(self.legs), count)).copy()
+        share[sorted(set(order))] = 0.0
         lift = np.zeros((len(self.legs), count))
         for turn, index in enumerate(order):
+            steps = order.count(index)
             phase = np.clip((time - d - turn * (swing + d)) / swing, 0.0, 1.0)
-            share[index] = minimum_jerk(phase)
-            length = np.linalg.norm(self.ankle[1, index, :2] - self.ankle[0, index, :2])
-            lift[index] = np.clip(STEP_LIFT * length, *STEP_LIFT_RANGE) * 16.0 * (phase * (1.0 - phase)) ** 2
+            share[index] += minimum_jerk(phase) / steps
+            length = np.linalg.norm(self.ankle[1, index, :2] - self.ankle[0, index, :2]) / steps
+            lift[index] += np.clip(STEP_LIFT * length, *STEP_LIFT_RANGE) * 16.0 * (phase * (1.0 - phase)) ** 2
         return share, lift
 
-    @staticmethod
-    def double_support(count: int) -> int:
+    def double_support(self, count: int) -> int:
         """States of a double support in a chain of ``count`` inserted states (at least 1)."""
-        return max(1, int(round(DOUBLE_SUPPORT * (count + 1))))
+        return max(1, int(round(self._double_share() * (count + 1))))
 
     def variants(self, count: int) -> list:
         """``(order, horizon)`` pairs to try on a chain of ``count`` inserted states: each order the
@@ -158,17 +206,38 @@ class Stepping:
         into s0 not at all, or slowing down over the first double support."""
         return [(order, horizon) for order in self.orders() for horizon in (0, self.double_support(count))]
 
+    def footholds(self, index: int) -> tuple:
+        """``(ankle (n + 1, 3) m, foot (n + 1, 4))``: where leg ``index``'s foot stands from s0 to s1
+        as it takes its n steps (1 for a leg that does not step): even parts of the way along the
+        floor, each between the two ends at the lower end's height and tilt, turned an even part
+        of the way about the vertical, so that a foot in the air at s0 comes down on the floor."""
+        n = self.steps if self.moves[index] else 1
+        ankle, foot = self.ankle[:, index].copy(), self.foot[:, index].copy()
+        share = np.arange(n + 1) / n
+        ankles = ankle[0] + share[:, None] * (ankle[1] - ankle[0])
+        low = int(np.argmin(ankle[:, 2]))
+        ankles[1:-1, 2] = ankle[low, 2]
+        heading = quat_normalize(foot * [1.0, 0.0, 0.0, 1.0])  # (2, 4) each end's turn about the vertical
+        tilt = quat_multiply(quat_conjugate(heading[low]), foot[low])  # q = heading (x) tilt
+        feet = quat_multiply(slerp(np.broadcast_to(heading[0], (n + 1, 4)), np.broadcast_to(heading[1], (n + 1, 4)),
+                                   share), np.broadcast_to(tilt, (n + 1, 4)))
+        feet[0], feet[-1] = foot[0], foot[1]
+        return ankles, feet
+
     def targets(self, share: np.ndarray, lift: np.ndarray) -> dict:
         """``{side: (ankle (..., T, 3), foot (..., T, 4), toes (..., T, n, 4))}``: each foot at
-        ``share`` of the way from s0's foothold to s1's, lifted by ``lift`` (both ``(..., L, T)``,
-        :meth:`schedule`)."""
+        ``share`` of the way from s0's foothold to s1's, through its :meth:`footholds`, lifted by
+        ``lift`` (both ``(..., L, T)``, :meth:`schedule`)."""
         out = {}
         for index, leg in enumerate(self.legs):
             s = share[..., index, :]
-            ankle = self.ankle[0, index] + s[..., None] * (self.ankle[1, index] - self.ankle[0, index])
+            ankles, feet = self.footholds(index)
+            n = len(ankles) - 1
+            step = np.minimum(np.floor(s * n).astype(int), n - 1)  # the step it is in (or has done)
+            part = s * n - step  # of that step
+            ankle = ankles[step] + part[..., None] * (ankles[step + 1] - ankles[step])
             ankle[..., 2] += lift[..., index, :]
-            foot = slerp(np.broadcast_to(self.foot[0, index], s.shape + (4,)),
-                         np.broadcast_to(self.foot[1, index], s.shape + (4,)), s)
+            foot = slerp(feet[step], feet[step + 1], part)
             toes0, toes1 = self.toes[index]
             toes = slerp(np.broadcast_to(toes0, s.shape + toes0.shape), np.broadcast_to(toes1, s.shape + toes1.shape),
                          np.broadcast_to(s[..., None], s.shape + toes0.shape[:1]))
