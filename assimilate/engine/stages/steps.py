@@ -8,9 +8,12 @@ the body's weight) throughout. The costs g hardly see that: the residual's power
 (mostly up) times the root's velocity (mostly along the floor).
 
 A :class:`Stepping` reads the footholds at the gap's two ends (each foot's ankle, world rotation
-and toes). A foot whose ankle moves more than :data:`STEP_MIN` between them takes a step; the
-others stay planted, easing from s0's foothold to s1's. Steps take turns: both feet are down for
-:data:`DOUBLE_SUPPORT` of the gap's time at its start, between two steps and at its end, and a
+and toes). A foot whose ankle moves more than :data:`STEP_MIN` between them takes a step, or as
+many as keep the feet within :data:`STEP_SPREAD` of a leg of each other (:data:`STEP_COUNTS`,
+through footholds on the floor between the ends: :meth:`Stepping.footholds`); the others stay
+planted, easing from s0's foothold to s1's. Steps take turns: both feet are down for
+:data:`DOUBLE_SUPPORT` of the gap's time at its start, between two steps and at its end (less
+where there are more than two steps), and a
 step moves its foot along a minimum-jerk profile (at rest at lift-off and touch-down), lifting it
 by :data:`STEP_LIFT` of the step's length (within :data:`STEP_LIFT_RANGE`) at mid-swing. The
 root goes from s0's to s1's as the feet go on average, and no higher than every leg reaches
