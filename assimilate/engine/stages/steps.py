@@ -259,7 +259,7 @@ class Stepping:
         still = foot_soles(self.body, leg, ankle, foot, toes)[..., 2]  # (N, T, 3)
         rolling = foot_soles(self.body, leg, ankle, quat_multiply(foot, rotvec_to_quat(foot_roll)),
                              quat_multiply(toes, rotvec_to_quat(toes_roll)))[..., 2]
-        sinks = rolling < lowest - 1e-9
+        sinks = (rolling < lowest - 1e-9) & (rolling < still)  # the roll takes the point below both
         room = np.where(sinks, np.clip((still - lowest) / np.where(sinks, still - rolling, 1.0), 0.0, 1.0), 1.0)
         rolled = minimum_filter1d(room.min(axis=-1), 2 * window + 1, axis=-1, mode="nearest")
         return uniform_filter1d(rolled, 2 * window + 1, axis=-1, mode="nearest")
