@@ -472,12 +472,12 @@ def test_feet_that_must_go_far_take_as_many_steps_as_keep_them_within_a_stride_o
     chains = stepping(stand, steps.stretched(stand, glide, side, 59), side,
                       [(order, 0) for order in stepping.orders()])
     feet = [leg.foot for leg in legs]
-    for root, rotation in zip(chains.root_position, chains.rotation):
+    for order, root, rotation in zip(stepping.orders(), chains.root_position, chains.rotation):
         _, _, position = forward_kinematics(b, Motion(stand.dt, root, rotation))
         ankle = position[:, feet]  # (T, 2, 3)
         on = []  # (T, 2): which of its footholds each foot stands on (-1: in the air)
         for index in range(2):
-            holds, _ = stepping.footholds(index)
+            holds, _ = stepping.footholds(index, stepping.steps_of(order))
             near = np.linalg.norm(ankle[:, index, None] - holds[None], axis=-1) < 1e-6  # (T, 3)
             assert near.any(axis=0).all()  # it stands on each of its three footholds in turn
             on.append(np.where(near.any(axis=1), near.argmax(axis=1), -1))
@@ -499,7 +499,7 @@ def test_a_foot_in_the_air_at_s0_steps_down_onto_the_floor_on_its_way():
     stepping = steps.Stepping.of_gap(b, legs, swinging, swinging, side)
     quat, _, position = forward_kinematics(b, join(swinging, side))
     assert position[0, leg.foot, 2] > position[1, leg.foot, 2] + 0.05 and stepping.steps == 2
-    ankles, feet = stepping.footholds(0)
+    ankles, feet = stepping.footholds(0, 2)
     np.testing.assert_allclose(ankles[[0, -1]], position[:, leg.foot], atol=1e-12)
     assert ankles[1, 2] == pytest.approx(position[1, leg.foot, 2], abs=1e-12)  # down on the floor
     np.testing.assert_allclose(ankles[1, :2], position[:, leg.foot, :2].mean(axis=0), atol=1e-12)  # halfway

@@ -104,11 +104,10 @@ def _turns(ankle: np.ndarray, moves: np.ndarray, length: np.ndarray) -> tuple:
         return (tuple(stepping),)
     ends = np.linalg.norm(ankle[:, 0, :2] - ankle[:, 1, :2], axis=-1)  # (2,) at s0 and s1
     allowed = max(STEP_SPREAD * float(length.mean()), *ends) + 1e-9
-    for steps in STEP_COUNTS:
-        orders = [tuple(pair * steps) for pair in (stepping, stepping[::-1])]
-        fitting = tuple(order for order in orders if widest(ankle, order) <= allowed)
-        if fitting:
-            return fitting
+    orders = []
+    for pair in (stepping, stepping[::-1]):
+        fitting = [pair * steps for steps in STEP_COUNTS if widest(ankle, pair * steps) <= allowed]
+        orders.append(tuple(fitting[0] if fitting else pair * STEP_COUNTS[-1]))
     return tuple(orders)
 
 
@@ -168,25 +167,31 @@ class Stepping:
         often as it steps): each one first, its feet taking the fewest steps of
         :data:`STEP_COUNTS` that keep them within :data:`STEP_SPREAD` of a leg's length of each
         other whenever both are down (or as far apart as at the gap's ends), so that no wide
-        stance makes the body lunge; the orders that do."""
+        stance makes the body lunge."""
         return [list(order) for order in self.turns]
+
+    def steps_of(self, order) -> int:
+        """How many steps each stepping foot takes in ``order``."""
+        return max(1, len(order) // max(int(self.moves.sum()), 1))
 
     @property
     def steps(self) -> int:
-        """How many steps each stepping foot takes."""
-        return max(1, len(self.turns[0]) // max(int(self.moves.sum()), 1))
+        """The most steps a stepping foot takes in any of the :meth:`orders`."""
+        return max(self.steps_of(order) for order in self.turns)
 
-    def _double_share(self) -> float:
-        """Of the gap's time, each double support's: :data:`DOUBLE_SUPPORT` for up to two steps,
-        shorter where there are more (as many as the steps, plus one)."""
-        return DOUBLE_SUPPORT * min(1.0, 2.0 / max(len(self.turns[0]), 1))
+    @staticmethod
+    def _double_share(order) -> float:
+        """Of the gap's time, each double support's when the legs step in ``order``:
+        :data:`DOUBLE_SUPPORT` for up to two steps, shorter where there are more (as many as the
+        steps, plus one)."""
+        return DOUBLE_SUPPORT * min(1.0, 2.0 / max(len(order), 1))
 
     def schedule(self, count: int, order) -> tuple:
         """``(share (L, T), lift (L, T) m)`` at ``count`` inserted states when the legs of
         ``order`` step in turn: how far each leg's foot has gone from s0's foothold to s1's (an
         even part of the way at each of its steps), and how high it is lifted."""
         time = np.arange(1, count + 1) / (count + 1)
-        d = self._double_share()
+        d = self._double_share(order)
         swing = (1.0 - (len(order) + 1) * d) / max(len(order), 1)
         share = np.broadcast_to(minimum_jerk(time), (len(self.legs), count)).copy()
         share[sorted(set(order))] = 0.0
@@ -199,22 +204,23 @@ class Stepping:
             lift[index] += np.clip(STEP_LIFT * length, *STEP_LIFT_RANGE) * 16.0 * (phase * (1.0 - phase)) ** 2
         return share, lift
 
-    def double_support(self, count: int) -> int:
-        """States of a double support in a chain of ``count`` inserted states (at least 1)."""
-        return max(1, int(round(self._double_share() * (count + 1))))
+    def double_support(self, count: int, order) -> int:
+        """States of a double support in a chain of ``count`` inserted states whose legs step in
+        ``order`` (at least 1)."""
+        return max(1, int(round(self._double_share(order) * (count + 1))))
 
     def variants(self, count: int) -> list:
         """``(order, horizon)`` pairs to try on a chain of ``count`` inserted states: each order the
         stepping legs may take turns in (:meth:`orders`), the root and feet going on as they came
         into s0 not at all, or slowing down over the first double support."""
-        return [(order, horizon) for order in self.orders() for horizon in (0, self.double_support(count))]
+        return [(order, horizon) for order in self.orders() for horizon in (0, self.double_support(count, order))]
 
-    def footholds(self, index: int) -> tuple:
+    def footholds(self, index: int, steps: int) -> tuple:
         """``(ankle (n + 1, 3) m, foot (n + 1, 4))``: where leg ``index``'s foot stands from s0 to s1
-        as it takes its n steps (1 for a leg that does not step): even parts of the way along the
+        as it takes n = ``steps`` steps (1 for a leg that does not step): even parts of the way along the
         floor, each between the two ends at the lower end's height and tilt, turned an even part
         of the way about the vertical, so that a foot in the air at s0 comes down on the floor."""
-        n = self.steps if self.moves[index] else 1
+        n = steps if self.moves[index] else 1
         ankle, foot = self.ankle[:, index].copy(), self.foot[:, index].copy()
         share = np.arange(n + 1) / n
         ankles = ankle[0] + share[:, None] * (ankle[1] - ankle[0])
@@ -227,20 +233,25 @@ class Stepping:
         feet[0], feet[-1] = foot[0], foot[1]
         return ankles, feet
 
-    def targets(self, share: np.ndarray, lift: np.ndarray) -> dict:
-        """``{side: (ankle (..., T, 3), foot (..., T, 4), toes (..., T, n, 4))}``: each foot at
-        ``share`` of the way from s0's foothold to s1's, through its :meth:`footholds`, lifted by
-        ``lift`` (both ``(..., L, T)``, :meth:`schedule`)."""
+    def targets(self, share: np.ndarray, lift: np.ndarray, steps: np.ndarray) -> dict:
+        """``{side: (ankle (N, T, 3), foot (N, T, 4), toes (N, T, n, 4))}``: each foot at
+        ``share`` of the way from s0's foothold to s1's, through its :meth:`footholds` when each
+        stepping foot takes ``steps (N,)`` steps, lifted by ``lift`` (both ``(N, L, T)``,
+        :meth:`schedule`)."""
         out = {}
         for index, leg in enumerate(self.legs):
-            s = share[..., index, :]
-            ankles, feet = self.footholds(index)
-            n = len(ankles) - 1
-            step = np.minimum(np.floor(s * n).astype(int), n - 1)  # the step it is in (or has done)
+            s = share[:, index, :]
+            footholds = {n: self.footholds(index, n) for n in set(steps.tolist())}
+            holds = [footholds[n] for n in steps.tolist()]
+            n = np.array([len(ankles) - 1 for ankles, _ in holds])[:, None]  # (N, 1)
+            step = np.minimum(np.floor(s * n).astype(int), n - 1)  # (N, T): the step it is in (or has done)
             part = s * n - step  # of that step
-            ankle = ankles[step] + part[..., None] * (ankles[step + 1] - ankles[step])
-            ankle[..., 2] += lift[..., index, :]
-            foot = slerp(feet[step], feet[step + 1], part)
+            ends = np.stack((step, step + 1), axis=1)  # (N, 2, T): the footholds it goes between
+            ankles = np.stack([ankles[k] for (ankles, _), k in zip(holds, ends)])  # (N, 2, T, 3)
+            feet = np.stack([feet[k] for (_, feet), k in zip(holds, ends)])  # (N, 2, T, 4)
+            ankle = ankles[:, 0] + part[..., None] * (ankles[:, 1] - ankles[:, 0])
+            ankle[..., 2] += lift[:, index, :]
+            foot = slerp(feet[:, 0], feet[:, 1], part)
             toes0, toes1 = self.toes[index]
             toes = slerp(np.broadcast_to(toes0, s.shape + toes0.shape), np.broadcast_to(toes1, s.shape + toes1.shape),
                          np.broadcast_to(s[..., None], s.shape + toes0.shape[:1]))
@@ -275,7 +286,7 @@ class Stepping:
         body, legs = self.body, list(self.legs)
         count = states.state_count
         share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order, _ in variants)))  # (N, L, T)
-        targets = self.targets(share, lift)
+        targets = self.targets(share, lift, np.array([self.steps_of(order) for order, _ in variants]))
         mean = share.mean(axis=1)  # (N, T): how far the feet have gone on average
         root = s0.root_position + mean[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
         # inertialization: a chain that leaves a walk need not stop its root, its joints, or a foot
@@ -289,7 +300,7 @@ class Stepping:
         turned = carried((self.turn_step - turning).reshape(1, 1, -1), horizons, mean)
         turned = turned.reshape(mean.shape + turning.shape)  # (N, T, B, 3)
         rotation = quat_multiply(states.rotation, rotvec_to_quat(turned))  # (N, T, B, 4)
-        window = self.double_support(count)
+        window = min(self.double_support(count, order) for order, _ in variants)
         for index, leg in enumerate(legs):
             ankle, foot, toes = targets[leg.side]
             ankle = ankle + carried(self.ankle_step[index] - (ankle[:, :1] - self.ankle[0, index]), horizons,
