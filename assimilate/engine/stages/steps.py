@@ -70,6 +70,14 @@ def carried(mismatch: np.ndarray, horizons: np.ndarray, share: np.ndarray) -> np
     return np.cumsum(pace, axis=-1)[..., None] * (1.0 - share)[..., None] * mismatch
 
 
+def lowest_nearby(values: np.ndarray, window: int, mode: str) -> np.ndarray:
+    """``values (..., T)`` smoothed as the steps go: the lowest within ``window`` states either
+    side, averaged over as long (so never above what each state needs); beyond the ends as
+    ``mode`` says (scipy.ndimage's: ``"constant"`` for 0, ``"nearest"``)."""
+    size = 2 * window + 1
+    return uniform_filter1d(minimum_filter1d(values, size, axis=-1, mode=mode), size, axis=-1, mode=mode)
+
+
 def stretched(s0: Motion, inserted: Motion, s1: Motion, count: int) -> Motion:
     """The chain s0, ``inserted (k)``, s1 resampled to ``count`` inserted states along its own
     states (evenly in time: root linear, rotations slerped between neighbours)."""
@@ -272,8 +280,7 @@ class Stepping:
                              quat_multiply(toes, rotvec_to_quat(toes_roll)))[..., 2]
         sinks = (rolling < lowest - 1e-9) & (rolling < still)  # the roll takes the point below both
         room = np.where(sinks, np.clip((still - lowest) / np.where(sinks, still - rolling, 1.0), 0.0, 1.0), 1.0)
-        rolled = minimum_filter1d(room.min(axis=-1), 2 * window + 1, axis=-1, mode="nearest")
-        return uniform_filter1d(rolled, 2 * window + 1, axis=-1, mode="nearest")
+        return lowest_nearby(room.min(axis=-1), window, "nearest")
 
     def __call__(self, s0: Motion, states: Motion, s1: Motion, variants) -> Motion:
         """A batch ``(N, T)``, one per ``(order, horizon)`` of ``variants``: ``states (T)`` stepping,
@@ -328,8 +335,7 @@ class Stepping:
         # averaged over as long (never less than each state needs), and eased in after s0 and out
         # before s1 over as long, so that the root leaves and reaches their heights smoothly (a leg
         # straight at s0 then reaches a little short until the root has come down)
-        deepest = minimum_filter1d(lowest, 2 * window + 1, axis=-1, mode="constant", cval=0.0)
-        drop = uniform_filter1d(deepest, 2 * window + 1, axis=-1, mode="constant", cval=0.0)
+        drop = lowest_nearby(lowest, window, "constant")
         i = np.arange(count)
         drop *= minimum_jerk((i + 1) / (window + 1)) * minimum_jerk((count - i) / (window + 1))
         root[..., 2] += drop
