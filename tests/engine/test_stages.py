@@ -587,7 +587,7 @@ def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
     from assimilate.engine.stages import steps
     from assimilate.engine.stages.legs import foot_soles
     b = body()
-    stand, legs, _ = _standing_with_bent_knees(b)
+    stand, legs, floor = _standing_with_bent_knees(b)
     leg = legs[0]
     quat, _, position = forward_kinematics(b, stand)
     soles = foot_soles(b, leg, position[0, leg.foot], quat[0, leg.foot], stand.rotation[0, leg.toes])
@@ -598,7 +598,7 @@ def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
     down = np.array([0.05, 0.0, 0.0]) * (1.0 if tip([0.05, 0.0, 0.0]) < soles[2, 2] else -1.0)
     before = with_rotation(stand, leg.foot, -down)  # toes up a state before: flattening into s0
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
+    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead, floor)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     order = [leg.side] + [other.side for other in legs if other is not leg]
@@ -607,6 +607,42 @@ def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
     held = foot_soles(b, leg, position[:, leg.foot], quat[:, leg.foot], chain.rotation[0, :, leg.toes])
     assert tip(3 * down) < soles[2, 2] - 0.01  # carried on unchecked, the tip would sink a centimetre
     assert held[..., 2].min() > soles[..., 2].min() - 1e-3 and held[:, 2, 2].min() > soles[2, 2] - 1e-3
+
+
+def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its_toes_up():
+    # CMU 08_01 stops into G's heel-first stance: its right foot lands at S** with the toes up
+    # (3.7 cm, 8.2 cm at G) and flattening; held to its ends' heights it stopped dead at S** (1.17
+    # of the capture's 95th percentile of velocity change), now it rolls on until flat on the floor
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    from assimilate.engine.stages.legs import foot_soles
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)
+    leg = legs[0]
+    quat, _, position = forward_kinematics(b, stand)
+
+    def soles_turned(turn):  # the foot's sole points with the foot turned by ``turn`` (rad, its own axes)
+        turned = quat_multiply(quat[0, leg.foot], rotvec_to_quat(turn))
+        return foot_soles(b, leg, position[0, leg.foot], turned, stand.rotation[0, leg.toes])
+    flat = soles_turned([0.0, 0.0, 0.0])
+    up = np.array([0.4, 0.0, 0.0]) * (1.0 if soles_turned([0.4, 0.0, 0.0])[2, 2] > flat[2, 2] else -1.0)
+    heel_down = with_rotation(stand, leg.foot, up)  # toes up, the heel on the floor
+    soles = soles_turned(up)  # at s0, and as high at s1
+    assert soles[2, 2] > soles[0, 2] + 0.02
+    floor = ContactModel(floor=float(soles[0, 2]))
+    came = 0.25 * up  # rad per state: flattening into s0
+    before = with_rotation(stand, leg.foot, up + came)
+    ahead = Motion(stand.dt, heel_down.root_position + [0.0, 0.3, 0.0], heel_down.rotation)  # toes up there too
+    stepping = steps.Stepping.of_gap(b, legs, before, heel_down, ahead, floor)
+    glide = join(*(Motion(stand.dt, heel_down.root_position + [0.0, 0.3 * f, 0.0], heel_down.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    order = [other.side for other in legs if other is not leg] + [leg.side]  # it stays down first
+    chain = stepping(heel_down, steps.stretched(heel_down, glide, ahead, 29), ahead, [(order, 5)])
+    world, _, origin = forward_kinematics(b, Motion(stand.dt, chain.root_position[0], chain.rotation[0]))
+    held = foot_soles(b, leg, origin[:, leg.foot], world[:, leg.foot], chain.rotation[0, :, leg.toes])
+    assert held[:, 2, 2].min() < soles[2, 2] - 0.01  # it flattens (held to the ends' heights: not at all) ...
+    assert held[..., 2].min() > floor.floor - 1e-3  # ... and stops on the floor
+    assert held[:8, 2, 2].min() < floor.floor + 3e-3
 
 
 def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():

@@ -639,7 +639,7 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     cost, sum of ``1 + g / threshold``). Contacts are detected from ``lead_in`` (the states before
     s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
     lead = lead_in.state_count
-    stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1)
+    stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact)
     if not stepping.moves.any():
         return inserted
 

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter1d, uniform_filter1d
 
 from ..body import Body
+from ..contact import ContactModel
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_normalize, quat_to_rotvec, rotvec_to_quat
@@ -135,6 +136,7 @@ class Stepping:
             its own axes). turn_step: ``(B, 3)`` rad, how each segment's rotation turned (about its
             own axes).
         turns: the orders the stepping legs may take turns in (:meth:`orders`).
+        floor: the floor the feet stand on (a rolling foot stops where it is flat on it).
     """
 
     body: Body
@@ -150,10 +152,12 @@ class Stepping:
     foot_step: np.ndarray
     turn_step: np.ndarray
     turns: tuple
+    floor: ContactModel
 
     @classmethod
-    def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion) -> "Stepping":
-        """From the gap's ends s0 and s1 and the state ``before`` s0 (single states)."""
+    def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion,
+               floor: ContactModel = ContactModel()) -> "Stepping":
+        """From the gap's ends s0 and s1, the state ``before`` s0 (single states) and the ``floor``."""
         states = join(before, s0, s1)
         quat, _, position = forward_kinematics(body, states)
         feet = [leg.foot for leg in legs]
@@ -168,7 +172,7 @@ class Stepping:
                    length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
                    quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])),
                    quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])),
-                   _turns(ankle, moves, length))
+                   _turns(ankle, moves, length), floor)
 
     def orders(self) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
@@ -270,15 +274,19 @@ class Stepping:
                 toes_roll: np.ndarray, window: int) -> np.ndarray:
         """``(N, T)`` in [0, 1]: how much of its roll (``foot_roll (N, T, 3)``, ``toes_roll (N, T,
         n, 3)`` rad, :func:`carried`) the foot of leg ``index`` may go on with where :meth:`targets`
-        put it (``ankle``, ``foot``, ``toes``): none of its sole points lower than at both s0 and
-        s1 (a foot landing flattens until it is flat, and stops there), smoothed over ``window``
-        states either side as the root's drop is."""
+        put it (``ankle``, ``foot``, ``toes``): none of its sole points lower than its planted
+        height on the floor, or than at both s0 and s1 where it is lower there (a foot landing
+        flattens until it is flat, and stops there), smoothed over ``window`` states either side
+        as the root's drop is."""
         leg = self.legs[index]
-        lowest = foot_soles(self.body, leg, self.ankle[:, index], self.foot[:, index], self.toes[index])[..., 2].min(0)
-        still = foot_soles(self.body, leg, ankle, foot, toes)[..., 2]  # (N, T, 3)
+        ends = foot_soles(self.body, leg, self.ankle[:, index], self.foot[:, index], self.toes[index])[..., 2].min(0)
+        placed = foot_soles(self.body, leg, ankle, foot, toes)  # (N, T, 3, 3)
+        still = placed[..., 2]
+        planted = self.floor.floor_height(placed[..., :2]) + self.floor.clearance[leg.side]
+        lowest = np.minimum(ends, planted)
         rolling = foot_soles(self.body, leg, ankle, quat_multiply(foot, rotvec_to_quat(foot_roll)),
                              quat_multiply(toes, rotvec_to_quat(toes_roll)))[..., 2]
-        sinks = (rolling < lowest - 1e-9) & (rolling < still)  # the roll takes the point below both
+        sinks = (rolling < lowest - 1e-9) & (rolling < still)  # the roll takes the point below its lowest
         room = np.where(sinks, np.clip((still - lowest) / np.where(sinks, still - rolling, 1.0), 0.0, 1.0), 1.0)
         return lowest_nearby(room.min(axis=-1), window, "nearest")
 
