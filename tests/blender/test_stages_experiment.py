@@ -16,6 +16,7 @@ from assimilate.engine.contact import sole_positions  # noqa: E402
 from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.parts import load_preset  # noqa: E402
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
+from assimilate.engine.stages.complement import STEP_CROUCH, Footing  # noqa: E402
 from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
@@ -224,12 +225,16 @@ def test_complemented_states_keep_the_feet_out_of_the_floor(sub, name):
 
 @pytest.mark.parametrize("sub, name, offset", [(None, WALK, (0.0, 3.0, 0.0)),
                                               ("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
-                                              ("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0))])
+                                              ("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0)),
+                                              ("cmu", "08_01_walk_daz.bvh", (0.0, 4.0, 0.0)),
+                                              ("accad", "Female1_B09_WalkTurnLeft90.bvh", (0.0, 4.0, 0.0))])
 def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_body(sub, name, offset):
     # the search moves both feet towards G's footholds at once: the bundled walk's M_C1 slid them
     # 30-50 cm in 8 states with neither planted, and only the residual force held the body up
     # (RMS 723 N, about its weight); the ACCAD walk's (G 2 m ahead) 601 N. 12_01 leaves its walk
-    # mid-stride for a G 1 m to the side (483 N): the steps go on as the walk came into S**
+    # mid-stride for a G 1 m to the side (483 N): the steps go on as the walk came into S**.
+    # 08_01's right foot lands at S** with its toes up (731 N: it stopped dead where it was, not
+    # on the floor); the turn's left foot is still in the air at S** (403 N: its knee stopped dead)
     path = WALK if sub is None else require_clip(sub, name)
     analysis, _, _, generation = experiment(path, offset=offset)
     _, after_s_star_star = generation.composition.reused
@@ -240,6 +245,26 @@ def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_
         assert np.all(dyn.planted[inner].any(axis=(-1, -2))), character  # a foot down at every state
         residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
         assert np.sqrt(np.mean(residual ** 2)) < 0.1 * body.total_mass * 9.81, character
+
+
+@pytest.mark.parametrize("sub, name, offset", [("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0)),
+                                              ("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
+                                              ("accad", "Female1_B09_WalkTurnLeft90.bvh", (0.0, 4.0, 0.0))])
+def test_the_steps_into_g_crouch_no_lower_than_the_capture_does(sub, name, offset):
+    # a stepping chain that goes on as the walk came into S** carries the body ahead of the feet,
+    # and the root must come down for the legs to reach them: 12_01's trailing right leg, straight
+    # through a double support, took it 8.4 cm below S** and G (the capture: 3.8 cm below them)
+    analysis, _, goal, generation = experiment(require_clip(sub, name), offset=offset, presets=())
+    _, after_s_star_star = generation.composition.reused
+    motion, placed = generation.composition.motion, generation.placed_source
+    lowest = min(placed.root_position[:, 2].min(), motion.root_position[after_s_star_star - 1, 2],
+                 goal.root_position[0, 2])
+    _, _, position = forward_kinematics(analysis.body, goal)
+    leg = np.mean([np.linalg.norm(position[0, leg.calf] - position[0, leg.thigh])
+                   + np.linalg.norm(position[0, leg.foot] - position[0, leg.calf])
+                   for leg in Footing.of(analysis.body, placed).legs])
+    assert generation.report["lengths"]["M_C1"] > 0
+    assert motion.root_position[after_s_star_star:, 2].min() >= lowest - STEP_CROUCH * leg
 
 
 @pytest.mark.parametrize("sub, name, offset", [("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),

@@ -426,7 +426,7 @@ def test_feet_that_must_move_between_a_gap_s_ends_step_there_one_at_a_time():
                    for f in np.linspace(0, 1, 9)[1:-1]))  # both feet slide along with the root
     count = 29
     chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead,
-                      [(order, 0) for order in stepping.orders()])
+                      [steps.Variant(order) for order in stepping.orders()])
     assert chains.root_position.shape == (2, count, 3)
     feet = [leg.foot for leg in legs]
     _, _, start = forward_kinematics(b, stand)
@@ -470,7 +470,7 @@ def test_feet_that_must_go_far_take_as_many_steps_as_keep_them_within_a_stride_o
     glide = join(*(Motion(stand.dt, stand.root_position + [1.0 * f, 0.0, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     chains = stepping(stand, steps.stretched(stand, glide, side, 59), side,
-                      [(order, 0) for order in stepping.orders()])
+                      [steps.Variant(order) for order in stepping.orders()])
     feet = [leg.foot for leg in legs]
     for order, root, rotation in zip(stepping.orders(), chains.root_position, chains.rotation):
         _, _, position = forward_kinematics(b, Motion(stand.dt, root, rotation))
@@ -523,7 +523,7 @@ def test_a_stepping_chain_can_go_on_as_it_came_into_s0():
                    for f in np.linspace(0, 1, 9)[1:-1]))
     count = 29
     order = stepping.orders()[0]
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead, [(order, 0), (order, 5)])
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead, [steps.Variant(order, 0), steps.Variant(order, 5)])
     first = chains.root_position[:, 0] - stand.root_position[0]
     assert np.linalg.norm(first[0]) < 1e-3  # no horizon: from rest
     np.testing.assert_allclose(first[1], came, atol=1e-12)  # horizon 5: one step on, as it came
@@ -547,7 +547,7 @@ def test_a_stepping_chain_turns_every_joint_on_as_it_came_into_s0():
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))  # the arm held where s0 has it
     order = stepping.orders()[0]
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [(order, 0), (order, 5)])
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(order, 0), steps.Variant(order, 5)])
     turned = quat_to_rotvec(quat_multiply(quat_conjugate(stand.rotation[0, arm]), chains.rotation[:, :, arm]))
     np.testing.assert_allclose(turned[0], 0.0, atol=1e-12)      # no horizon: as the glide has it
     np.testing.assert_allclose(turned[1, 0], came, atol=1e-12)  # horizon 5: one step on, as it came
@@ -574,7 +574,7 @@ def test_a_stepping_root_leaves_s0_s_height_smoothly_where_a_straight_leg_makes_
     assert np.all(stepping.reach > 0.999)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [(stepping.orders()[0], 5)])
+    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(stepping.orders()[0], 5)])
     height = np.concatenate(([0.0], chain.root_position[0, :, 2] - stand.root_position[0, 2], [0.0]))
     assert height.min() < -0.003  # it comes down a few millimetres or more ...
     assert -height[1] < 0.01 * -height.min() and -height[-2] < 0.01 * -height.min()  # ... not at once
@@ -602,7 +602,7 @@ def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     order = [leg.side] + [other.side for other in legs if other is not leg]
-    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [(order[::-1], 5)])
+    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(order[::-1], 5)])
     quat, _, position = forward_kinematics(b, Motion(stand.dt, chain.root_position[0], chain.rotation[0]))
     held = foot_soles(b, leg, position[:, leg.foot], quat[:, leg.foot], chain.rotation[0, :, leg.toes])
     assert tip(3 * down) < soles[2, 2] - 0.01  # carried on unchecked, the tip would sink a centimetre
@@ -637,12 +637,49 @@ def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its
     glide = join(*(Motion(stand.dt, heel_down.root_position + [0.0, 0.3 * f, 0.0], heel_down.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     order = [other.side for other in legs if other is not leg] + [leg.side]  # it stays down first
-    chain = stepping(heel_down, steps.stretched(heel_down, glide, ahead, 29), ahead, [(order, 5)])
+    chain = stepping(heel_down, steps.stretched(heel_down, glide, ahead, 29), ahead, [steps.Variant(order, 5)])
     world, _, origin = forward_kinematics(b, Motion(stand.dt, chain.root_position[0], chain.rotation[0]))
     held = foot_soles(b, leg, origin[:, leg.foot], world[:, leg.foot], chain.rotation[0, :, leg.toes])
     assert held[:, 2, 2].min() < soles[2, 2] - 0.01  # it flattens (held to the ends' heights: not at all) ...
     assert held[..., 2].min() > floor.floor - 1e-3  # ... and stops on the floor
     assert held[:8, 2, 2].min() < floor.floor + 3e-3
+
+
+def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
+    # the ACCAD turn stops into G's stance with its left foot in the air at S**, the knee still
+    # straightening for the landing; put at once where the steps say, the knee stopped dead there
+    # (1.66 of the capture's 95th percentile of velocity change; 2.3 with the carry)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.rotations import quat_to_rotvec
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    leg = legs[0]
+    knee = quat_to_rotvec(stand.rotation[0, leg.calf])
+    s0 = with_rotation(stand, leg.calf, 3.0 * knee)          # the foot up, the knee straightening ...
+    before = with_rotation(stand, leg.calf, 3.5 * knee)      # ... at 0.1 rad per state
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], s0.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    at_once = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor)
+    landing = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
+    assert len(landing.variants(29)) == 2 * len(at_once.variants(29))  # at once, or gradually
+    order = [leg.side] + [other.side for other in legs if other is not leg]
+    stretched = steps.stretched(s0, glide, ahead, 29)
+    chains = landing(s0, stretched, ahead, [steps.Variant(order, 5, 0), steps.Variant(order, 5, 5)])
+    np.testing.assert_allclose(chains.rotation[0], at_once(s0, stretched, ahead, [steps.Variant(order, 5)]).rotation[0],
+                               atol=1e-12)  # taken over at once: as without a landing foot
+
+    def knee_change(rotation):  # rad per state: how the knee's turn changes at s0
+        turns = quat_to_rotvec(np.concatenate((before.rotation[:, leg.calf], s0.rotation[:, leg.calf],
+                                               rotation[:1, leg.calf])))
+        return float(np.linalg.norm(turns[2] - 2 * turns[1] + turns[0]))
+    assert knee_change(chains.rotation[1]) < 0.5 * knee_change(chains.rotation[0])
+    feet = []
+    for root, rotation in zip(chains.root_position, chains.rotation):
+        _, _, position = forward_kinematics(b, Motion(stand.dt, root, rotation))
+        feet.append(position[:, leg.foot])
+    np.testing.assert_allclose(feet[1][5:], feet[0][5:], atol=1e-9)  # then exactly where the steps put it
 
 
 def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():

@@ -78,6 +78,7 @@ FLOOR_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of a sinking foot's lift out of the 
 FLOOR_EFFORT = 1.1         # a chain lifted out of the floor may cost this many times its g (last transition, all)
 STEP_SUPPORT = 0.5         # a stepping chain is kept where its RMS residual force is at most this share of the glide's
 STEP_DEPTH = 0.005         # m: how much deeper than the chain a stepping chain's soles may go (capture scatter)
+STEP_CROUCH = 0.05         # of a leg's length: how much lower a stepping chain's root may go than the source's ever does
 STEP_RESIDUAL_BAND = 0.05  # of the body's weight: stepping chains whose residuals are this close count as alike
 FOOTING_STATES = 256       # the source's knees are read from this many states spread over it
 PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
@@ -163,11 +164,13 @@ class Pace:
 @dataclass(frozen=True)
 class Footing:
     """What keeps inserted states' feet on the floor, taken from the source: its legs (which way
-    each knee bends, :func:`~.legs.legs_of`) and how abruptly its root's height changes pace (95th
-    percentile of the change of its vertical velocity at a state, m/s)."""
+    each knee bends, :func:`~.legs.legs_of`), how abruptly its root's height changes pace (95th
+    percentile of the change of its vertical velocity at a state, m/s) and how low its root ever
+    goes (m, world z: a stepping chain crouches no lower, :func:`step_in_turn`)."""
 
     legs: tuple
     root_jump: float
+    lowest_root: float = -np.inf
 
     @classmethod
     def of(cls, body: Body, source: Motion) -> "Footing":
@@ -176,7 +179,7 @@ class Footing:
         jump = float(np.percentile(np.abs(np.diff(climb)), 95)) if len(climb) > 1 else 0.0
         spread = np.unique(np.linspace(0, source.state_count - 1, FOOTING_STATES).astype(int))
         _, frames, position = forward_kinematics(body, take(source, spread))
-        return cls(tuple(legs_of(body, frames, position)), jump)
+        return cls(tuple(legs_of(body, frames, position)), jump, float(source.root_position[:, 2].min()))
 
 
 @dataclass(frozen=True)
@@ -627,25 +630,27 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     The chain is resampled to :data:`~.steps.STEP_STRETCHES` times its length (two steps take
     longer than a glide; where each foot takes more steps, each is quicker), each foot that must
     move taking its turn first or second, the root and feet going on as they came into s0 over
-    each horizon (:meth:`~.steps.Stepping.variants`).
+    each horizon, a foot in the air at s0 taken over by the leg IK at once or gradually
+    (:meth:`~.steps.Stepping.variants`).
 
     Only a chain with states where no foot is down is stepped. A stepping chain may replace it if
     it leaves s0 and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper
     below its planted height than the chain does (and :data:`STEP_DEPTH`; the floor lift comes
-    after), has fewer states no foot bears, and an RMS residual force over s0 ... s1 at most
+    after), takes the root no more than :data:`STEP_CROUCH` lower than the source's lowest
+    (:attr:`Footing.lowest_root`), the gap's ends or the chain do (a lunge the capture never
+    makes), has fewer states no foot bears, and an RMS residual force over s0 ... s1 at most
     :data:`STEP_SUPPORT` of the chain's. Of those, the one with the fewest states no foot bears,
     then the least residual (in bands of :data:`STEP_RESIDUAL_BAND` of the body's weight: a slower
     chain always needs a little less force), then the one the search would take (the least path
     cost, sum of ``1 + g / threshold``). Contacts are detected from ``lead_in`` (the states before
     s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
     lead = lead_in.state_count
-    stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact)
-    if not stepping.moves.any():
-        return inserted
 
     def figures(states: Motion) -> tuple:
         """Of a batch ``(N, k)``: junction jumps ``(N, k + 2)`` at s0 ... s1, how many of those
-        states no foot bears ``(N,)``, their RMS residual force ``(N,)`` and the path cost ``(N,)``."""
+        states no foot bears ``(N,)``, their RMS residual force ``(N,)``, the path cost ``(N,)``,
+        each foot's depth below its planted height ``(N, k + 2, 2)`` m and which feet are down at
+        s0 ``(N, 2)``."""
         count = states.state_count
         dyn = evaluator.dynamics(batch(join(lead_in, s0, Motion(states.dt, root, rotation), s1, after)
                                        for root, rotation in zip(states.root_position, states.rotation)))
@@ -654,21 +659,28 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         residual = np.sqrt(np.mean(np.sum(dyn.residual_force[:, chain] ** 2, axis=-1), axis=-1))
         cost = np.sum(1.0 + transition_costs(dyn).g[:, lead:lead + count + 1] / threshold, axis=-1)
         depth = evaluator.contact.depth(dyn.soles[:, chain]).max(axis=-1)  # (N, k + 2, 2) m below the planted height
-        return velocity_jumps(dyn)[:, chain], unborne, residual, cost, depth
+        return velocity_jumps(dyn)[:, chain], unborne, residual, cost, depth, dyn.planted[:, lead].any(axis=-1)
 
-    jumps, unborne, held, _, depth = figures(batch([inserted]))
+    jumps, unborne, held, _, depth, down = figures(batch([inserted]))
     if not unborne[0]:
         return inserted  # the floor bears the chain already
+    stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact,
+                               landing=~down[0, [leg.side for leg in footing.legs]])
+    if not stepping.moves.any():
+        return inserted
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
     deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
+    lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],
+                 inserted.root_position[:, 2].min()) - STEP_CROUCH * float(stepping.length.mean())
     band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
     for stretch in STEP_STRETCHES:
         count = min(int(round(stretch * (inserted.state_count + 1))) - 1, stepping.steps * MAX_INSERTED)
         candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count))
-        jumps, unborne, residual, cost, depth = figures(candidates)
+        jumps, unborne, residual, cost, depth, _ = figures(candidates)
         for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
-                                & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))):
+                                & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))
+                                & (candidates.root_position[..., 2].min(axis=-1) >= lowest)):
             key = (unborne[n], np.floor(residual[n] / band), cost[n])
             if key < best_key:
                 best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key

@@ -127,7 +127,7 @@ def flexion_to_take(needed: np.ndarray, captured: np.ndarray) -> np.ndarray:
 def solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
                 position: np.ndarray, target: dict, weight: dict, captured: dict) -> np.ndarray:
     """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
-    goes ``weight`` (per leg, ``(T,)``) of the way from where the candidate (world quaternions
+    goes ``weight`` (per leg, ``(T,)`` or ``(N, T)``) of the way from where the candidate (world quaternions
     ``quat`` and joint origins from its forward kinematics) has it to ``target`` (M_T's
     ankle position ``(T, 3)``, foot world rotation ``(T, 4)`` and toe rotations ``(T, n, 4)``):
     the knee bends about its hinge until hip and ankle are as far apart as needed (as near as it
@@ -139,7 +139,7 @@ def solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, q
     out = rotation.copy()
     parents = body.parents
     for leg in legs:
-        w = weight[leg.side][:, None]
+        w = weight[leg.side][..., None]
         goal_ankle, goal_foot, goal_toes = target[leg.side]
         hip, knee, ankle = position[..., leg.thigh, :], position[..., leg.calf, :], position[..., leg.foot, :]
         aim = ankle + w * (goal_ankle - ankle)

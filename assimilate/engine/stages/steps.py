@@ -19,7 +19,8 @@ by :data:`STEP_LIFT` of the step's length (within :data:`STEP_LIFT_RANGE`) at mi
 root goes from s0's to s1's as the feet go on average, and no higher than every leg reaches
 (:data:`REACH`); the root, every joint and the feet may go on as they came into s0, slowing down
 (:func:`carried`: inertialization, as the complement eases a segment out of s0), a foot that
-lands flattening only until it is flat; the other joints keep the search's path, resampled to
+lands flattening only until it is flat on the floor, a foot still in the air at s0 with its leg's
+own motion until the leg IK has taken it over (:class:`Variant`); the other joints keep the search's path, resampled to
 the chain's new length (:func:`stretched`: two steps need more time than a glide). The leg IK
 (:func:`~.legs.solve_legs`) puts each foot where the schedule says, from the hip where the root
 and pelvis put it. Which chain is kept is the complement's choice
@@ -28,6 +29,7 @@ and pelvis put it. Which chain is kept is the complement's choice
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.ndimage import minimum_filter1d, uniform_filter1d
@@ -120,6 +122,17 @@ def _turns(ankle: np.ndarray, moves: np.ndarray, length: np.ndarray) -> tuple:
     return tuple(orders)
 
 
+class Variant(NamedTuple):
+    """How a :class:`Stepping` steps a chain: the legs take turns in ``order`` (indices into its
+    legs, a leg as often as it steps); the root, every joint and the feet go on as they came into
+    s0, slowing down over ``horizon`` states (0: not at all); the leg IK takes a foot in the air
+    at s0 over from its leg's own motion over ``taking`` states (0: at once)."""
+
+    order: list
+    horizon: int = 0
+    taking: int = 0
+
+
 @dataclass(frozen=True)
 class Stepping:
     """The footholds of a gap's two ends, and which feet must step between them.
@@ -137,6 +150,8 @@ class Stepping:
             own axes).
         turns: the orders the stepping legs may take turns in (:meth:`orders`).
         floor: the floor the feet stand on (a rolling foot stops where it is flat on it).
+        landing: ``(L,)`` bool, the legs whose foot is in the air at s0 (none of its sole points
+            planted): the leg IK takes it over from its own motion gradually.
     """
 
     body: Body
@@ -153,11 +168,13 @@ class Stepping:
     turn_step: np.ndarray
     turns: tuple
     floor: ContactModel
+    landing: np.ndarray
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion,
-               floor: ContactModel = ContactModel()) -> "Stepping":
-        """From the gap's ends s0 and s1, the state ``before`` s0 (single states) and the ``floor``."""
+               floor: ContactModel = ContactModel(), landing=None) -> "Stepping":
+        """From the gap's ends s0 and s1, the state ``before`` s0 (single states), the ``floor`` and
+        the legs whose foot is in the air at s0 (``landing``, ``(L,)`` bool; default none)."""
         states = join(before, s0, s1)
         quat, _, position = forward_kinematics(body, states)
         feet = [leg.foot for leg in legs]
@@ -172,7 +189,8 @@ class Stepping:
                    length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
                    quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])),
                    quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])),
-                   _turns(ankle, moves, length), floor)
+                   _turns(ankle, moves, length), floor,
+                   np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool))
 
     def orders(self) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
@@ -222,10 +240,16 @@ class Stepping:
         return max(1, int(round(self._double_share(order) * (count + 1))))
 
     def variants(self, count: int) -> list:
-        """``(order, horizon)`` pairs to try on a chain of ``count`` inserted states: each order the
+        """The :class:`Variant` s to try on a chain of ``count`` inserted states: each order the
         stepping legs may take turns in (:meth:`orders`), the root and feet going on as they came
-        into s0 not at all, or slowing down over the first double support."""
-        return [(order, horizon) for order in self.orders() for horizon in (0, self.double_support(count, order))]
+        into s0 not at all, or slowing down over the first double support; where a foot is in the
+        air at s0 (:attr:`landing`), the leg IK taking it over at once or over as long."""
+        variants = []
+        for order in self.orders():
+            double = self.double_support(count, order)
+            variants += [Variant(order, horizon, taking) for horizon in (0, double)
+                         for taking in ((0, double) if self.landing.any() else (0,))]
+        return variants
 
     def footholds(self, index: int, steps: int) -> tuple:
         """``(ankle (n + 1, 3) m, foot (n + 1, 4))``: where leg ``index``'s foot stands from s0 to s1
@@ -291,23 +315,24 @@ class Stepping:
         return lowest_nearby(room.min(axis=-1), window, "nearest")
 
     def __call__(self, s0: Motion, states: Motion, s1: Motion, variants) -> Motion:
-        """A batch ``(N, T)``, one per ``(order, horizon)`` of ``variants``: ``states (T)`` stepping,
-        the legs of ``order`` in turn, each foot where :meth:`targets` puts it; the root going from
+        """A batch ``(N, T)``, one per :class:`Variant` of ``variants``: ``states (T)`` stepping,
+        the legs of its ``order`` in turn, each foot where :meth:`targets` puts it; the root going from
         s0's to s1's as the feet go on average, and no higher than every leg reaches (:data:`REACH`
         of its length, or as far as it reaches at the gap's ends, coming down and up again
         smoothly); the root, every joint and the feet going on as they came into s0, slowing down
-        over ``horizon`` states (:func:`carried`; 0: not at all); the other joints as the states
-        have them."""
+        over its ``horizon`` (:func:`carried`); the other joints as the states have them. A foot
+        in the air at s0 goes on with its leg's own motion, the IK taking it over in ``taking``
+        states (minimum jerk), so that a knee straightening for the landing does not stop dead."""
         body, legs = self.body, list(self.legs)
         count = states.state_count
-        share, lift = (np.stack(x) for x in zip(*(self.schedule(count, order) for order, _ in variants)))  # (N, L, T)
-        targets = self.targets(share, lift, np.array([self.steps_of(order) for order, _ in variants]))
+        share, lift = (np.stack(x) for x in zip(*(self.schedule(count, v.order) for v in variants)))  # (N, L, T)
+        targets = self.targets(share, lift, np.array([self.steps_of(v.order) for v in variants]))
         mean = share.mean(axis=1)  # (N, T): how far the feet have gone on average
         root = s0.root_position + mean[..., None] * (s1.root_position - s0.root_position)  # (N, T, 3)
         # inertialization: a chain that leaves a walk need not stop its root, its joints, or a foot
         # rolling onto its toes, dead at s0; a foot coming down stops at its foothold's height, and
         # a foot flattening where it is flat (:meth:`_rolled`)
-        horizons = np.array([horizon for _, horizon in variants])
+        horizons = np.array([v.horizon for v in variants])
         root = root + carried(self.root_step - (root[:, :1] - s0.root_position), horizons, mean)
         # every segment too (the chain is slower than the search's: without it, each joint of the
         # glide would slow down at once at s0), as far as the feet have gone on average
@@ -315,7 +340,7 @@ class Stepping:
         turned = carried((self.turn_step - turning).reshape(1, 1, -1), horizons, mean)
         turned = turned.reshape(mean.shape + turning.shape)  # (N, T, B, 3)
         rotation = quat_multiply(states.rotation, rotvec_to_quat(turned))  # (N, T, B, 4)
-        window = min(self.double_support(count, order) for order, _ in variants)
+        window = min(self.double_support(count, v.order) for v in variants)
         for index, leg in enumerate(legs):
             ankle, foot, toes = targets[leg.side]
             ankle = ankle + carried(self.ankle_step[index] - (ankle[:, :1] - self.ankle[0, index]), horizons,
@@ -348,7 +373,9 @@ class Stepping:
         drop *= minimum_jerk((i + 1) / (window + 1)) * minimum_jerk((count - i) / (window + 1))
         root[..., 2] += drop
         position[..., 2] += drop[..., None]
-        weight = {leg.side: np.ones(count) for leg in legs}
+        taking = np.array([v.taking for v in variants])[:, None]
+        taken = minimum_jerk((i + 1) / (taking + 1))  # (N, T)
+        weight = {leg.side: taken if self.landing[index] else np.ones(count) for index, leg in enumerate(legs)}
         rotation = solve_legs(body, legs, matrix_to_quat(body.rest_rotation), rotation, quat, position, targets,
                               weight, ik_flexion(body, legs, quat, position))
         return Motion(states.dt, root, rotation)
