@@ -663,7 +663,7 @@ def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
                    for f in np.linspace(0, 1, 9)[1:-1]))
     at_once = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor)
     landing = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
-    assert len(landing.variants(29)) == 2 * len(at_once.variants(29))  # at once, or gradually
+    assert len(landing.variants(29)) == 3 * len(at_once.variants(29)) // 2  # carried on: at once, or gradually
     order = [leg.side] + [other.side for other in legs if other is not leg]
     stretched = steps.stretched(s0, glide, ahead, 29)
     chains = landing(s0, stretched, ahead, [steps.Variant(order, 5, 0), steps.Variant(order, 5, 5)])

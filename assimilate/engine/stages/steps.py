@@ -243,12 +243,12 @@ class Stepping:
         """The :class:`Variant` s to try on a chain of ``count`` inserted states: each order the
         stepping legs may take turns in (:meth:`orders`), the root and feet going on as they came
         into s0 not at all, or slowing down over the first double support; where a foot is in the
-        air at s0 (:attr:`landing`), the leg IK taking it over at once or over as long."""
+        air at s0 (:attr:`landing`) and goes on, the leg IK taking it over at once or over as long."""
         variants = []
         for order in self.orders():
             double = self.double_support(count, order)
-            variants += [Variant(order, horizon, taking) for horizon in (0, double)
-                         for taking in ((0, double) if self.landing.any() else (0,))]
+            variants += [Variant(order), Variant(order, double)] + ([Variant(order, double, double)]
+                                                                   if self.landing.any() else [])
         return variants
 
     def footholds(self, index: int, steps: int) -> tuple:
