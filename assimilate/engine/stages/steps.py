@@ -20,8 +20,9 @@ root goes from s0's to s1's as the feet go on average, and no higher than every 
 (:data:`REACH`); the root, every joint and the feet may go on as they came into s0, slowing down
 (:func:`carried`: inertialization, as the complement eases a segment out of s0), a foot that
 lands flattening only until it is flat on the floor, a foot still in the air at s0 with its leg's
-own motion until the leg IK has taken it over (:class:`Variant`); the other joints keep the search's path, resampled to
-the chain's new length (:func:`stretched`: two steps need more time than a glide). The leg IK
+own motion until the leg IK has taken it over (:class:`Variant`); the other joints keep the
+search's path, resampled to the chain's new length (:func:`stretched`: two steps need more time
+than a glide). The leg IK
 (:func:`~.legs.solve_legs`) puts each foot where the schedule says, from the hip where the root
 and pelvis put it. Which chain is kept is the complement's choice
 (:func:`~.complement.step_in_turn`).
