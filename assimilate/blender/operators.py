@@ -137,7 +137,8 @@ def figures(run, stage: str, seconds: float, character: str) -> dict:
                        for k, v in report["seconds"].items()},
            "actions": dict(report["actions"]),
            "placement": {"bend_deg": float(report["placement"]["bend_deg"]),
-                         "goal_distance_m": float(report["placement"]["goal_distance_m"]["bent"])}}
+                         "goal_distance_m": float(report["placement"]["goal_distance_m"]["bent"])},
+           "notes": list(report.get("notes", []))}
     if "costs" in report:
         out["h_over_g"] = float(report["costs"]["h_over_g"])
     if report.get("quality"):
@@ -228,6 +229,8 @@ class _StageOperator:
         fig = figures(run, self.stage, time.perf_counter() - clock, character)
         settings.last_report = json.dumps(fig)
         self.report({"INFO"}, summary(fig))
+        for note in fig["notes"]:  # I or G in mid-air, proportions not applied
+            self.report({"WARNING"}, note)
         return {"FINISHED"}
 
 

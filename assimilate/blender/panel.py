@@ -98,6 +98,8 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
             box.label(text=f"Seconds: {text}")
             if "h_over_g" in fig:
                 box.label(text=f"h/g {fig['h_over_g']:.3f}")
+            for note in fig.get("notes", []):
+                box.label(text=note, icon="ERROR")
             for name, (cm, deg) in fig.get("goal_error", {}).items():
                 box.label(text=f"Goal error {name}: {cm:.2f} cm / {deg:.2f} deg")
             for name, summary in fig.get("adaptation", {}).items():

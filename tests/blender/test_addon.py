@@ -133,6 +133,7 @@ def test_generate_writes_the_stages_actions_markers_and_cost_without_touching_th
     marks = {m.name: m.frame for m in scene.timeline_markers}
     assert set(marks) >= {"I", "S*", "S**", "G"} and marks["I"] < marks["S*"] < marks["S**"] < marks["G"]
     fig = json.loads(s.last_report)
+    assert fig["notes"] == []  # I and G stand on the floor; the paper's characters have the standard's proportions
     assert marks["S*"] == round(fig["s_star"]) and marks["S**"] == round(fig["s_star_star"])
     assert fig["goal_error"]["strong-muscles"][0] < 1.0 and 0 < fig["h_over_g"] < 1
     for name in (f"{stem} | compose | M_T", f"{stem} | adapt | strong-muscles"):
@@ -456,3 +457,19 @@ def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
     assert f"Adapt strong-muscles: objective {chose['objective_before']:.3f} -> {chose['objective_after']:.3f}" in labels
     assert any(f"upperarm {chose['amplitude']['upperarm_l']:.2f}" in x for x in labels)
     assert any(x.strip().startswith("root bob") for x in labels)
+
+
+def test_a_start_in_mid_air_is_told_in_the_panel(walk):
+    # the run-jump-walk's first frame is mid-stride in a run, both feet off the floor: nothing can
+    # bear I or G (I moved), and the complements can only glide there
+    path = require_clip("accad", "Male1_C20_Run2Jump2Walk.bvh")
+    assert bpy.ops.assimilate.import_bvh(filepath=str(path)) == {"FINISHED"}
+    obj = bpy.context.active_object
+    try:
+        assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+        assert bpy.ops.assimilate.identify() == {"FINISHED"}
+        notes = json.loads(obj.assimilate.last_report)["notes"]
+        assert [note.split(" ", 1)[0] for note in notes] == ["I", "G"]
+        assert all("has no foot on the floor" in note and "mid-air" in note for note in notes)
+    finally:
+        armature(walk[0])

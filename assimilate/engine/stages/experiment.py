@@ -24,8 +24,9 @@ from .adapt import adapt
 from .complement import DEFAULT_BUDGET, Footing, Pace, complement
 from .compose import Composition, compose
 from .identify import Identification, StageError, identify
+from .legs import sole_depth
 from .quality import quality, range_of_motion
-from .states import bend, bent_ground_path, heading, offset_in_world, take, turn_and_move
+from .states import bend, bent_ground_path, heading, join, offset_in_world, take, turn_and_move
 from .transitions import Evaluator, hold_ends, natural_jump, natural_threshold
 
 GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
@@ -194,6 +195,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     if nearest > GOAL_REACH:
         raise StageError(f"the goal is {nearest:.1f} m from anywhere the source goes (it reaches "
                          f"{path.max():.1f} m from the start); choose a goal within {GOAL_REACH:g} m of its path")
+    notes = airborne_notes(standard, contact, start, goal)
     evaluator = Evaluator(standard, contact)
     source_dynamics = evaluator.dynamics(placed)  # once: the threshold, the pace and the jumps come from it
     threshold = natural_threshold(transition_costs(source_dynamics).g)
@@ -210,6 +212,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
                      "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},
         "lengths": {"M_S": source.state_count, "M_R": j - i + 1},
         "seconds": seconds,
+        "notes": notes,
     }
     generation = Generation(placed, contact, threshold, ident, report=report)
     tick(0.1, "identify")
@@ -251,7 +254,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
 
     seconds["adapt"] = {}
     report["quality"], report["range_of_motion"], report["adaptation"] = {}, {}, {}
-    report["notes"] = [note for note in (proportions_note(body.preset) for body in characters.values()) if note]
+    report["notes"] += [note for note in (proportions_note(body.preset) for body in characters.values()) if note]
     for done, (name, body) in enumerate(characters.items()):
         clock = time.perf_counter()
         if name == "standard" and body is standard:
@@ -280,6 +283,21 @@ def rest_state(body: Body, contact: ContactModel, at: np.ndarray) -> Motion:
     soles = sole_positions(body, position, frames)[0]
     lift = float(np.max(contact.depth(soles)))
     return Motion(1.0, state.root_position + [0.0, 0.0, lift], rotation)
+
+
+def airborne_notes(body: Body, contact: ContactModel, start: Motion, goal: Motion) -> list:
+    """Lines for people about I and G when one has no foot on the floor (every sole point more
+    than ``contact.height_on`` above its planted height: a frame of a run or a jump): nothing
+    bears the body there, so the motion starts or ends in mid-air and its complement cannot step
+    into it."""
+    height = -sole_depth(body, contact, join(take(start, 0), take(goal, 0)))  # (2, 2) m: each foot's lowest point
+    notes = []
+    for label, feet, hint in (("I", height[0], "a start frame"), ("G", height[1], "a goal pose")):
+        if feet.min() > contact.height_on:
+            notes.append(f"{label} has no foot on the floor (its feet {100 * feet[0]:.0f} and {100 * feet[1]:.0f} cm "
+                         f"above it): nothing bears the body there, so the motion {'starts' if label == 'I' else 'ends'} "
+                         f"in mid-air; choose {hint} with a foot down")
+    return notes
 
 
 def check_goal_offset(offset) -> None:
