@@ -227,14 +227,17 @@ def test_complemented_states_keep_the_feet_out_of_the_floor(sub, name):
                                               ("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
                                               ("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0)),
                                               ("cmu", "08_01_walk_daz.bvh", (0.0, 4.0, 0.0)),
-                                              ("accad", "Female1_B09_WalkTurnLeft90.bvh", (0.0, 4.0, 0.0))])
+                                              ("accad", "Female1_B09_WalkTurnLeft90.bvh", (0.0, 4.0, 0.0)),
+                                              ("accad", "Male1_B25_CrouchToWalk.bvh", (0.0, 2.0, 0.0))])
 def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_body(sub, name, offset):
     # the search moves both feet towards G's footholds at once: the bundled walk's M_C1 slid them
     # 30-50 cm in 8 states with neither planted, and only the residual force held the body up
     # (RMS 723 N, about its weight); the ACCAD walk's (G 2 m ahead) 601 N. 12_01 leaves its walk
     # mid-stride for a G 1 m to the side (483 N): the steps go on as the walk came into S**.
     # 08_01's right foot lands at S** with its toes up (731 N: it stopped dead where it was, not
-    # on the floor); the turn's left foot is still in the air at S** (403 N: its knee stopped dead)
+    # on the floor); the turn's left foot is still in the air at S** (403 N: its knee stopped dead).
+    # The crouch-to-walk's feet slide slowly enough to count as down at every state, but nothing
+    # bears the body as it stops there (102 N)
     path = WALK if sub is None else require_clip(sub, name)
     analysis, _, _, generation = experiment(path, offset=offset)
     _, after_s_star_star = generation.composition.reused

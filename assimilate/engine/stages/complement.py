@@ -633,7 +633,9 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     each horizon, a foot in the air at s0 taken over by the leg IK at once or gradually
     (:meth:`~.steps.Stepping.variants`).
 
-    Only a chain with states where no foot is down is stepped. A stepping chain may replace it if
+    Only a chain with states where no foot is down, or whose RMS residual force over s0 ... s1
+    exceeds :data:`STEP_RESIDUAL_BAND` of the body's weight (feet sliding slowly enough to count
+    as down while nothing bears the body), is stepped. A stepping chain may replace it if
     it leaves s0 and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper
     below its planted height than the chain does (and :data:`STEP_DEPTH`; the floor lift comes
     after), takes the root no more than :data:`STEP_CROUCH` lower than the source's lowest
@@ -662,7 +664,8 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         return velocity_jumps(dyn)[:, chain], unborne, residual, cost, depth, dyn.planted[:, lead].any(axis=-1)
 
     jumps, unborne, held, _, depth, down = figures(batch([inserted]))
-    if not unborne[0]:
+    band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
+    if not unborne[0] and held[0] <= band:
         return inserted  # the floor bears the chain already
     stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact,
                                landing=~down[0, [leg.side for leg in footing.legs]])
@@ -672,7 +675,6 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
     lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],
                  inserted.root_position[:, 2].min()) - STEP_CROUCH * float(stepping.length.mean())
-    band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
     for stretch in STEP_STRETCHES:
         count = min(int(round(stretch * (inserted.state_count + 1))) - 1, stepping.steps * MAX_INSERTED)
