@@ -676,8 +676,9 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],
                  inserted.root_position[:, 2].min()) - STEP_CROUCH * float(stepping.length.mean())
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
-    for stretch in STEP_STRETCHES:
-        count = min(int(round(stretch * (inserted.state_count + 1))) - 1, stepping.steps * MAX_INSERTED)
+    counts = sorted({min(int(round(stretch * (inserted.state_count + 1))) - 1, stepping.steps * MAX_INSERTED)
+                     for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
+    for count in counts:
         candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count))
         jumps, unborne, residual, cost, depth, _ = figures(candidates)
         for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
