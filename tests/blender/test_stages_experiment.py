@@ -17,7 +17,7 @@ from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.parts import load_preset  # noqa: E402
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
 from assimilate.engine.stages.complement import STEP_CROUCH, Footing  # noqa: E402
-from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
+from assimilate.engine.stages.experiment import generate, goal_from_offset, rest_state  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 
@@ -248,6 +248,27 @@ def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_
         assert np.all(dyn.planted[inner].any(axis=(-1, -2))), character  # a foot down at every state
         residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
         assert np.sqrt(np.mean(residual ** 2)) < 0.1 * body.total_mass * 9.81, character
+
+
+@pytest.mark.parametrize("sub, name", [(None, WALK.name), ("cmu", "12_01_walk.bvh"), ("accad", "Male1_B3_Walk.bvh"),
+                                       ("accad", "Female1_B09_WalkTurnLeft90.bvh")])
+def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
+    # reached at rest, a walk's S* changed the root's pace at once: 12_01's M_T needed 735 N of
+    # residual force there, the ACCAD walk's 1598 N (about its weight and three times it)
+    path = WALK if sub is None else require_clip(sub, name)
+    new_empty_scene()
+    _, analysis = analyse_bvh(path, load_preset("standard"))
+    body, motion = analysis.body, analysis.motion
+    rest = rest_state(body, analysis.dynamics.contact_model, motion.root_position[0])
+    start = type(rest)(motion.dt, rest.root_position, rest.rotation)
+    generation = generate(body, motion, analysis.dynamics.contact_model, start,
+                          goal_from_offset(body, start, (0.0, 2.0, 0.0)), {"standard": body},
+                          source_frames=analysis.info.source_frames, stop_after="compose")
+    s_star, _ = generation.composition.reused
+    assert generation.report["lengths"]["M_C0"] > 0
+    dyn = Evaluator(body, generation.contact).dynamics(hold_ends(generation.composition.motion))
+    assert np.all(dyn.planted[1:s_star + 2].any(axis=(-1, -2)))  # I, M_C0 and S*: a foot down at each
+    assert np.linalg.norm(dyn.residual_force[s_star + 1]) < 0.1 * body.total_mass * 9.81
 
 
 @pytest.mark.parametrize("sub, name, offset", [("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0)),

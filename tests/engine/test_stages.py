@@ -556,6 +556,33 @@ def test_a_stepping_chain_turns_every_joint_on_as_it_came_into_s0():
     assert abs(turned[1, -1, 0]) < 0.01 * turned[1, :, 0].max()  # ... and is given back by s1
 
 
+def test_a_stepping_chain_reaches_s1_moving_as_the_root_goes_on_from_there():
+    # from the rest pose into a walk's S*: reached at rest, the root changed pace at once at S*
+    # (12_01: 735 N of residual force there, the ACCAD walk 1598 N)
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    onward = np.array([0.0, 0.04, 0.0])  # m per state: S* walks on
+    after = Motion(stand.dt, ahead.root_position + onward, ahead.rotation)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    order = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor).orders()[0]
+    variants = [steps.Variant(order, 0), steps.Variant(order, 5)]
+    held = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)(stand, steps.stretched(stand, glide, ahead, 29),
+                                                                       ahead, variants)
+    going = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor, after=after)
+    np.testing.assert_allclose(going.root_onward, onward, atol=1e-12)
+    chains = going(stand, steps.stretched(stand, glide, ahead, 29), ahead, variants)
+    np.testing.assert_allclose(chains.root_position[0], held.root_position[0], atol=1e-12)  # no horizon: as before
+    np.testing.assert_allclose(chains.root_position[1, 0], held.root_position[1, 0], atol=5e-4)  # leaving s0 as before
+    last = ahead.root_position[0] - chains.root_position[:, -1]
+    np.testing.assert_allclose(last[1, :2], onward[:2], atol=1e-12)  # horizon 5: into s1 as it goes on
+    assert abs(last[1, 2]) < 1e-3  # (the root's drop for the legs to reach eases out before s1)
+    assert np.linalg.norm(last[0]) < 0.2 * onward[1]          # (held: nearly at rest)
+    y = np.concatenate((chains.root_position[1, :, 1], ahead.root_position[:, 1]))
+    assert np.all(np.diff(y) > -1e-12)  # never back
+
 def test_a_stepping_root_leaves_s0_s_height_smoothly_where_a_straight_leg_makes_it_come_down():
     # the rest pose's legs are straight: a root carried on from s0 must come down for the feet to
     # stay on their footholds, and it eases down from s0's height, where it came in level (it had

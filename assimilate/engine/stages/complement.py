@@ -668,7 +668,7 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     if not unborne[0] and held[0] <= band:
         return inserted  # the floor bears the chain already
     stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact,
-                               landing=~down[0, [leg.side for leg in footing.legs]])
+                               landing=~down[0, [leg.side for leg in footing.legs]], after=take(after, 0))
     if not stepping.moves.any():
         return inserted
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())

@@ -153,6 +153,8 @@ class Stepping:
         floor: the floor the feet stand on (a rolling foot stops where it is flat on it).
         landing: ``(L,)`` bool, the legs whose foot is in the air at s0 (none of its sole points
             planted): the leg IK takes it over from its own motion gradually.
+        root_onward: ``(3,)`` m, how the root goes on from s1 (to the state after it; 0 where s1 is
+            held still, as G is).
     """
 
     body: Body
@@ -170,12 +172,14 @@ class Stepping:
     turns: tuple
     floor: ContactModel
     landing: np.ndarray
+    root_onward: np.ndarray
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion,
-               floor: ContactModel = ContactModel(), landing=None) -> "Stepping":
-        """From the gap's ends s0 and s1, the state ``before`` s0 (single states), the ``floor`` and
-        the legs whose foot is in the air at s0 (``landing``, ``(L,)`` bool; default none)."""
+               floor: ContactModel = ContactModel(), landing=None, after: Motion | None = None) -> "Stepping":
+        """From the gap's ends s0 and s1, the state ``before`` s0 (single states), the ``floor``, the
+        legs whose foot is in the air at s0 (``landing``, ``(L,)`` bool; default none) and the state
+        ``after`` s1 (default: s1 held still)."""
         states = join(before, s0, s1)
         quat, _, position = forward_kinematics(body, states)
         feet = [leg.foot for leg in legs]
@@ -191,7 +195,8 @@ class Stepping:
                    quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])),
                    quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])),
                    _turns(ankle, moves, length), floor,
-                   np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool))
+                   np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool),
+                   np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0])
 
     def orders(self) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
@@ -321,7 +326,8 @@ class Stepping:
         s0's to s1's as the feet go on average, and no higher than every leg reaches (:data:`REACH`
         of its length, or as far as it reaches at the gap's ends, coming down and up again
         smoothly); the root, every joint and the feet going on as they came into s0, slowing down
-        over its ``horizon`` (:func:`carried`); the other joints as the states have them. A foot
+        over its ``horizon`` (:func:`carried`), and the root reaching s1 as it goes on from there
+        (:attr:`root_onward`) over as long; the other joints as the states have them. A foot
         in the air at s0 goes on with its leg's own motion, the IK taking it over in ``taking``
         states (minimum jerk), so that a knee straightening for the landing does not stop dead."""
         body, legs = self.body, list(self.legs)
@@ -335,6 +341,9 @@ class Stepping:
         # a foot flattening where it is flat (:meth:`_rolled`)
         horizons = np.array([v.horizon for v in variants])
         root = root + carried(self.root_step - (root[:, :1] - s0.root_position), horizons, mean)
+        # and reaching s1 as it goes on from there (a walk's S* is not reached at rest)
+        arriving = s1.root_position - root[:, -1:]
+        root = root + carried(arriving - self.root_onward, horizons, 1.0 - mean[:, ::-1])[:, ::-1]
         # every segment too (the chain is slower than the search's: without it, each joint of the
         # glide would slow down at once at s0), as far as the feet have gone on average
         turning = quat_to_rotvec(quat_multiply(quat_conjugate(s0.rotation[0]), states.rotation[0]))  # (B, 3)
