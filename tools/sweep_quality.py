@@ -2,15 +2,17 @@
 the engine's stages as `run` does them (needs bpy: run with a blender-* env's Python).
 
     .venv/blender-5.2/bin/python tools/sweep_quality.py [FOLDER ...] [--goal X,Y,Z ...] [--preset NAME ...]
+        [--start first|rest]
 
 Defaults: the clips of ../shared/mocap (cmu and accad) and data/mocap/cmu, goals 1, 2 and 4 m
 ahead, 2 m ahead and 1 m to the right, 1.5 m ahead and 1.5 m to the left, and all shipped
-presets. A line per run (a goal the source cannot get near is refused, as `run` refuses it):
+presets, I each clip's first frame (or, with ``--start rest``, the rest pose). A line per run (a goal the source cannot get near is refused, as `run` refuses it):
 the largest junction jump of M_T and of any character (over the source's 95th percentile), the
 deepest sole point of the complements below its planted height (cm), the largest foot skate
 (cm per state) and penetration (cm) of any character, the standard character's RMS residual
-force over the whole motion and over the complements' states (N: what no contact explains, so
-what holds a body up that nothing bears), the complements' lengths and how far their root goes
+force over the whole motion (and its peak: a junction where the root changes pace at once) and
+over the complements' states (N: what no contact explains, so what holds a body up that nothing
+bears), the complements' lengths and how far their root goes
 below the lower of their ends (cm: a lunge). The last line is JSON:
 the worst of each over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
 what adapt allows there (the limit, or M_T's own where M_T's is larger; <= 1 means no pop).
@@ -30,7 +32,7 @@ sys.path.insert(0, str(REPO))
 from assimilate.blender.bvh import new_empty_scene  # noqa: E402
 from assimilate.blender.clips import analyse_bvh  # noqa: E402
 from assimilate.engine.parts import list_presets, load_preset  # noqa: E402
-from assimilate.engine.stages.experiment import generate, goal_from_offset  # noqa: E402
+from assimilate.engine.stages.experiment import generate, goal_from_offset, rest_state  # noqa: E402
 from assimilate.engine.stages.identify import StageError  # noqa: E402
 from assimilate.engine.stages.legs import sole_depth  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
@@ -40,12 +42,16 @@ FOLDERS = (REPO.parent / "shared" / "mocap" / "cmu", REPO.parent / "shared" / "m
 GOALS = ("0,1,0", "0,2,0", "0,4,0", "1,2,0", "-1.5,1.5,0")
 
 
-def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
-    """The runs of one clip: a dict of figures per goal the source can reach."""
+def sweep_clip(path: Path, goals, presets: list, out=sys.stdout, rest: bool = False) -> list:
+    """The runs of one clip: a dict of figures per goal the source can reach (from its first frame,
+    or with ``rest`` from the rest pose)."""
     new_empty_scene()
     _, analysis = analyse_bvh(path, load_preset("standard"))
     body = analysis.body
     start = take(analysis.motion, 0)
+    if rest:
+        pose = rest_state(body, analysis.dynamics.contact_model, analysis.motion.root_position[0])
+        start = type(pose)(analysis.motion.dt, pose.root_position, pose.rotation)
     characters = {"standard": body} | {name: body.with_preset(load_preset(name)) for name in presets if name != "standard"}
     runs = []
     for text in goals:
@@ -77,6 +83,7 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
                "skate_cm": max(q["foot_skate_cm_per_frame"] for q in quality.values()),
                "penetration_cm": max(q["penetration_cm"] for q in quality.values()),
                "residual_rms_N": quality["standard"]["residual_force_rms_N"],
+               "residual_peak_N": quality["standard"]["residual_force_peak_N"],
                "complement_residual_rms_N": float(np.sqrt(np.mean(residual[inserted] ** 2))) if inserted.size else 0.0,
                "complement_states": [gap.states.state_count for gap in generation.complements],
                "complement_dip_cm": float(100 * max((min(z[a], z[b]) - z[a + 1:b].min() for a, b in gaps), default=0.0))}
@@ -84,7 +91,8 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout) -> list:
         print(f"{path.name:36s} {text:>11s}  junction M_T {run['m_t_junction']:.2f}, characters {run['junction']:.2f} "
               f"({run['junction_over_m_t']:.2f} of allowed); complement depth {run['complement_depth_cm']:.1f} cm; "
               f"skate {run['skate_cm']:.2f} cm/state; penetration {run['penetration_cm']:.1f} cm; residual RMS "
-              f"{run['residual_rms_N']:.0f} N, complements' {run['complement_residual_rms_N']:.0f} N "
+              f"{run['residual_rms_N']:.0f} N (peak {run['residual_peak_N']:.0f} N), complements' "
+              f"{run['complement_residual_rms_N']:.0f} N "
               f"({'+'.join(map(str, run['complement_states']))} states), the root {run['complement_dip_cm']:.1f} cm "
               f"below their ends", file=out)
     return runs
@@ -95,6 +103,7 @@ def main(argv=None) -> int:
     parser.add_argument("folders", nargs="*", type=Path, default=[f for f in FOLDERS if f.is_dir()])
     parser.add_argument("--goal", action="append", default=None, help="X,Y,Z (m, as run's --goal-offset)")
     parser.add_argument("--preset", action="append", default=None, help="a shipped preset (default: all)")
+    parser.add_argument("--start", choices=("first", "rest"), default="first", help="I: each clip's first frame, or the rest pose")
     args = parser.parse_args(argv)
     presets = args.preset or list_presets()
     runs, seen = [], set()
@@ -102,10 +111,11 @@ def main(argv=None) -> int:
         for path in sorted(folder.glob("*.bvh")):
             if path.name not in seen:  # the bundled clips are also in ../shared/mocap
                 seen.add(path.name)
-                runs += sweep_clip(path, args.goal or GOALS, presets)
+                runs += sweep_clip(path, args.goal or GOALS, presets, rest=args.start == "rest")
     worst = {key: max((r[key] for r in runs), default=0.0)
              for key in ("m_t_junction", "junction", "junction_over_m_t", "complement_depth_cm", "skate_cm",
-                         "penetration_cm", "residual_rms_N", "complement_residual_rms_N", "complement_dip_cm")}
+                         "penetration_cm", "residual_rms_N", "residual_peak_N", "complement_residual_rms_N",
+                         "complement_dip_cm")}
     print(json.dumps({"runs": len(runs), "presets": len(presets), "worst": worst}))
     return 0
 
