@@ -6,7 +6,8 @@ the engine's stages as `run` does them (needs bpy: run with a blender-* env's Py
 
 Defaults: the clips of ../shared/mocap (cmu and accad) and data/mocap/cmu, goals 1, 2 and 4 m
 ahead, 2 m ahead and 1 m to the right, 1.5 m ahead and 1.5 m to the left, and all shipped
-presets, I each clip's first frame (or, with ``--start rest``, the rest pose). A line per run (a goal the source cannot get near is refused, as `run` refuses it):
+presets, I each clip's first frame (or, with ``--start rest``, the rest pose). A line per run (a
+goal the source cannot get near is refused, as `run` refuses it):
 the largest junction jump of M_T and of any character (over the source's 95th percentile), the
 deepest sole point of the complements below its planted height (cm), the largest foot skate
 (cm per state) and penetration (cm) of any character, the standard character's RMS residual
@@ -50,8 +51,7 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout, rest: bool = Fa
     body = analysis.body
     start = take(analysis.motion, 0)
     if rest:
-        pose = rest_state(body, analysis.dynamics.contact_model, analysis.motion.root_position[0])
-        start = type(pose)(analysis.motion.dt, pose.root_position, pose.rotation)
+        start = rest_state(body, analysis.dynamics.contact_model, analysis.motion.root_position[0], analysis.motion.dt)
     characters = {"standard": body} | {name: body.with_preset(load_preset(name)) for name in presets if name != "standard"}
     runs = []
     for text in goals:

@@ -101,8 +101,7 @@ def _state(obj, choice: StateChoice, source: ClipAnalysis, preset: Preset, optio
                                           rate=source.motion.rate, cutoff=None)
         return take(motion, 0)
     if choice.rest:
-        state = rest_state(source.body, source.dynamics.contact_model, source.motion.root_position[0])
-        return type(state)(source.motion.dt, state.root_position, state.rotation)
+        return rest_state(source.body, source.dynamics.contact_model, source.motion.root_position[0], source.motion.dt)
     if choice.action is None:
         return take(source.motion, state_index(source, choice.frame, what))
     other = analyse_action(obj, choice.action, preset, options)

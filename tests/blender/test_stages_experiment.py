@@ -259,8 +259,7 @@ def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
     new_empty_scene()
     _, analysis = analyse_bvh(path, load_preset("standard"))
     body, motion = analysis.body, analysis.motion
-    rest = rest_state(body, analysis.dynamics.contact_model, motion.root_position[0])
-    start = type(rest)(motion.dt, rest.root_position, rest.rotation)
+    start = rest_state(body, analysis.dynamics.contact_model, motion.root_position[0], motion.dt)
     generation = generate(body, motion, analysis.dynamics.contact_model, start,
                           goal_from_offset(body, start, (0.0, 2.0, 0.0)), {"standard": body},
                           source_frames=analysis.info.source_frames, stop_after="compose")

@@ -274,15 +274,16 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
 
 
 
-def rest_state(body: Body, contact: ContactModel, at: np.ndarray) -> Motion:
-    """The rest pose as a state: root above ``at`` (3,) horizontally, soles on the floor."""
+def rest_state(body: Body, contact: ContactModel, at: np.ndarray, dt: float) -> Motion:
+    """The rest pose as a state (of a motion ``dt`` s a state): root above ``at`` (3,)
+    horizontally, soles on the floor."""
     rotation = np.zeros((1, body.segment_count, 4))
     rotation[..., 0] = 1.0
     state = Motion(1.0, np.array([[at[0], at[1], 0.0]]), rotation)
     _, frames, position = forward_kinematics(body, state)
     soles = sole_positions(body, position, frames)[0]
     lift = float(np.max(contact.depth(soles)))
-    return Motion(1.0, state.root_position + [0.0, 0.0, lift], rotation)
+    return Motion(dt, state.root_position + [0.0, 0.0, lift], rotation)
 
 
 def airborne_notes(body: Body, contact: ContactModel, start: Motion, goal: Motion) -> list:
