@@ -250,24 +250,44 @@ def test_feet_that_must_move_into_g_s_stance_step_there_and_the_floor_bears_the_
         assert np.sqrt(np.mean(residual ** 2)) < 0.1 * body.total_mass * 9.81, character
 
 
-@pytest.mark.parametrize("sub, name", [(None, WALK.name), ("cmu", "12_01_walk.bvh"), ("accad", "Male1_B3_Walk.bvh"),
-                                       ("accad", "Female1_B09_WalkTurnLeft90.bvh")])
-def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
-    # reached at rest, a walk's S* changed the root's pace at once: 12_01's M_T needed 735 N of
-    # residual force there, the ACCAD walk's 1598 N (about its weight and three times it)
-    path = WALK if sub is None else require_clip(sub, name)
+def _from_the_rest_pose(path, offset=(0.0, 2.0, 0.0)):
+    """The body, the first three stages from the rest pose to it moved by ``offset`` on the clip
+    at ``path``, and M_T's dynamics with its ends held still."""
     new_empty_scene()
     _, analysis = analyse_bvh(path, load_preset("standard"))
     body, motion = analysis.body, analysis.motion
     start = rest_state(body, analysis.dynamics.contact_model, motion.root_position[0], motion.dt)
     generation = generate(body, motion, analysis.dynamics.contact_model, start,
-                          goal_from_offset(body, start, (0.0, 2.0, 0.0)), {"standard": body},
+                          goal_from_offset(body, start, offset), {"standard": body},
                           source_frames=analysis.info.source_frames, stop_after="compose")
+    return body, generation, Evaluator(body, generation.contact).dynamics(hold_ends(generation.composition.motion))
+
+
+@pytest.mark.parametrize("sub, name", [(None, WALK.name), ("cmu", "12_01_walk.bvh"), ("accad", "Male1_B3_Walk.bvh"),
+                                       ("accad", "Female1_B09_WalkTurnLeft90.bvh")])
+def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
+    # reached at rest, a walk's S* changed the root's pace at once: 12_01's M_T needed 735 N of
+    # residual force there, the ACCAD walk's 1598 N (about its weight and three times it)
+    body, generation, dyn = _from_the_rest_pose(WALK if sub is None else require_clip(sub, name))
     s_star, _ = generation.composition.reused
     assert generation.report["lengths"]["M_C0"] > 0
-    dyn = Evaluator(body, generation.contact).dynamics(hold_ends(generation.composition.motion))
     assert np.all(dyn.planted[1:s_star + 2].any(axis=(-1, -2)))  # I, M_C0 and S*: a foot down at each
     assert np.linalg.norm(dyn.residual_force[s_star + 1]) < 0.1 * body.total_mass * 9.81
+
+
+@pytest.mark.parametrize("name, offset", [("Male1_B3_Walk.bvh", (0.0, 2.0, 0.0)),
+                                          ("Male1_B25_CrouchToWalk.bvh", (0.0, 1.0, 0.0))])
+def test_into_the_rest_pose_the_walk_stops_in_steps_not_at_once(name, offset):
+    # G, the rest pose, stands half a metre to the side of the walk's S**: one step each would
+    # stand the feet so wide that the root came down 8 cm, so the gap glided and the root stopped
+    # dead at S** (2068 N of residual force there on the ACCAD walk, 1815 N on the crouch-to-walk);
+    # each foot now takes two steps
+    body, generation, dyn = _from_the_rest_pose(require_clip("accad", name), offset)
+    _, after_s_star_star = generation.composition.reused
+    assert generation.report["lengths"]["M_C1"] > 0
+    assert np.all(dyn.planted[after_s_star_star:-1].any(axis=(-1, -2)))  # S**, M_C1 and G: a foot down at each
+    residual = np.linalg.norm(dyn.residual_force[after_s_star_star:-1], axis=-1)
+    assert residual.max() < 0.1 * body.total_mass * 9.81
 
 
 @pytest.mark.parametrize("sub, name, offset", [("cmu", "12_01_walk.bvh", (1.0, 2.0, 0.0)),

@@ -465,7 +465,7 @@ def test_feet_that_must_go_far_take_as_many_steps_as_keep_them_within_a_stride_o
     stepping = steps.Stepping.of_gap(b, legs, stand, stand, side)
     allowed = steps.STEP_SPREAD * stepping.length.mean()
     assert all(steps.widest(stepping.ankle, order) > allowed for order in ([0, 1], [1, 0]))
-    assert stepping.steps == 2 and stepping.orders() and all(
+    assert stepping.most_steps() == 2 and stepping.orders() and all(
         order == order[:2] * 2 and steps.widest(stepping.ankle, order) <= allowed for order in stepping.orders())
     glide = join(*(Motion(stand.dt, stand.root_position + [1.0 * f, 0.0, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
@@ -498,7 +498,7 @@ def test_a_foot_in_the_air_at_s0_steps_down_onto_the_floor_on_its_way():
     side = Motion(stand.dt, stand.root_position + [1.0, 0.0, 0.0], stand.rotation)
     stepping = steps.Stepping.of_gap(b, legs, swinging, swinging, side)
     quat, _, position = forward_kinematics(b, join(swinging, side))
-    assert position[0, leg.foot, 2] > position[1, leg.foot, 2] + 0.05 and stepping.steps == 2
+    assert position[0, leg.foot, 2] > position[1, leg.foot, 2] + 0.05 and stepping.most_steps() == 2
     ankles, feet = stepping.footholds(0, 2)
     np.testing.assert_allclose(ankles[[0, -1]], position[:, leg.foot], atol=1e-12)
     assert ankles[1, 2] == pytest.approx(position[1, leg.foot, 2], abs=1e-12)  # down on the floor
@@ -732,6 +732,45 @@ def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
     # feet that need not move do not step: the chain stays as it is
     still_chain = join(*(take(stand, 0) for _ in range(4)))
     assert C.step_in_turn(evaluator, footing, stand, stand, still_chain, stand, stand, 1e6, np.inf) is still_chain
+
+
+def test_where_the_fewest_steps_would_crouch_too_low_each_foot_takes_one_more(monkeypatch):
+    # from a walk into the rest pose half a metre to the side (the ACCAD walk from the rest pose
+    # with G 2 m ahead), one step each left the feet so far apart that the root came down 8 cm
+    # for the legs to reach; no such chain may crouch, so the gap glided and the root stopped
+    # dead at S** (2068 N of residual force there)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    side = Motion(stand.dt, stand.root_position + [0.5, 0.0, 0.0], stand.rotation)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.5 * f, 0.0, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    stepping = steps.Stepping.of_gap(b, legs, stand, stand, side)
+    assert stepping.most_steps() == 1 and stepping.most_steps(1) == 2
+    assert all(order == order[:2] * 2 for order in stepping.orders(1))
+    for fewest, more in zip(stepping.orders(), stepping.orders(1)):  # the same foot first, a narrower stance
+        assert more[0] == fewest[0] and steps.widest(stepping.ankle, more) < steps.widest(stepping.ankle, fewest)
+    crouch = 0.02  # of a leg: tighter than the default, so that one step each crouches too low here
+    monkeypatch.setattr(C, "STEP_CROUCH", crouch)
+    top = float(stand.root_position[0, 2])
+    footing = C.Footing(legs, root_jump=0.0, lowest_root=top)
+    evaluator = Evaluator(b, floor)
+    one_each = stepping(stand, steps.stretched(stand, glide, side, 26), side, stepping.variants(26))
+    assert np.all(top - one_each.root_position[..., 2].min(axis=-1) > crouch * stepping.length.mean())
+    stepped = C.step_in_turn(evaluator, footing, stand, stand, glide, side, side, 1e6, np.inf)
+    assert stepped is not glide
+    assert top - stepped.root_position[:, 2].min() <= crouch * stepping.length.mean()
+    _, _, position = forward_kinematics(b, stepped)
+    for leg in legs:  # two steps each: the ankle leaves the floor twice
+        lifted = position[:, leg.foot, 2] > position[0, leg.foot, 2] + 0.01
+        assert np.count_nonzero(np.diff(lifted.astype(int)) == 1) == 2
+    # where they do not, the fewest steps are kept
+    monkeypatch.setattr(C, "STEP_CROUCH", 0.05)
+    fewest = C.step_in_turn(evaluator, footing, stand, stand, glide, side, side, 1e6, np.inf)
+    _, _, position = forward_kinematics(b, fewest)
+    lifted = position[:, legs[0].foot, 2] > position[0, legs[0].foot, 2] + 0.01
+    assert np.count_nonzero(np.diff(lifted.astype(int)) == 1) == 1
 
 
 def test_a_foot_s_soles_placed_alone_are_where_the_whole_body_s_kinematics_put_them():

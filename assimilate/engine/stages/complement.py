@@ -631,7 +631,9 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     longer than a glide; where each foot takes more steps, each is quicker), each foot that must
     move taking its turn first or second, the root and feet going on as they came into s0 over
     each horizon, a foot in the air at s0 taken over by the leg IK at once or gradually
-    (:meth:`~.steps.Stepping.variants`).
+    (:meth:`~.steps.Stepping.variants`), each foot taking the fewest steps that keep the stance
+    within a stride; where none of those chains will do, each foot takes one more (a narrower
+    stance, where the fewest steps stood the feet so wide that the root crouched to reach them).
 
     Only a chain with states where no foot is down, or whose RMS residual force over s0 ... s1
     exceeds :data:`STEP_RESIDUAL_BAND` of the body's weight (feet sliding slowly enough to count
@@ -676,17 +678,21 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],
                  inserted.root_position[:, 2].min()) - STEP_CROUCH * float(stepping.length.mean())
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
-    counts = sorted({min(int(round(stretch * (inserted.state_count + 1))) - 1, stepping.steps * MAX_INSERTED)
-                     for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
-    for count in counts:
-        candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count))
-        jumps, unborne, residual, cost, depth, _ = figures(candidates)
-        for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
-                                & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))
-                                & (candidates.root_position[..., 2].min(axis=-1) >= lowest)):
-            key = (unborne[n], np.floor(residual[n] / band), cost[n])
-            if key < best_key:
-                best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key
+    for more in (0, 1):  # the fewest steps; where none of those will do, one more each
+        if best is not inserted or not stepping.orders(more):
+            break
+        counts = sorted({min(int(round(stretch * (inserted.state_count + 1))) - 1,
+                             stepping.most_steps(more) * MAX_INSERTED)
+                         for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
+        for count in counts:
+            candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count, more))
+            jumps, unborne, residual, cost, depth, _ = figures(candidates)
+            for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
+                                    & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))
+                                    & (candidates.root_position[..., 2].min(axis=-1) >= lowest)):
+                key = (unborne[n], np.floor(residual[n] / band), cost[n])
+                if key < best_key:
+                    best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key
     return best
 
 

@@ -10,7 +10,8 @@ the body's weight) throughout. The costs g hardly see that: the residual's power
 A :class:`Stepping` reads the footholds at the gap's two ends (each foot's ankle, world rotation
 and toes). A foot whose ankle moves more than :data:`STEP_MIN` between them takes a step, or as
 many as keep the feet within :data:`STEP_SPREAD` of a leg of each other (:data:`STEP_COUNTS`,
-through footholds on the floor between the ends: :meth:`Stepping.footholds`); the others stay
+through footholds on the floor between the ends: :meth:`Stepping.footholds`; or one more each,
+a narrower stance, :meth:`Stepping.orders`); the others stay
 planted, easing from s0's foothold to s1's. Steps take turns: both feet are down for
 :data:`DOUBLE_SUPPORT` of the gap's time at its start, between two steps and at its end (less
 where there are more than two steps), and a
@@ -109,18 +110,19 @@ def widest(ankle: np.ndarray, order) -> float:
 
 
 def _turns(ankle: np.ndarray, moves: np.ndarray, length: np.ndarray) -> tuple:
-    """:meth:`Stepping.orders`, from the footholds ``ankle (2, L, 3)``, the legs that move ``(L,)``
-    and their lengths ``(L,)``."""
+    """:attr:`Stepping.turns`, from the footholds ``ankle (2, L, 3)``, the legs that move ``(L,)``
+    and their lengths ``(L,)``: per leg that may step first, its orders, the fewest steps that
+    fit first, then one more step each (:meth:`Stepping.orders`)."""
     stepping = [int(leg) for leg in np.flatnonzero(moves)]
     if len(stepping) < 2:
-        return (tuple(stepping),)
+        return ((tuple(stepping),),)
     ends = np.linalg.norm(ankle[:, 0, :2] - ankle[:, 1, :2], axis=-1)  # (2,) at s0 and s1
     allowed = max(STEP_SPREAD * float(length.mean()), *ends) + 1e-9
-    orders = []
+    turns = []
     for pair in (stepping, stepping[::-1]):
-        fitting = [pair * steps for steps in STEP_COUNTS if widest(ankle, pair * steps) <= allowed]
-        orders.append(tuple(fitting[0] if fitting else pair * STEP_COUNTS[-1]))
-    return tuple(orders)
+        fitting = [tuple(pair * steps) for steps in STEP_COUNTS if widest(ankle, pair * steps) <= allowed]
+        turns.append(tuple(fitting[:2]) if fitting else (tuple(pair * STEP_COUNTS[-1]),))
+    return tuple(turns)
 
 
 class Variant(NamedTuple):
@@ -149,7 +151,7 @@ class Stepping:
             ``(L, 3)`` m, how each ankle did. foot_step: ``(L, 3)`` rad, how each foot turned (about
             its own axes). turn_step: ``(B, 3)`` rad, how each segment's rotation turned (about its
             own axes).
-        turns: the orders the stepping legs may take turns in (:meth:`orders`).
+        turns: per leg that may step first, the orders it may take turns in (:meth:`orders`).
         floor: the floor the feet stand on (a rolling foot stops where it is flat on it).
         landing: ``(L,)`` bool, the legs whose foot is in the air at s0 (none of its sole points
             planted): the leg IK takes it over from its own motion gradually.
@@ -198,22 +200,23 @@ class Stepping:
                    np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool),
                    np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0])
 
-    def orders(self) -> list:
+    def orders(self, more: int = 0) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
         often as it steps): each one first, its feet taking the fewest steps of
         :data:`STEP_COUNTS` that keep them within :data:`STEP_SPREAD` of a leg's length of each
         other whenever both are down (or as far apart as at the gap's ends), so that no wide
-        stance makes the body lunge."""
-        return [list(order) for order in self.turns]
+        stance makes the body lunge; with ``more`` = 1, one more step each where that still
+        fits in :data:`STEP_COUNTS` (none where it does not): a narrower stance, where the fewest
+        steps make the root come down further than the complement lets it."""
+        return [list(levels[more]) for levels in self.turns if len(levels) > more]
 
     def steps_of(self, order) -> int:
         """How many steps each stepping foot takes in ``order``."""
         return max(1, len(order) // max(int(self.moves.sum()), 1))
 
-    @property
-    def steps(self) -> int:
-        """The most steps a stepping foot takes in any of the :meth:`orders`."""
-        return max(self.steps_of(order) for order in self.turns)
+    def most_steps(self, more: int = 0) -> int:
+        """The most steps a stepping foot takes in any of the :meth:`orders` (``more``)."""
+        return max((self.steps_of(order) for order in self.orders(more)), default=0)
 
     @staticmethod
     def _double_share(order) -> float:
@@ -245,13 +248,13 @@ class Stepping:
         ``order`` (at least 1)."""
         return max(1, int(round(self._double_share(order) * (count + 1))))
 
-    def variants(self, count: int) -> list:
+    def variants(self, count: int, more: int = 0) -> list:
         """The :class:`Variant` s to try on a chain of ``count`` inserted states: each order the
-        stepping legs may take turns in (:meth:`orders`), the root and feet going on as they came
+        stepping legs may take turns in (:meth:`orders` with ``more``), the root and feet going on as they came
         into s0 not at all, or slowing down over the first double support; where a foot is in the
         air at s0 (:attr:`landing`) and goes on, the leg IK taking it over at once or over as long."""
         variants = []
-        for order in self.orders():
+        for order in self.orders(more):
             double = self.double_support(count, order)
             variants += [Variant(order), Variant(order, double)] + ([Variant(order, double, double)]
                                                                    if self.landing.any() else [])
