@@ -709,6 +709,78 @@ def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
     np.testing.assert_allclose(feet[1][5:], feet[0][5:], atol=1e-9)  # then exactly where the steps put it
 
 
+def test_a_foot_in_the_air_at_s0_can_come_down_where_the_capture_brings_it_down():
+    # the ACCAD walk from the rest pose with G 1 m ahead: its right foot swings at 3.5 m/s at S**;
+    # carried on at its own pace over the root's horizon it landed 30 to 90 cm ahead of where the
+    # capture lands it, the root came down for the legs to reach, and the gap glided (1720 N at S**)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.rotations import quat_to_rotvec
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    leg = legs[0]
+    knee = quat_to_rotvec(stand.rotation[0, leg.calf])
+    s0 = with_rotation(stand, leg.calf, 3.0 * knee)          # the foot up, the knee straightening ...
+    before = with_rotation(stand, leg.calf, 3.5 * knee)      # ... at 0.1 rad per state
+    coming = join(*(with_rotation(stand, leg.calf, f * knee) for f in (2.2, 1.5, 1.0, 1.0)))  # then down, flat
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], s0.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    stepping = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
+    flat = np.array([[False, True], [False, True], [True, True], [True, True]])  # (k, L)
+    assert stepping.landed(coming, np.zeros_like(flat) | [False, True]) is None  # it never comes down flat
+    landed = stepping.landed(coming, flat)
+    assert landed.landing_states() == 3 and not landed.landing.any()
+    quat, _, position = forward_kinematics(b, coming)
+    np.testing.assert_allclose(landed.ankle[0, 0], position[2, leg.foot], atol=1e-12)  # its foothold: flat
+    np.testing.assert_allclose(landed.ankle[:, 1], stepping.ankle[:, 1], atol=1e-12)  # the other foot's: as they were
+    order = [leg.side] + [other.side for other in legs if other is not leg]
+    count = 29
+    assert landed.double_support(count, order) >= landed.landing_states()
+    chains = landed(s0, steps.stretched(s0, glide, ahead, count), ahead, [steps.Variant(order, 5)])
+    _, _, chain = forward_kinematics(b, Motion(stand.dt, chains.root_position[0], chains.rotation[0]))
+    ankle = chain[:, leg.foot]
+    np.testing.assert_allclose(ankle[:3], position[:3, leg.foot], atol=1e-6)  # down as the capture comes down
+    lifts = np.flatnonzero(np.linalg.norm(ankle - position[2, leg.foot], axis=-1) > 1e-6)
+    assert lifts[lifts > 2].min() >= landed.double_support(count, order)  # and stands there until it steps
+    # carried on as it came (the foot's and the knee's pace at s0), it lands further on
+    carried = stepping(s0, steps.stretched(s0, glide, ahead, count), ahead, [steps.Variant(order, 5, 5)])
+    _, _, free = forward_kinematics(b, Motion(stand.dt, carried.root_position[0], carried.rotation[0]))
+    assert np.linalg.norm(free[5, leg.foot] - position[2, leg.foot]) > 0.01
+
+
+def test_a_stepping_chain_keeps_a_knee_no_further_past_straight_than_the_gap_s_ends():
+    # the search's chain, easing out of S**, carried the ACCAD walk's right knee (straightening
+    # for a landing) 34 degrees past straight; the leg IK keeps a knee that far past straight
+    # while it need be no shorter, so the leg stayed too long and pushed its foot 6 cm into the floor
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.rotations import quat_to_rotvec
+    from assimilate.engine.stages import steps
+    from assimilate.engine.stages.legs import sole_depth
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
+    past = stand
+    for leg in legs:  # the chain's knees 0.5 rad past straight
+        past = with_rotation(past, leg.calf, -2.5 * quat_to_rotvec(stand.rotation[0, leg.calf]))
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], past.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    stepping = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)
+    chains = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead,
+                      [steps.Variant(order) for order in stepping.orders()])
+    _, _, start = forward_kinematics(b, stand)
+    _, _, end = forward_kinematics(b, ahead)
+    for root, rotation in zip(chains.root_position, chains.rotation):
+        chain = Motion(stand.dt, root, rotation)
+        _, _, position = forward_kinematics(b, chain)
+        for leg in legs:  # each foot stands exactly on its footholds while down, on the floor
+            ankle = position[:, leg.foot]
+            down = np.minimum(np.linalg.norm(ankle - start[0, leg.foot], axis=-1),
+                              np.linalg.norm(ankle - end[0, leg.foot], axis=-1)) < 1e-6
+            assert down.sum() >= 10
+        assert sole_depth(b, floor, chain).max() <= 1e-6
+
+
 def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
     b = body()
     stand, legs, floor = _standing_with_bent_knees(b)

@@ -543,7 +543,8 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
                pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2,
-               jump_limit: float = np.inf, footing: Footing | None = None, lead_in: Motion | None = None) -> Complement:
+               jump_limit: float = np.inf, footing: Footing | None = None, lead_in: Motion | None = None,
+               follow_on: Motion | None = None) -> Complement:
     """Search, then refine, ease and lift: the inserted states of the gap (s0, s1).
 
     A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within
@@ -604,7 +605,7 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
             break
     if footing is not None:
         stepped = step_in_turn(evaluator, footing, before if lead_in is None else lead_in, s0, states, s1, after,
-                               threshold, jump_limit)
+                               threshold, jump_limit, follow_on)
         if stepped is not states:
             states = stepped
             g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
@@ -623,7 +624,7 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
 
 
 def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Motion, inserted: Motion, s1: Motion,
-                 after: Motion, threshold: float, jump_limit: float) -> Motion:
+                 after: Motion, threshold: float, jump_limit: float, follow_on: Motion | None = None) -> Motion:
     """The inserted states with the feet that must move between s0's footholds and s1's stepping
     there in turn (:class:`~.steps.Stepping`), or the states as they are (the same object).
 
@@ -673,26 +674,39 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
                                landing=~down[0, [leg.side for leg in footing.legs]], after=take(after, 0))
     if not stepping.moves.any():
         return inserted
+    steppings = [stepping]
+    if follow_on is not None and follow_on.state_count and stepping.landing.any():
+        # a foot in the air at s0 may come down as the capture brings it down: flat, heel and ball planted
+        planted = evaluator.dynamics(join(lead_in, s0, follow_on)).planted[lead + 1:]
+        landed = stepping.landed(follow_on, planted[:, [leg.side for leg in footing.legs], :2].all(axis=-1))
+        steppings += [landed] if landed is not None else []
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
     deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
     lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],
                  inserted.root_position[:, 2].min()) - STEP_CROUCH * float(stepping.length.mean())
     best, best_key = inserted, (unborne[0], np.inf, np.inf)
     for more in (0, 1):  # the fewest steps; where none of those will do, one more each
-        if best is not inserted or not stepping.orders(more):
+        if best is not inserted:
             break
-        counts = sorted({min(int(round(stretch * (inserted.state_count + 1))) - 1,
-                             stepping.most_steps(more) * MAX_INSERTED)
-                         for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
-        for count in counts:
-            candidates = stepping(s0, stretched(s0, inserted, s1, count), s1, stepping.variants(count, more))
-            jumps, unborne, residual, cost, depth, _ = figures(candidates)
-            for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
-                                    & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))
-                                    & (candidates.root_position[..., 2].min(axis=-1) >= lowest)):
-                key = (unborne[n], np.floor(residual[n] / band), cost[n])
-                if key < best_key:
-                    best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key
+        for stepper in steppings:
+            if not stepper.orders(more):
+                continue
+            counts = sorted({min(int(round(stretch * (inserted.state_count + 1))) - 1,
+                                 stepper.most_steps(more) * MAX_INSERTED)
+                             for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
+            for count in counts:
+                variants = [v for v in stepper.variants(count, more)
+                            if stepper.double_support(count, v.order) >= stepper.landing_states()]
+                if not variants:
+                    continue
+                candidates = stepper(s0, stretched(s0, inserted, s1, count), s1, variants)
+                jumps, unborne, residual, cost, depth, _ = figures(candidates)
+                for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
+                                        & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))
+                                        & (candidates.root_position[..., 2].min(axis=-1) >= lowest)):
+                    key = (unborne[n], np.floor(residual[n] / band), cost[n])
+                    if key < best_key:
+                        best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key
     return best
 
 

@@ -33,6 +33,7 @@ GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
 GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it stands on the floor;
                    # a sole point this high still bears weight: ContactModel.height_off)
 LEAD_IN = 30      # states of M_R before S** whose contacts say which of its feet are down (hysteresis)
+FOLLOW_ON = 15    # states of the source after S**: where a foot in the air there comes down (:meth:`.steps.Stepping.landed`)
 BEND_LIMIT = np.radians(30.0)  # the most the source is bent toward G
 BEND_PER_STATE = 2e-3  # rad: a planted foot half a metre from the root slides at most 1 mm a state
 BEND_STEPS = 241       # bends tried from -limit to +limit (a quarter of a degree apart at 30 degrees)
@@ -227,7 +228,8 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
                     jump_limit=jump_limit, footing=footing)
     c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget,
                     jump_limit=jump_limit, footing=footing,
-                    lead_in=take(placed, np.arange(max(i, j - LEAD_IN), j)))
+                    lead_in=take(placed, np.arange(max(i, j - LEAD_IN), j)),
+                    follow_on=take(placed, np.arange(j + 1, min(j + 1 + FOLLOW_ON, placed.state_count))))
     seconds["complement"] = time.perf_counter() - clock
     generation.complements = (c0, c1)
     report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})

@@ -30,7 +30,7 @@ and pelvis put it. Which chain is kept is the complement's choice
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -157,6 +157,9 @@ class Stepping:
             planted): the leg IK takes it over from its own motion gradually.
         root_onward: ``(3,)`` m, how the root goes on from s1 (to the state after it; 0 where s1 is
             held still, as G is).
+        touchdown: per leg, None or the capture's own landing after s0 ``(ankle (k, 3), foot (k,
+            4), toes (k, n, 4))``, its last state the foothold the foot stands on before it steps
+            (:meth:`landed`).
     """
 
     body: Body
@@ -175,6 +178,7 @@ class Stepping:
     floor: ContactModel
     landing: np.ndarray
     root_onward: np.ndarray
+    touchdown: tuple = ()
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion,
@@ -199,6 +203,46 @@ class Stepping:
                    _turns(ankle, moves, length), floor,
                    np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool),
                    np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0])
+
+    def landed(self, follow_on: Motion, down: np.ndarray) -> "Stepping | None":
+        """This stepping with each foot in the air at s0 (:attr:`landing`) coming down as the
+        capture brings it down after s0 (``follow_on (k)``, the source's states after s0, and
+        ``down (k, L)``, whether each foot is flat on the floor there: heel and ball planted),
+        standing where it first is flat before it steps, the leg IK putting it there at once;
+        None where no such foot comes down flat within ``follow_on``. A foot still swinging at
+        S** carried on at its own pace over the root's horizon landed 30 to 90 cm ahead of where
+        the capture lands it: the root then came down for the legs to reach both feet."""
+        if not self.landing.any():
+            return None
+        quat, _, position = forward_kinematics(self.body, follow_on)
+        ankle, foot, toes = self.ankle.copy(), self.foot.copy(), list(self.toes)
+        ankle_step, foot_step, landing = self.ankle_step.copy(), self.foot_step.copy(), self.landing.copy()
+        turn_step = self.turn_step.copy()
+        touchdown = [None] * len(self.legs)
+        for index, leg in enumerate(self.legs):
+            if not self.landing[index]:
+                continue
+            flat = np.flatnonzero(down[:, index])
+            if not flat.size:
+                return None
+            k = int(flat[0]) + 1
+            path = (position[:k, leg.foot], quat[:k, leg.foot], follow_on.rotation[:k, leg.toes])
+            touchdown[index] = path
+            ankle[0, index], foot[0, index] = path[0][-1], path[1][-1]
+            toes[index] = np.concatenate((path[2][-1:], self.toes[index][1:]))
+            # it comes down and stands: neither the foot nor its leg's joints carried on (a knee
+            # straightening for the landing, carried, went 22 degrees past straight)
+            ankle_step[index], foot_step[index] = 0.0, 0.0
+            turn_step[[leg.thigh, leg.calf, leg.foot, *leg.toes]] = 0.0
+            landing[index] = False
+        moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
+        return replace(self, ankle=ankle, foot=foot, toes=tuple(toes), moves=moves, ankle_step=ankle_step,
+                       foot_step=foot_step, turn_step=turn_step, landing=landing, turns=_turns(ankle, moves, self.length),
+                       touchdown=tuple(touchdown))
+
+    def landing_states(self) -> int:
+        """States the feet of :attr:`touchdown` take to come down (0: none do)."""
+        return max((len(path[0]) for path in self.touchdown if path is not None), default=0)
 
     def orders(self, more: int = 0) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
@@ -369,6 +413,10 @@ class Stepping:
             rolled = self._rolled(index, ankle, foot, toes, foot_roll, toes_roll, window)[..., None]
             foot = quat_multiply(foot, rotvec_to_quat(rolled * foot_roll))
             toes = quat_multiply(toes, rotvec_to_quat(rolled[..., None] * toes_roll))
+            if self.touchdown and self.touchdown[index] is not None:  # coming down as the capture does
+                path = self.touchdown[index]
+                k = len(path[0])
+                ankle[:, :k], foot[:, :k], toes[:, :k] = path
             targets[leg.side] = (ankle, foot, toes)
         quat, _, position = forward_kinematics(body, Motion(states.dt, root, rotation))  # (N, T, B, ...)
         lowest = np.zeros(root.shape[:2])
@@ -389,6 +437,14 @@ class Stepping:
         taking = np.array([v.taking for v in variants])[:, None]
         taken = minimum_jerk((i + 1) / (taking + 1))  # (N, T)
         weight = {leg.side: taken if self.landing[index] else np.ones(count) for index, leg in enumerate(legs)}
+        # a knee the chain takes past straight stays so no further than at the gap's ends (the
+        # search's chain, easing out of S**, can carry a knee straightening for a landing 30
+        # degrees past straight; the IK would then keep the leg too long and push its foot into
+        # the floor)
+        end_quat, _, end_position = forward_kinematics(body, join(s0, s1))
+        ends = ik_flexion(body, legs, end_quat, end_position)
+        flexion = {side: np.maximum(bent, np.minimum(ends[side].min(), 0.0))
+                   for side, bent in ik_flexion(body, legs, quat, position).items()}
         rotation = solve_legs(body, legs, matrix_to_quat(body.rest_rotation), rotation, quat, position, targets,
-                              weight, ik_flexion(body, legs, quat, position))
+                              weight, flexion)
         return Motion(states.dt, root, rotation)
