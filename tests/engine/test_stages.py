@@ -636,10 +636,13 @@ def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
     assert held[..., 2].min() > soles[..., 2].min() - 1e-3 and held[:, 2, 2].min() > soles[2, 2] - 1e-3
 
 
-def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its_toes_up():
+@pytest.mark.parametrize("pace", [0.25, 1.0])
+def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its_toes_up(pace):
     # CMU 08_01 stops into G's heel-first stance: its right foot lands at S** with the toes up
     # (3.7 cm, 8.2 cm at G) and flattening; held to its ends' heights it stopped dead at S** (1.17
-    # of the capture's 95th percentile of velocity change), now it rolls on until flat on the floor
+    # of the capture's 95th percentile of velocity change), now it rolls on until flat on the floor.
+    # Rolling fast (``pace`` 1: 0.4 rad a state), the toes go round an arc, and a share of the roll
+    # taken as if they went down in a line dug the ACCAD crouch-to-walk's toes 1.9 cm into the floor
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.stages import steps
     from assimilate.engine.stages.legs import foot_soles
@@ -657,7 +660,7 @@ def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its
     soles = soles_turned(up)  # at s0, and as high at s1
     assert soles[2, 2] > soles[0, 2] + 0.02
     floor = ContactModel(floor=float(soles[0, 2]))
-    came = 0.25 * up  # rad per state: flattening into s0
+    came = pace * up  # rad per state: flattening into s0
     before = with_rotation(stand, leg.foot, up + came)
     ahead = Motion(stand.dt, heel_down.root_position + [0.0, 0.3, 0.0], heel_down.rotation)  # toes up there too
     stepping = steps.Stepping.of_gap(b, legs, before, heel_down, ahead, floor)

@@ -49,6 +49,7 @@ STEP_LIFT = 0.2              # of a step's length: how high its ankle rises at m
 STEP_LIFT_RANGE = (0.02, 0.06)   # m: ... within these
 DOUBLE_SUPPORT = 0.15        # of the gap's time: both feet down at its start, between steps and at its end
 REACH = 0.995                # of a leg's length: the farthest its hip may be from its ankle
+ROLL_REFINEMENTS = 2         # of how far a landing foot may roll on before a sole point goes below its lowest
 STEP_SPREAD = 0.8            # of a leg's length: how far apart the feet may be when both are down (or as
                              # far as at the gap's ends) ...
 STEP_COUNTS = (1, 2, 3)      # ... with each foot taking this many steps, the fewest that keep them so
@@ -361,11 +362,22 @@ class Stepping:
         still = placed[..., 2]
         planted = self.floor.floor_height(placed[..., :2]) + self.floor.clearance[leg.side]
         lowest = np.minimum(ends, planted)
-        rolling = foot_soles(self.body, leg, ankle, quat_multiply(foot, rotvec_to_quat(foot_roll)),
-                             quat_multiply(toes, rotvec_to_quat(toes_roll)))[..., 2]
-        sinks = (rolling < lowest - 1e-9) & (rolling < still)  # the roll takes the point below its lowest
-        room = np.where(sinks, np.clip((still - lowest) / np.where(sinks, still - rolling, 1.0), 0.0, 1.0), 1.0)
-        return lowest_nearby(room.min(axis=-1), window, "nearest")
+
+        def heights(share: np.ndarray) -> np.ndarray:  # (N, T, 3) m, the sole points with ``share (N, T)`` of the roll
+            part = share[..., None]
+            return foot_soles(self.body, leg, ankle, quat_multiply(foot, rotvec_to_quat(part * foot_roll)),
+                              quat_multiply(toes, rotvec_to_quat(part[..., None] * toes_roll)))[..., 2]
+
+        # the share of the roll that takes the lowest point down to its lowest: linear in the roll
+        # at first, then refined where that goes deeper still (a 20 degree roll turns the toes
+        # on an arc: linear, the ACCAD crouch-to-walk's landing foot dug its toes 1.9 cm in)
+        room = np.ones(still.shape[:-1])
+        for _ in range(ROLL_REFINEMENTS + 1):
+            rolling = heights(room)
+            sinks = (rolling < lowest - 1e-9) & (rolling < still)  # the roll takes the point below its lowest
+            ratio = np.where(sinks, np.clip((still - lowest) / np.where(sinks, still - rolling, 1.0), 0.0, 1.0), 1.0)
+            room = room * ratio.min(axis=-1)
+        return lowest_nearby(room, window, "nearest")
 
     def __call__(self, s0: Motion, states: Motion, s1: Motion, variants) -> Motion:
         """A batch ``(N, T)``, one per :class:`Variant` of ``variants``: ``states (T)`` stepping,
