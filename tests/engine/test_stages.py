@@ -675,13 +675,11 @@ def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its
     assert held[:8, 2, 2].min() < floor.floor + 3e-3
 
 
-def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
-    # the ACCAD turn stops into G's stance with its left foot in the air at S**, the knee still
-    # straightening for the landing; put at once where the steps say, the knee stopped dead there
-    # (1.66 of the capture's 95th percentile of velocity change; 2.3 with the carry)
-    from assimilate.engine.kinematics import forward_kinematics
+def _a_foot_landing_at_s0():
+    """A gap 30 cm ahead whose s0 has the left foot in the air, its knee straightening at 0.1 rad a
+    state: the body, the stance, its legs, the floor, the left leg, its knee's rest turn, the states
+    before s0, s0, s1 and a glide between."""
     from assimilate.engine.rotations import quat_to_rotvec
-    from assimilate.engine.stages import steps
     b = body()
     stand, legs, floor = _standing_with_bent_knees(b)
     leg = legs[0]
@@ -691,6 +689,17 @@ def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], s0.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
+    return b, stand, legs, floor, leg, knee, before, s0, ahead, glide
+
+
+def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
+    # the ACCAD turn stops into G's stance with its left foot in the air at S**, the knee still
+    # straightening for the landing; put at once where the steps say, the knee stopped dead there
+    # (1.66 of the capture's 95th percentile of velocity change; 2.3 with the carry)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.rotations import quat_to_rotvec
+    from assimilate.engine.stages import steps
+    b, stand, legs, floor, leg, knee, before, s0, ahead, glide = _a_foot_landing_at_s0()
     at_once = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor)
     landing = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
     assert len(landing.variants(29)) == 3 * len(at_once.variants(29)) // 2  # carried on: at once, or gradually
@@ -717,18 +726,9 @@ def test_a_foot_in_the_air_at_s0_can_come_down_where_the_capture_brings_it_down(
     # carried on at its own pace over the root's horizon it landed 30 to 90 cm ahead of where the
     # capture lands it, the root came down for the legs to reach, and the gap glided (1720 N at S**)
     from assimilate.engine.kinematics import forward_kinematics
-    from assimilate.engine.rotations import quat_to_rotvec
     from assimilate.engine.stages import steps
-    b = body()
-    stand, legs, floor = _standing_with_bent_knees(b)
-    leg = legs[0]
-    knee = quat_to_rotvec(stand.rotation[0, leg.calf])
-    s0 = with_rotation(stand, leg.calf, 3.0 * knee)          # the foot up, the knee straightening ...
-    before = with_rotation(stand, leg.calf, 3.5 * knee)      # ... at 0.1 rad per state
+    b, stand, legs, floor, leg, knee, before, s0, ahead, glide = _a_foot_landing_at_s0()
     coming = join(*(with_rotation(stand, leg.calf, f * knee) for f in (2.2, 1.5, 1.0, 1.0)))  # then down, flat
-    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
-    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], s0.rotation)
-                   for f in np.linspace(0, 1, 9)[1:-1]))
     stepping = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
     flat = np.array([[False, True], [False, True], [True, True], [True, True]])  # (k, L)
     assert stepping.landed(coming, np.zeros_like(flat) | [False, True]) is None  # it never comes down flat
