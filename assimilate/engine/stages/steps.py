@@ -158,6 +158,8 @@ class Stepping:
             planted): the leg IK takes it over from its own motion gradually.
         root_onward: ``(3,)`` m, how the root goes on from s1 (to the state after it; 0 where s1 is
             held still, as G is).
+        overextension: ``(L,)`` rad, how far past straight each knee is at s0 or s1, whichever is
+            further (0 where neither is): the chain's knees stay past straight no further.
         touchdown: per leg, None or the capture's own landing after s0 ``(ankle (k, 3), foot (k,
             4), toes (k, n, 4))``, its last state the foothold the foot stands on before it steps
             (:meth:`landed`).
@@ -179,6 +181,7 @@ class Stepping:
     floor: ContactModel
     landing: np.ndarray
     root_onward: np.ndarray
+    overextension: np.ndarray
     touchdown: tuple = ()
 
     @classmethod
@@ -197,13 +200,15 @@ class Stepping:
         hip, knee = position[:, [leg.thigh for leg in legs]], position[:, [leg.calf for leg in legs]]
         length = (np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(ankle - knee, axis=-1))[0]
         reach = np.linalg.norm(ankle - hip, axis=-1) / length
+        flexion = ik_flexion(body, legs, quat, position)  # (2,) per leg: at s0 and s1
         return cls(body, tuple(legs), ankle, foot, tuple(rotation[:, leg.toes] for leg in legs), moves,
                    length, reach, s0.root_position[0] - before.root_position[0], ankle[0] - came_ankle,
                    quat_to_rotvec(quat_multiply(quat_conjugate(came_foot), foot[0])),
                    quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])),
                    _turns(ankle, moves, length), floor,
                    np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool),
-                   np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0])
+                   np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0],
+                   np.array([max(-float(flexion[leg.side].min()), 0.0) for leg in legs]))
 
     def landed(self, follow_on: Motion, down: np.ndarray) -> "Stepping | None":
         """This stepping with each foot in the air at s0 (:attr:`landing`) coming down as the
@@ -231,8 +236,8 @@ class Stepping:
             touchdown[index] = path
             ankle[0, index], foot[0, index] = path[0][-1], path[1][-1]
             toes[index] = np.concatenate((path[2][-1:], self.toes[index][1:]))
-            # it comes down and stands: neither the foot nor its leg's joints carried on (a knee
-            # straightening for the landing, carried, went 22 degrees past straight)
+            # it comes down and stands: neither the foot nor its leg's joints carried on (their
+            # pace at s0 is the capture's landing's, which the path above already has)
             ankle_step[index], foot_step[index] = 0.0, 0.0
             turn_step[[leg.thigh, leg.calf, leg.foot, *leg.toes]] = 0.0
             landing[index] = False
@@ -450,13 +455,11 @@ class Stepping:
         taken = minimum_jerk((i + 1) / (taking + 1))  # (N, T)
         weight = {leg.side: taken if self.landing[index] else np.ones(count) for index, leg in enumerate(legs)}
         # a knee the chain takes past straight stays so no further than at the gap's ends (the
-        # search's chain, easing out of S**, can carry a knee straightening for a landing 30
-        # degrees past straight; the IK would then keep the leg too long and push its foot into
-        # the floor)
-        end_quat, _, end_position = forward_kinematics(body, join(s0, s1))
-        ends = ik_flexion(body, legs, end_quat, end_position)
-        flexion = {side: np.maximum(bent, np.minimum(ends[side].min(), 0.0))
-                   for side, bent in ik_flexion(body, legs, quat, position).items()}
+        # search's chain, easing out of S**, carried the ACCAD walk's right knee, straightening for
+        # a landing, 34 degrees past straight; the IK then kept the leg too long and pushed its
+        # foot 6 cm into the floor)
+        bent = ik_flexion(body, legs, quat, position)
+        flexion = {leg.side: np.maximum(bent[leg.side], -self.overextension[index]) for index, leg in enumerate(legs)}
         rotation = solve_legs(body, legs, matrix_to_quat(body.rest_rotation), rotation, quat, position, targets,
                               weight, flexion)
         return Motion(states.dt, root, rotation)
