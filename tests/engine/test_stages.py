@@ -752,6 +752,37 @@ def test_a_foot_in_the_air_at_s0_can_come_down_where_the_capture_brings_it_down(
     assert np.linalg.norm(free[5, leg.foot] - position[2, leg.foot]) > 0.01
 
 
+def test_a_foot_in_the_air_at_s1_can_leave_the_floor_as_the_capture_lifts_it():
+    # into a walk's S* with a foot swinging there, the steps brought it to S*'s foothold in the air
+    # and it arrived at rest (from the rest pose into the ACCAD walk: 0.97 of the capture's 95th
+    # percentile of velocity change at S*; lifted as captured 0.57)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b, stand, legs, floor, leg, knee, _, rising, _, _ = _a_foot_landing_at_s0()
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], rising.rotation)  # s1: the left foot up
+    lifting = join(*(Motion(stand.dt, ahead.root_position, with_rotation(stand, leg.calf, f * knee).rotation)
+                     for f in (1.0, 1.0, 1.5, 2.2)))  # the capture before s1: standing, then going up
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    stepping = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)
+    planted = np.ones((5, 2, 3), bool)
+    planted[2:, 0] = [[False, True, True], [False, False, False], [False, False, False]]  # heel off, then up
+    assert stepping.lifted(lifting, np.ones((5, 2, 3), bool)) is None  # no foot in the air at s1
+    lifted = stepping.lifted(lifting, planted)
+    assert lifted.landing_states() == 1  # it last stands (on its ball) at the lead-up's third state
+    quat, _, position = forward_kinematics(b, lifting)
+    np.testing.assert_allclose(lifted.ankle[1, 0], position[2, leg.foot], atol=1e-12)  # its foothold: where it last stood
+    np.testing.assert_allclose(lifted.ankle[:, 1], stepping.ankle[:, 1], atol=1e-12)  # the other foot's: as they were
+    order = [leg.side] + [other.side for other in legs if other is not leg]
+    count = 29
+    chains = lifted(stand, steps.stretched(stand, glide, ahead, count), ahead, [steps.Variant(order)])
+    _, _, chain = forward_kinematics(b, Motion(stand.dt, chains.root_position[0], chains.rotation[0]))
+    np.testing.assert_allclose(chain[-1, leg.foot], position[3, leg.foot], atol=1e-6)  # up as the capture goes up
+    standing = np.linalg.norm(chain[:, leg.foot] - position[2, leg.foot], axis=-1) < 1e-6
+    assert standing[count - lifted.double_support(count, order):count - 1].all()  # from its step on
+    assert not standing[0]  # it steps there from s0's foothold
+
+
 def test_a_stepping_chain_keeps_a_knee_no_further_past_straight_than_the_gap_s_ends():
     # the search's chain, easing out of S**, carried the ACCAD walk's right knee (straightening
     # for a landing) 34 degrees past straight; the leg IK keeps a knee that far past straight

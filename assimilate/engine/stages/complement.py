@@ -544,7 +544,7 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
 def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
                pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2,
                jump_limit: float = np.inf, footing: Footing | None = None, lead_in: Motion | None = None,
-               follow_on: Motion | None = None) -> Complement:
+               follow_on: Motion | None = None, lead_up: Motion | None = None) -> Complement:
     """Search, then refine, ease and lift: the inserted states of the gap (s0, s1).
 
     A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within
@@ -605,7 +605,7 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
             break
     if footing is not None:
         stepped = step_in_turn(evaluator, footing, before if lead_in is None else lead_in, s0, states, s1, after,
-                               threshold, jump_limit, follow_on)
+                               threshold, jump_limit, follow_on, lead_up)
         if stepped is not states:
             states = stepped
             g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
@@ -624,7 +624,8 @@ def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, aft
 
 
 def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Motion, inserted: Motion, s1: Motion,
-                 after: Motion, threshold: float, jump_limit: float, follow_on: Motion | None = None) -> Motion:
+                 after: Motion, threshold: float, jump_limit: float, follow_on: Motion | None = None,
+                 lead_up: Motion | None = None) -> Motion:
     """The inserted states with the feet that must move between s0's footholds and s1's stepping
     there in turn (:class:`~.steps.Stepping`), or the states as they are (the same object).
 
@@ -680,6 +681,11 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         planted = evaluator.dynamics(join(lead_in, s0, follow_on)).planted[lead + 1:]
         landed = stepping.landed(follow_on, planted[:, [leg.side for leg in footing.legs], :2].all(axis=-1))
         steppings += [landed] if landed is not None else []
+    if lead_up is not None and lead_up.state_count:
+        # a foot in the air at s1 may leave the floor as the capture lifts it
+        planted = evaluator.dynamics(join(lead_up, s1, after)).planted[:-1][:, [leg.side for leg in footing.legs]]
+        steppings += [lifted for lifted in (stepper.lifted(lead_up, planted) for stepper in steppings)
+                      if lifted is not None]
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
     deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
     lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],

@@ -33,7 +33,8 @@ GOAL_REACH = 1.0  # m: how far beyond the source's own path a goal may lie
 GOAL_LIFT = 0.05   # m: how far an offset may raise or lower G (held at rest, it stands on the floor;
                    # a sole point this high still bears weight: ContactModel.height_off)
 LEAD_IN = 30      # states of M_R before S** whose contacts say which of its feet are down (hysteresis)
-FOLLOW_ON = 15    # states of the source after S**: where a foot in the air there comes down (:meth:`.steps.Stepping.landed`)
+FOLLOW_ON = 15    # states of the source after S** and before S*: where a foot in the air there comes down
+                  # (:meth:`.steps.Stepping.landed`) or went up (:meth:`.steps.Stepping.lifted`)
 BEND_LIMIT = np.radians(30.0)  # the most the source is bent toward G
 BEND_PER_STATE = 2e-3  # rad: a planted foot half a metre from the root slides at most 1 mm a state
 BEND_STEPS = 241       # bends tried from -limit to +limit (a quarter of a degree apart at 30 degrees)
@@ -225,7 +226,7 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     pace = Pace.of(placed, source_dynamics.kinematics.joint_step)
     footing = Footing.of(standard, placed)
     c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget,
-                    jump_limit=jump_limit, footing=footing)
+                    jump_limit=jump_limit, footing=footing, lead_up=take(placed, np.arange(max(0, i - FOLLOW_ON), i)))
     c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget,
                     jump_limit=jump_limit, footing=footing,
                     lead_in=take(placed, np.arange(max(i, j - LEAD_IN), j)),

@@ -163,6 +163,8 @@ class Stepping:
         touchdown: per leg, None or the capture's own landing after s0 ``(ankle (k, 3), foot (k,
             4), toes (k, n, 4))``, its last state the foothold the foot stands on before it steps
             (:meth:`landed`).
+        takeoff: per leg, None or the capture's own take-off before s1 ``(ankle (m, 3), foot (m,
+            4), toes (m, n, 4))``, from the foothold the foot stood on last (:meth:`lifted`).
     """
 
     body: Body
@@ -183,6 +185,7 @@ class Stepping:
     root_onward: np.ndarray
     overextension: np.ndarray
     touchdown: tuple = ()
+    takeoff: tuple = ()
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion,
@@ -246,9 +249,42 @@ class Stepping:
                        foot_step=foot_step, turn_step=turn_step, landing=landing, turns=_turns(ankle, moves, self.length),
                        touchdown=tuple(touchdown))
 
+    def lifted(self, lead_up: Motion, planted: np.ndarray) -> "Stepping | None":
+        """This stepping with each foot in the air at s1 leaving the floor as the capture lifts it
+        before s1 (``lead_up (k)``, the source's states before s1, and ``planted (k + 1, L, 3)``,
+        which sole points are on the floor there and at s1): it steps to where it last stood
+        (the last state with a sole point planted) and leaves from there as the capture does,
+        reaching s1 moving; None where no foot is in the air at s1, or one never stands in
+        ``lead_up``. Stepped to s1's foothold in the air, a swinging foot arrives there at rest:
+        from the rest pose into the ACCAD walk's S* (G 2 m ahead) its knee's velocity changed at
+        0.97 of the capture's 95th percentile there, lifted as captured at 0.57."""
+        rising = ~planted[-1].any(axis=-1)  # (L,)
+        if not rising.any():
+            return None
+        quat, _, position = forward_kinematics(self.body, lead_up)
+        ankle, foot, toes = self.ankle.copy(), self.foot.copy(), list(self.toes)
+        takeoff = [None] * len(self.legs)
+        for index, leg in enumerate(self.legs):
+            if not rising[index]:
+                continue
+            down = np.flatnonzero(planted[:-1, index].any(axis=-1))
+            if not down.size:
+                return None
+            last = int(down[-1])
+            ankle[1, index], foot[1, index] = position[last, leg.foot], quat[last, leg.foot]
+            toes[index] = np.concatenate((self.toes[index][:1], lead_up.rotation[last:last + 1, leg.toes]))
+            after = slice(last + 1, None)
+            takeoff[index] = (position[after, leg.foot], quat[after, leg.foot], lead_up.rotation[after, leg.toes])
+        moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
+        return replace(self, ankle=ankle, foot=foot, toes=tuple(toes), moves=moves,
+                       turns=_turns(ankle, moves, self.length), takeoff=tuple(takeoff))
+
     def landing_states(self) -> int:
-        """States the feet of :attr:`touchdown` take to come down (0: none do)."""
-        return max((len(path[0]) for path in self.touchdown if path is not None), default=0)
+        """States the feet of :attr:`touchdown` take to come down, or those of :attr:`takeoff`
+        to go up, whichever is more (0: none do): the double supports at the chain's ends must
+        last as long."""
+        paths = [path for path in self.touchdown + self.takeoff if path is not None]
+        return max((len(path[0]) for path in paths), default=0)
 
     def orders(self, more: int = 0) -> list:
         """The orders the stepping legs may take turns in (indices into :attr:`legs`, a leg as
@@ -434,6 +470,10 @@ class Stepping:
                 path = self.touchdown[index]
                 k = len(path[0])
                 ankle[:, :k], foot[:, :k], toes[:, :k] = path
+            if self.takeoff and self.takeoff[index] is not None and len(self.takeoff[index][0]):  # going up so
+                path = self.takeoff[index]
+                m = len(path[0])
+                ankle[:, count - m:], foot[:, count - m:], toes[:, count - m:] = path
             targets[leg.side] = (ankle, foot, toes)
         quat, _, position = forward_kinematics(body, Motion(states.dt, root, rotation))  # (N, T, B, ...)
         lowest = np.zeros(root.shape[:2])
