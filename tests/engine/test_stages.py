@@ -733,13 +733,13 @@ def test_a_foot_in_the_air_at_s0_can_come_down_where_the_capture_brings_it_down(
     flat = np.array([[False, True], [False, True], [True, True], [True, True]])  # (k, L)
     assert stepping.landed(coming, np.zeros_like(flat) | [False, True]) is None  # it never comes down flat
     landed = stepping.landed(coming, flat)
-    assert landed.landing_states() == 3 and not landed.landing.any()
+    assert landed.captured_states() == 3 and not landed.landing.any()
     quat, _, position = forward_kinematics(b, coming)
     np.testing.assert_allclose(landed.ankle[0, 0], position[2, leg.foot], atol=1e-12)  # its foothold: flat
     np.testing.assert_allclose(landed.ankle[:, 1], stepping.ankle[:, 1], atol=1e-12)  # the other foot's: as they were
     order = [leg.side] + [other.side for other in legs if other is not leg]
     count = 29
-    assert landed.double_support(count, order) >= landed.landing_states()
+    assert landed.double_support(count, order) >= landed.captured_states()
     chains = landed(s0, steps.stretched(s0, glide, ahead, count), ahead, [steps.Variant(order, 5)])
     _, _, chain = forward_kinematics(b, Motion(stand.dt, chains.root_position[0], chains.rotation[0]))
     ankle = chain[:, leg.foot]
@@ -769,7 +769,7 @@ def test_a_foot_in_the_air_at_s1_can_leave_the_floor_as_the_capture_lifts_it():
     planted[2:, 0] = [[False, True, True], [False, False, False], [False, False, False]]  # heel off, then up
     assert stepping.lifted(lifting, np.ones((5, 2, 3), bool)) is None  # no foot in the air at s1
     lifted = stepping.lifted(lifting, planted)
-    assert lifted.landing_states() == 1  # it last stands (on its ball) at the lead-up's third state
+    assert lifted.captured_states() == 1  # it last stands (on its ball) at the lead-up's third state
     quat, _, position = forward_kinematics(b, lifting)
     np.testing.assert_allclose(lifted.ankle[1, 0], position[2, leg.foot], atol=1e-12)  # its foothold: where it last stood
     np.testing.assert_allclose(lifted.ankle[:, 1], stepping.ankle[:, 1], atol=1e-12)  # the other foot's: as they were

@@ -671,19 +671,20 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
     if not unborne[0] and held[0] <= band:
         return inserted  # the floor bears the chain already
+    sides = [leg.side for leg in footing.legs]
     stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact,
-                               landing=~down[0, [leg.side for leg in footing.legs]], after=take(after, 0))
+                               landing=~down[0, sides], after=take(after, 0))
     if not stepping.moves.any():
         return inserted
     steppings = [stepping]
     if follow_on is not None and follow_on.state_count and stepping.landing.any():
         # a foot in the air at s0 may come down as the capture brings it down: flat, heel and ball planted
         planted = evaluator.dynamics(join(lead_in, s0, follow_on)).planted[lead + 1:]
-        landed = stepping.landed(follow_on, planted[:, [leg.side for leg in footing.legs], :2].all(axis=-1))
+        landed = stepping.landed(follow_on, planted[:, sides, :2].all(axis=-1))
         steppings += [landed] if landed is not None else []
     if lead_up is not None and lead_up.state_count:
         # a foot in the air at s1 may leave the floor as the capture lifts it
-        planted = evaluator.dynamics(join(lead_up, s1, after)).planted[:-1][:, [leg.side for leg in footing.legs]]
+        planted = evaluator.dynamics(join(lead_up, s1, after)).planted[:-1][:, sides]
         steppings += [lifted for lifted in (stepper.lifted(lead_up, planted) for stepper in steppings)
                       if lifted is not None]
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
@@ -702,7 +703,7 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
                              for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
             for count in counts:
                 variants = [v for v in stepper.variants(count, more)
-                            if stepper.double_support(count, v.order) >= stepper.landing_states()]
+                            if stepper.double_support(count, v.order) >= stepper.captured_states()]
                 if not variants:
                     continue
                 candidates = stepper(s0, stretched(s0, inserted, s1, count), s1, variants)

@@ -244,10 +244,8 @@ class Stepping:
             ankle_step[index], foot_step[index] = 0.0, 0.0
             turn_step[[leg.thigh, leg.calf, leg.foot, *leg.toes]] = 0.0
             landing[index] = False
-        moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
-        return replace(self, ankle=ankle, foot=foot, toes=tuple(toes), moves=moves, ankle_step=ankle_step,
-                       foot_step=foot_step, turn_step=turn_step, landing=landing, turns=_turns(ankle, moves, self.length),
-                       touchdown=tuple(touchdown))
+        return self._refooted(ankle, foot, toes, ankle_step=ankle_step, foot_step=foot_step, turn_step=turn_step,
+                              landing=landing, touchdown=tuple(touchdown))
 
     def lifted(self, lead_up: Motion, planted: np.ndarray) -> "Stepping | None":
         """This stepping with each foot in the air at s1 leaving the floor as the capture lifts it
@@ -275,11 +273,17 @@ class Stepping:
             toes[index] = np.concatenate((self.toes[index][:1], lead_up.rotation[last:last + 1, leg.toes]))
             after = slice(last + 1, None)
             takeoff[index] = (position[after, leg.foot], quat[after, leg.foot], lead_up.rotation[after, leg.toes])
+        return self._refooted(ankle, foot, toes, takeoff=tuple(takeoff))
+
+    def _refooted(self, ankle: np.ndarray, foot: np.ndarray, toes: list, **changes) -> "Stepping":
+        """This stepping with other footholds at its ends (``ankle``, ``foot``, ``toes`` as the
+        attributes), the feet that move and the orders they step in read again from them, and the
+        ``changes`` to other attributes."""
         moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
         return replace(self, ankle=ankle, foot=foot, toes=tuple(toes), moves=moves,
-                       turns=_turns(ankle, moves, self.length), takeoff=tuple(takeoff))
+                       turns=_turns(ankle, moves, self.length), **changes)
 
-    def landing_states(self) -> int:
+    def captured_states(self) -> int:
         """States the feet of :attr:`touchdown` take to come down, or those of :attr:`takeoff`
         to go up, whichever is more (0: none do): the double supports at the chain's ends must
         last as long."""
@@ -470,7 +474,7 @@ class Stepping:
                 path = self.touchdown[index]
                 k = len(path[0])
                 ankle[:, :k], foot[:, :k], toes[:, :k] = path
-            if self.takeoff and self.takeoff[index] is not None and len(self.takeoff[index][0]):  # going up so
+            if self.takeoff and self.takeoff[index] is not None:  # going up as the capture does
                 path = self.takeoff[index]
                 m = len(path[0])
                 ankle[:, count - m:], foot[:, count - m:], toes[:, count - m:] = path
