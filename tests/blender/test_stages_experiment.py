@@ -264,10 +264,12 @@ def _from_the_rest_pose(path, offset=(0.0, 2.0, 0.0)):
 
 
 @pytest.mark.parametrize("sub, name", [(None, WALK.name), ("cmu", "12_01_walk.bvh"), ("accad", "Male1_B3_Walk.bvh"),
-                                       ("accad", "Female1_B09_WalkTurnLeft90.bvh")])
+                                       ("accad", "Female1_B09_WalkTurnLeft90.bvh"), ("cmu", "08_01_walk_daz.bvh")])
 def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
     # reached at rest, a walk's S* changed the root's pace at once: 12_01's M_T needed 735 N of
-    # residual force there, the ACCAD walk's 1598 N (about its weight and three times it)
+    # residual force there, the ACCAD walk's 1598 N (about its weight and three times it); 08_01's
+    # S* is its second state, its right foot swinging with no take-off to follow, and a chain
+    # whose joints and foot reached it at rest was refused: the glide needed 2327 N there
     body, generation, dyn = _from_the_rest_pose(WALK if sub is None else require_clip(sub, name))
     s_star, _ = generation.composition.reused
     assert generation.report["lengths"]["M_C0"] > 0

@@ -4,13 +4,13 @@ import pytest
 
 from assimilate.engine.contact import ContactModel
 from assimilate.engine.motion import Motion
-from assimilate.engine.rotations import quat_multiply, rotvec_to_quat
+from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from assimilate.engine.stages import complement as C
 from assimilate.engine.stages.adapt import adapt
 from assimilate.engine.stages.compose import compose
 from assimilate.engine.stages.experiment import goal_from_offset
 from assimilate.engine.stages.identify import StageError, identify
-from assimilate.engine.stages.states import heading, join, offset_in_world, take, turn_and_move
+from assimilate.engine.stages.states import heading, join, offset_in_world, slerp, take, turn_and_move
 from assimilate.engine.stages.transitions import Evaluator
 
 from synthetic import body, smooth_random, still, with_rotation
@@ -582,6 +582,46 @@ def test_a_stepping_chain_reaches_s1_moving_as_the_root_goes_on_from_there():
     assert np.linalg.norm(last[0]) < 0.2 * onward[1]          # (held: nearly at rest)
     y = np.concatenate((chains.root_position[1, :, 1], ahead.root_position[:, 1]))
     assert np.all(np.diff(y) > -1e-12)  # never back
+
+def test_a_stepping_chain_reaches_a_moving_s1_as_its_joints_and_a_foot_in_the_air_go_on():
+    # from the rest pose into 08_01's S* (its second state, the right foot swinging, no take-off
+    # in the capture to follow): reached at rest, the swinging leg stopped dead at S* (3.9 times
+    # the capture's 95th percentile of velocity change), so every stepping chain was refused and
+    # the glide changed the root's pace at once there (2327 N of residual force)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b = body()
+    stand, legs, floor = _standing_with_bent_knees(b)
+    arm, thigh = b.segment_names.index("upperarm_l"), b.segment_names.index("thigh_r")
+    swung = stand.rotation.copy()
+    swung[:, thigh] = rotvec_to_quat(np.array([-0.4, 0.0, 0.0]))  # the right foot in the air, ahead
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], swung)
+    rotation = swung.copy()
+    rotation[:, arm] = rotvec_to_quat(np.array([0.05, 0.0, 0.0]))  # the arm swings on ...
+    rotation[:, thigh] = rotvec_to_quat(np.array([-0.45, 0.0, 0.0]))  # ... and so does the leg
+    after = Motion(stand.dt, ahead.root_position + [0.0, 0.04, 0.0], rotation)
+    rising = np.array([leg.side == 1 for leg in legs])
+    going = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor, after=after, rising=rising)
+    np.testing.assert_allclose(going.turn_onward[arm], [0.05, 0.0, 0.0], atol=1e-9)
+    order = going.orders()[0]
+    glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], slerp(stand.rotation, swung, f))
+                   for f in np.linspace(0, 1, 9)[1:-1]))
+    chains = going(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(order, 0),
+                                                                             steps.Variant(order, 5)])
+    held = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)(stand, steps.stretched(stand, glide, ahead, 29),
+                                                                       ahead, [steps.Variant(order, 0)])
+    np.testing.assert_allclose(chains.rotation[0], held.rotation[0], atol=1e-12)  # no horizon: as before
+    last = quat_to_rotvec(quat_multiply(quat_conjugate(chains.rotation[1, -1, arm]), ahead.rotation[0, arm]))
+    np.testing.assert_allclose(last, going.turn_onward[arm], atol=1e-9)  # horizon 5: into s1 as the arm goes on
+    leg = next(leg for leg in legs if leg.side == 1)
+    _, _, position = forward_kinematics(b, join(Motion(stand.dt, chains.root_position[1], chains.rotation[1]), ahead))
+    step_in = position[-1, leg.foot] - position[-2, leg.foot]
+    index = legs.index(leg)
+    assert np.linalg.norm(going.ankle_onward[index]) > 0.01  # the foot goes on from s1 ...
+    np.testing.assert_allclose(step_in, going.ankle_onward[index], atol=2e-3)  # ... and reaches it so
+    _, _, position = forward_kinematics(b, join(Motion(stand.dt, held.root_position[0], held.rotation[0]), ahead))
+    assert np.linalg.norm(position[-1, leg.foot] - position[-2, leg.foot]) < 0.2 * np.linalg.norm(step_in)
+
 
 def test_a_stepping_root_leaves_s0_s_height_smoothly_where_a_straight_leg_makes_it_come_down():
     # the rest pose's legs are straight: a root carried on from s0 must come down for the feet to

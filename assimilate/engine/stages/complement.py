@@ -672,8 +672,12 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
     if not unborne[0] and held[0] <= band:
         return inserted  # the floor bears the chain already
     sides = [leg.side for leg in footing.legs]
+    rising = None  # the legs whose foot is in the air at s1, as the capture has it (from lead_up on)
+    if lead_up is not None and lead_up.state_count:
+        planted_up = evaluator.dynamics(join(lead_up, s1, after)).planted[:-1][:, sides]  # (k + 1, L, 3)
+        rising = ~planted_up[-1].any(axis=-1)
     stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact,
-                               landing=~down[0, sides], after=take(after, 0))
+                               landing=~down[0, sides], after=take(after, 0), rising=rising)
     if not stepping.moves.any():
         return inserted
     steppings = [stepping]
@@ -682,10 +686,9 @@ def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Mo
         planted = evaluator.dynamics(join(lead_in, s0, follow_on)).planted[lead + 1:]
         landed = stepping.landed(follow_on, planted[:, sides, :2].all(axis=-1))
         steppings += [landed] if landed is not None else []
-    if lead_up is not None and lead_up.state_count:
+    if rising is not None:
         # a foot in the air at s1 may leave the floor as the capture lifts it
-        planted = evaluator.dynamics(join(lead_up, s1, after)).planted[:-1][:, sides]
-        steppings += [lifted for lifted in (stepper.lifted(lead_up, planted) for stepper in steppings)
+        steppings += [lifted for lifted in (stepper.lifted(lead_up, planted_up) for stepper in steppings)
                       if lifted is not None]
     leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
     deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain

@@ -160,6 +160,11 @@ class Stepping:
             held still, as G is).
         overextension: ``(L,)`` rad, how far past straight each knee is at s0 or s1, whichever is
             further (0 where neither is): the chain's knees stay past straight no further.
+        rising: ``(L,)`` bool, the legs whose foot is in the air at s1 (none of its sole points
+            planted in the capture): it reaches s1 as it goes on from there.
+        ankle_onward: ``(L, 3)`` m, how each ankle goes on from s1 (to the state after it). foot_onward:
+            ``(L, 3)`` rad, how each foot turns on (about its own axes). turn_onward: ``(B, 3)`` rad, how
+            each segment's rotation turns on (about its own axes); all 0 where s1 is held still.
         touchdown: per leg, None or the capture's own landing after s0 ``(ankle (k, 3), foot (k,
             4), toes (k, n, 4))``, its last state the foothold the foot stands on before it steps
             (:meth:`landed`).
@@ -184,20 +189,27 @@ class Stepping:
     landing: np.ndarray
     root_onward: np.ndarray
     overextension: np.ndarray
+    rising: np.ndarray
+    ankle_onward: np.ndarray
+    foot_onward: np.ndarray
+    turn_onward: np.ndarray
     touchdown: tuple = ()
     takeoff: tuple = ()
 
     @classmethod
     def of_gap(cls, body: Body, legs, before: Motion, s0: Motion, s1: Motion,
-               floor: ContactModel = ContactModel(), landing=None, after: Motion | None = None) -> "Stepping":
+               floor: ContactModel = ContactModel(), landing=None, after: Motion | None = None,
+               rising=None) -> "Stepping":
         """From the gap's ends s0 and s1, the state ``before`` s0 (single states), the ``floor``, the
-        legs whose foot is in the air at s0 (``landing``, ``(L,)`` bool; default none) and the state
-        ``after`` s1 (default: s1 held still)."""
-        states = join(before, s0, s1)
+        legs whose foot is in the air at s0 (``landing``, ``(L,)`` bool; default none), the state
+        ``after`` s1 (default: s1 held still) and the legs whose foot is in the air at s1
+        (``rising``; default none)."""
+        states = join(before, s0, s1, s1 if after is None else after)
         quat, _, position = forward_kinematics(body, states)
         feet = [leg.foot for leg in legs]
         came_ankle, came_foot = position[0, feet], quat[0, feet]
-        quat, position, rotation = quat[1:], position[1:], states.rotation[1:]  # s0 and s1
+        onward_ankle, onward_foot, onward_rotation = position[3, feet], quat[3, feet], states.rotation[3]
+        quat, position, rotation = quat[1:3], position[1:3], states.rotation[1:3]  # s0 and s1
         ankle, foot = position[:, feet], quat[:, feet]
         moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
         hip, knee = position[:, [leg.thigh for leg in legs]], position[:, [leg.calf for leg in legs]]
@@ -211,7 +223,10 @@ class Stepping:
                    _turns(ankle, moves, length), floor,
                    np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool),
                    np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0],
-                   np.array([max(-float(flexion[leg.side].min()), 0.0) for leg in legs]))
+                   np.array([max(-float(flexion[leg.side].min()), 0.0) for leg in legs]),
+                   np.zeros(len(legs), bool) if rising is None else np.asarray(rising, bool), onward_ankle - ankle[1],
+                   quat_to_rotvec(quat_multiply(quat_conjugate(foot[1]), onward_foot)),
+                   quat_to_rotvec(quat_multiply(quat_conjugate(rotation[1]), onward_rotation)))
 
     def landed(self, follow_on: Motion, down: np.ndarray) -> "Stepping | None":
         """This stepping with each foot in the air at s0 (:attr:`landing`) coming down as the
@@ -273,7 +288,7 @@ class Stepping:
             toes[index] = np.concatenate((self.toes[index][:1], lead_up.rotation[last:last + 1, leg.toes]))
             after = slice(last + 1, None)
             takeoff[index] = (position[after, leg.foot], quat[after, leg.foot], lead_up.rotation[after, leg.toes])
-        return self._refooted(ankle, foot, toes, takeoff=tuple(takeoff))
+        return self._refooted(ankle, foot, toes, takeoff=tuple(takeoff), rising=self.rising & ~rising)
 
     def _refooted(self, ankle: np.ndarray, foot: np.ndarray, toes: list, **changes) -> "Stepping":
         """This stepping with other footholds at its ends (``ankle``, ``foot``, ``toes`` as the
@@ -454,14 +469,24 @@ class Stepping:
         turned = carried((self.turn_step - turning).reshape(1, 1, -1), horizons, mean)
         turned = turned.reshape(mean.shape + turning.shape)  # (N, T, B, 3)
         rotation = quat_multiply(states.rotation, rotvec_to_quat(turned))  # (N, T, B, 4)
+        if np.abs(self.turn_onward).max() > 1e-9:  # and reaching a moving s1 as they go on from there
+            arriving = quat_to_rotvec(quat_multiply(quat_conjugate(rotation[:, -1]), s1.rotation[0]))  # (N, B, 3)
+            onward = carried((arriving - self.turn_onward).reshape(len(variants), 1, -1), horizons, 1.0 - mean[:, ::-1])
+            rotation = quat_multiply(rotation, rotvec_to_quat(onward[:, ::-1].reshape(turned.shape)))
         window = min(self.double_support(count, v.order) for v in variants)
         for index, leg in enumerate(legs):
             ankle, foot, toes = targets[leg.side]
             ankle = ankle + carried(self.ankle_step[index] - (ankle[:, :1] - self.ankle[0, index]), horizons,
                                     share[:, index])
-            ankle[..., 2] = np.maximum(ankle[..., 2], self.ankle[:, index, 2].min())
             going = quat_to_rotvec(quat_multiply(quat_conjugate(self.foot[0, index]), foot[:, :1]))
             foot_roll = carried(self.foot_step[index] - going, horizons, share[:, index])  # (N, T, 3)
+            if self.rising[index]:  # in the air at s1, it reaches s1 as it goes on (rolling no lower, below)
+                back = 1.0 - share[:, index, ::-1]
+                ankle = ankle + carried(self.ankle[1, index] - ankle[:, -1:] - self.ankle_onward[index], horizons,
+                                        back)[:, ::-1]
+                arriving = quat_to_rotvec(quat_multiply(quat_conjugate(foot[:, -1:]), self.foot[1, index]))
+                foot_roll = foot_roll + carried(arriving - self.foot_onward[index], horizons, back)[:, ::-1]
+            ankle[..., 2] = np.maximum(ankle[..., 2], self.ankle[:, index, 2].min())
             toes_roll = np.zeros(toes.shape[:-1] + (3,))  # (N, T, n, 3)
             if leg.toes.size:
                 going = quat_to_rotvec(quat_multiply(quat_conjugate(s0.rotation[0, leg.toes]), toes[:, :1]))
