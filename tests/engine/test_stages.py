@@ -353,6 +353,34 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
     assert np.max(np.abs(np.diff(chosen))) < 0.01 and chosen[0] == 0.0 and chosen[-1] > 0.49
 
 
+def test_a_knee_passing_straight_while_bent_a_little_sideways_keeps_the_axis_it_bends_about():
+    # the ACCAD walk's stop into the rest pose: the search's knee, straightening for G's straight
+    # legs, passed straight a degree or two off its hinge while the steps' IK bent it 45 degrees;
+    # the plane it bent about flipped across the leg there, and the knee swung 15 cm sideways in
+    # a state (220 N of residual force, what no friction could give)
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.rotations import matrix_to_quat
+    from assimilate.engine.stages.legs import legs_of, solve_legs
+    b = body()
+    stand, legs, _ = _standing_with_bent_knees(b)  # which way the knees bend
+    leg = legs[0]
+    count = 21
+    motion = still(b, count)
+    rotation = motion.rotation.copy()
+    flexion = np.linspace(0.03, -0.03, count)  # through straight about the hinge (local x) ...
+    rotation[:, leg.calf] = rotvec_to_quat(flexion[:, None] * [1.0, 0.0, 0.0] + [0.0, 0.03, 0.0])  # ... and sideways
+    quat, _, position = forward_kinematics(b, Motion(motion.dt, motion.root_position, rotation))
+    hip = position[:, leg.thigh]
+    aim = hip + 0.85 * (position[:, leg.foot] - hip)  # the knee must bend some 60 degrees
+    solved = solve_legs(b, [leg], matrix_to_quat(b.rest_rotation), rotation[None], quat[None], position[None],
+                        {leg.side: (aim[None], quat[None, :, leg.foot], rotation[None][:, :, leg.toes])},
+                        {leg.side: np.ones(count)}, {leg.side: np.zeros((1, count))})[0]
+    _, _, placed = forward_kinematics(b, Motion(motion.dt, motion.root_position, solved))
+    np.testing.assert_allclose(placed[:, leg.foot], aim, atol=1e-6)
+    steps = np.linalg.norm(np.diff(placed[:, leg.calf], axis=0), axis=-1)  # m a state
+    assert steps.max() < 0.03  # (turned by the sign alone: 40 cm at straight)
+
+
 def test_a_gap_s_floor_lifts_a_sinking_foot_straight_up_by_bending_the_knee():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.stages.legs import legs_of, sole_depth

@@ -21,6 +21,8 @@ from ..motion import Motion
 from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_normalize, quat_rotate
 
 HINGE_SHARE = 0.02     # a knee bends about its plane's normal, plus this much of its hinge (for a straight leg)
+PLANE_SIDE = 0.05      # of |thigh| |shank|: a plane this far from the hinge's side (about 3 degrees of bend
+                       # about the hinge) is turned to it in full; nearer, in proportion, so never flipped
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -83,16 +85,21 @@ def knee_plane(body: Body, leg: Leg, quat: np.ndarray, position: np.ndarray) -> 
     """The knee's geometry the leg IK bends it in, from world quaternions and joint origins
     ``(..., T, B, 4 | 3)``: thigh ``v`` and shank ``u`` (hip to knee, knee to ankle), the unit
     normal ``n`` it bends about (the plane of thigh and shank turned to the side the knee bends to,
-    plus :data:`HINGE_SHARE` of the hinge, for a leg too straight to have a plane), the shank's part
+    in proportion within :data:`PLANE_SIDE` of straight about the hinge, plus :data:`HINGE_SHARE`
+    of the hinge, for a leg too straight to have a plane), the shank's part
     ``along`` it, and ``(a, b)``: the knee's flexion is ``-arctan2(b, a)``."""
     v = position[..., leg.calf, :] - position[..., leg.thigh, :]
     u = position[..., leg.foot, :] - position[..., leg.calf, :]
     hinge = quat_rotate(quat[..., body.parents[leg.calf], :], np.broadcast_to(leg.hinge, v.shape))
     hinge = _unit(hinge - np.sum(hinge * v, -1, keepdims=True) * v / np.sum(v * v, -1, keepdims=True))
-    plane = np.cross(v, u)  # turned to the side the knee bends to, even where it is overextended
-    plane *= np.where(np.sum(plane * hinge, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-    n = _unit(plane + HINGE_SHARE * np.linalg.norm(v, axis=-1, keepdims=True)
-              * np.linalg.norm(u, axis=-1, keepdims=True) * hinge)
+    # the plane, turned to the side the knee bends to even where it is overextended: in full where
+    # it bends a few degrees about its hinge, less as that goes to nothing, so that a knee passing
+    # straight while bent a little sideways keeps its axis (turned by the sign alone, the axis
+    # flipped across the leg there, and the bent knee swung 40 cm sideways in a state)
+    plane = np.cross(v, u)
+    size = np.linalg.norm(v, axis=-1, keepdims=True) * np.linalg.norm(u, axis=-1, keepdims=True)
+    plane *= np.clip(np.sum(plane * hinge, axis=-1, keepdims=True) / (PLANE_SIDE * size), -1.0, 1.0)
+    n = _unit(plane + HINGE_SHARE * size * hinge)
     along = np.sum(n * u, axis=-1, keepdims=True) * n
     across = u - along
     return v, u, n, along, np.sum(v * across, axis=-1), np.sum(v * np.cross(n, across), axis=-1)
