@@ -76,6 +76,13 @@ def carried(mismatch: np.ndarray, horizons: np.ndarray, share: np.ndarray) -> np
     return np.cumsum(pace, axis=-1)[..., None] * (1.0 - share)[..., None] * mismatch
 
 
+def carried_into(mismatch: np.ndarray, horizons: np.ndarray, share: np.ndarray) -> np.ndarray:
+    """``(N, T, D)`` offsets that bring a point into s1 as it goes on from there: :func:`carried`
+    backwards in time, ``mismatch (N, 1, D)`` how the chain moves it into s1 less how it goes on
+    from s1, given back as its ``share (N, T)`` of the way from s0 to s1 goes to 0."""
+    return carried(mismatch, horizons, 1.0 - share[:, ::-1])[:, ::-1]
+
+
 def lowest_nearby(values: np.ndarray, window: int, mode: str) -> np.ndarray:
     """``values (..., T)`` smoothed as the steps go: the lowest within ``window`` states either
     side, averaged over as long (so never above what each state needs); beyond the ends as
@@ -446,7 +453,9 @@ class Stepping:
         of its length, or as far as it reaches at the gap's ends, coming down and up again
         smoothly); the root, every joint and the feet going on as they came into s0, slowing down
         over its ``horizon`` (:func:`carried`), and the root reaching s1 as it goes on from there
-        (:attr:`root_onward`) over as long; the other joints as the states have them. A foot
+        (:attr:`root_onward`) over as long (:func:`carried_into`), every joint too where s1 moves on
+        (:attr:`turn_onward`), and a foot in the air at s1 (:attr:`rising`); the other joints as
+        the states have them. A foot
         in the air at s0 goes on with its leg's own motion, the IK taking it over in ``taking``
         states (minimum jerk), so that a knee straightening for the landing does not stop dead."""
         body, legs = self.body, list(self.legs)
@@ -462,7 +471,7 @@ class Stepping:
         root = root + carried(self.root_step - (root[:, :1] - s0.root_position), horizons, mean)
         # and reaching s1 as it goes on from there (a walk's S* is not reached at rest)
         arriving = s1.root_position - root[:, -1:]
-        root = root + carried(arriving - self.root_onward, horizons, 1.0 - mean[:, ::-1])[:, ::-1]
+        root = root + carried_into(arriving - self.root_onward, horizons, mean)
         # every segment too (the chain is slower than the search's: without it, each joint of the
         # glide would slow down at once at s0), as far as the feet have gone on average
         turning = quat_to_rotvec(quat_multiply(quat_conjugate(s0.rotation[0]), states.rotation[0]))  # (B, 3)
@@ -471,8 +480,8 @@ class Stepping:
         rotation = quat_multiply(states.rotation, rotvec_to_quat(turned))  # (N, T, B, 4)
         if np.abs(self.turn_onward).max() > 1e-9:  # and reaching a moving s1 as they go on from there
             arriving = quat_to_rotvec(quat_multiply(quat_conjugate(rotation[:, -1]), s1.rotation[0]))  # (N, B, 3)
-            onward = carried((arriving - self.turn_onward).reshape(len(variants), 1, -1), horizons, 1.0 - mean[:, ::-1])
-            rotation = quat_multiply(rotation, rotvec_to_quat(onward[:, ::-1].reshape(turned.shape)))
+            onward = carried_into((arriving - self.turn_onward).reshape(len(variants), 1, -1), horizons, mean)
+            rotation = quat_multiply(rotation, rotvec_to_quat(onward.reshape(turned.shape)))
         window = min(self.double_support(count, v.order) for v in variants)
         for index, leg in enumerate(legs):
             ankle, foot, toes = targets[leg.side]
@@ -481,11 +490,10 @@ class Stepping:
             going = quat_to_rotvec(quat_multiply(quat_conjugate(self.foot[0, index]), foot[:, :1]))
             foot_roll = carried(self.foot_step[index] - going, horizons, share[:, index])  # (N, T, 3)
             if self.rising[index]:  # in the air at s1, it reaches s1 as it goes on (rolling no lower, below)
-                back = 1.0 - share[:, index, ::-1]
-                ankle = ankle + carried(self.ankle[1, index] - ankle[:, -1:] - self.ankle_onward[index], horizons,
-                                        back)[:, ::-1]
+                ankle = ankle + carried_into(self.ankle[1, index] - ankle[:, -1:] - self.ankle_onward[index],
+                                             horizons, share[:, index])
                 arriving = quat_to_rotvec(quat_multiply(quat_conjugate(foot[:, -1:]), self.foot[1, index]))
-                foot_roll = foot_roll + carried(arriving - self.foot_onward[index], horizons, back)[:, ::-1]
+                foot_roll = foot_roll + carried_into(arriving - self.foot_onward[index], horizons, share[:, index])
             ankle[..., 2] = np.maximum(ankle[..., 2], self.ankle[:, index, 2].min())
             toes_roll = np.zeros(toes.shape[:-1] + (3,))  # (N, T, n, 3)
             if leg.toes.size:
