@@ -281,7 +281,8 @@ def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
                                           ("Male1_B25_CrouchToWalk.bvh", (0.0, 1.0, 0.0)),
                                           ("Male1_B3_Walk.bvh", (0.0, 4.0, 0.0)),
                                           ("Male1_B25_CrouchToWalk.bvh", (0.0, 2.0, 0.0)),
-                                          ("Male1_B25_CrouchToWalk.bvh", (1.0, 2.0, 0.0))])
+                                          ("Male1_B25_CrouchToWalk.bvh", (1.0, 2.0, 0.0)),
+                                          ("Male1_B3_Walk.bvh", (1.0, 2.0, 0.0))])
 def test_into_the_rest_pose_the_walk_stops_in_steps_not_at_once(name, offset):
     # the gap glided and the root stopped dead at S** (1700-2100 N of residual force there):
     # G, the rest pose, stands half a metre to the side of the walk's S**, and one step each stood
@@ -289,7 +290,10 @@ def test_into_the_rest_pose_the_walk_stops_in_steps_not_at_once(name, offset):
     # now takes two steps); with a foot still swinging at S** (4 m ahead, 2 m on the crouch-to-walk)
     # every chain carried it on far beyond where the capture lands it (it now comes down as captured);
     # with G 2 m ahead and 1 m right on the crouch-to-walk, a landing foot rolling flat dug its
-    # toes 1.9 cm into the floor in every chain (its roll is now stopped where they touch it)
+    # toes 1.9 cm into the floor in every chain (its roll is now stopped where they touch it); the
+    # ACCAD walk with G 2 m ahead and 1 m right: a knee the search straightened towards G's straight
+    # legs passed straight a little sideways, and the IK, bending it for the steps, swung it 15 cm
+    # across in a state (258 N; its axis now never flips)
     body, generation, dyn = _from_the_rest_pose(require_clip("accad", name), offset)
     _, after_s_star_star = generation.composition.reused
     assert generation.report["lengths"]["M_C1"] > 0
