@@ -354,13 +354,13 @@ def test_a_leg_that_must_bend_more_never_folds_its_knee_the_wrong_way():
 
 
 def test_a_knee_passing_straight_while_bent_a_little_sideways_keeps_the_axis_it_bends_about():
-    # the ACCAD walk's stop into the rest pose: the search's knee, straightening for G's straight
-    # legs, passed straight a degree or two off its hinge while the steps' IK bent it 45 degrees;
-    # the plane it bent about flipped across the leg there, and the knee swung 15 cm sideways in
-    # a state (220 N of residual force, what no friction could give)
+    # the ACCAD walk's stop into the rest pose (G 2 m ahead, 1 m right): the search's knee,
+    # straightening for G's straight legs, passed straight a degree or two off its hinge while
+    # the steps' IK bent it 45 degrees; the plane it bent about flipped across the leg there, and
+    # the knee swung 15 cm sideways in a state (258 N of residual force, what no friction gives)
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.rotations import matrix_to_quat
-    from assimilate.engine.stages.legs import legs_of, solve_legs
+    from assimilate.engine.stages.legs import solve_legs
     b = body()
     stand, legs, _ = _standing_with_bent_knees(b)  # which way the knees bend
     leg = legs[0]
@@ -610,6 +610,7 @@ def test_a_stepping_chain_reaches_s1_moving_as_the_root_goes_on_from_there():
     assert np.linalg.norm(last[0]) < 0.2 * onward[1]          # (held: nearly at rest)
     y = np.concatenate((chains.root_position[1, :, 1], ahead.root_position[:, 1]))
     assert np.all(np.diff(y) > -1e-12)  # never back
+
 
 def test_a_stepping_chain_reaches_a_moving_s1_as_its_joints_and_a_foot_in_the_air_go_on():
     # from the rest pose into 08_01's S* (its second state, the right foot swinging, no take-off
