@@ -215,7 +215,8 @@ class Stepping:
         quat, _, position = forward_kinematics(body, states)
         feet = [leg.foot for leg in legs]
         came_ankle, came_foot = position[0, feet], quat[0, feet]
-        onward_ankle, onward_foot, onward_rotation = position[3, feet], quat[3, feet], states.rotation[3]
+        onward_root, onward_ankle = states.root_position[3] - states.root_position[2], position[3, feet]
+        onward_foot, onward_rotation = quat[3, feet], states.rotation[3]
         quat, position, rotation = quat[1:3], position[1:3], states.rotation[1:3]  # s0 and s1
         ankle, foot = position[:, feet], quat[:, feet]
         moves = np.linalg.norm(ankle[1, :, :2] - ankle[0, :, :2], axis=-1) > STEP_MIN
@@ -229,7 +230,7 @@ class Stepping:
                    quat_to_rotvec(quat_multiply(quat_conjugate(before.rotation[0]), s0.rotation[0])),
                    _turns(ankle, moves, length), floor,
                    np.zeros(len(legs), bool) if landing is None else np.asarray(landing, bool),
-                   np.zeros(3) if after is None else after.root_position[0] - s1.root_position[0],
+                   onward_root,
                    np.array([max(-float(flexion[leg.side].min()), 0.0) for leg in legs]),
                    np.zeros(len(legs), bool) if rising is None else np.asarray(rising, bool), onward_ankle - ankle[1],
                    quat_to_rotvec(quat_multiply(quat_conjugate(foot[1]), onward_foot)),
