@@ -155,12 +155,34 @@ def test_strong_muscles_widen_the_arm_swing():
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
-@pytest.mark.xfail(strict=True, reason="not reproduced: the legs keep the standard's range (1.007); with M_T's "
-                   "footholds, route and contact timing kept, a strong leg's own swing stays as it is (docs/MODEL.md)")
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
     rom = generation.report["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in LEGS) > 1.01 * sum(rom["standard"][p] for p in LEGS)
+
+
+@pytest.mark.parametrize("sub, name, offset", [(None, WALK, (0.0, 3.0, 0.0)),
+                                              ("accad", "Male1_B3_Walk.bvh", (0.0, 2.0, 0.0))])
+def test_a_knee_the_capture_straightens_on_a_foothold_straightens_there_for_every_character(sub, name, offset):
+    # a pelvis that sways or surges a little more brings the hip a few millimetres nearer the
+    # foothold, and a nearly straight knee bends degrees for it: the bundled walk's weak character
+    # bent a knee M_T has straight there by 13 degrees, the ACCAD walk's strong one by 12 (at heel
+    # strike: it walked on bent knees)
+    from assimilate.engine.stages.legs import STRAIGHT_KNEE, ik_flexion, legs_of
+    path = WALK if sub is None else require_clip(sub, name)
+    analysis, _, _, generation = experiment(path, offset=offset)
+    body, motion = analysis.body, generation.adapted["standard"]
+    quat, frames, position = forward_kinematics(body, motion)
+    legs = legs_of(body, frames, position)
+    straight = ik_flexion(body, legs, quat, position)
+    planted = Evaluator(body, generation.contact).dynamics(motion).planted.any(axis=-1)  # (T, 2)
+    held = {side: planted[:, side] & (flexion < STRAIGHT_KNEE) for side, flexion in straight.items()}
+    assert any(h.any() for h in held.values())
+    for character, adapted in generation.adapted.items():
+        quat, _, position = forward_kinematics(body, adapted)
+        for side, flexion in ik_flexion(body, legs, quat, position).items():
+            if held[side].any():
+                assert np.degrees(flexion[held[side]] - straight[side][held[side]]).max() < 3.0, (character, side)
 
 
 def test_weak_segments_change_the_legs_and_hips_more_than_the_arms():

@@ -381,6 +381,52 @@ def test_a_knee_passing_straight_while_bent_a_little_sideways_keeps_the_axis_it_
     assert steps.max() < 0.03  # (turned by the sign alone: 40 cm at straight)
 
 
+def test_a_leg_the_capture_keeps_straight_holds_the_hip_up_where_the_pelvis_sways_more():
+    # the ACCAD walk (G 2 m ahead): the strong character's pelvis swayed 1.65 times M_T's, its hip came
+    # 5 mm nearer the foothold at heel strike, and a knee M_T has straight there bent 12 degrees;
+    # further, a straight leg falls short of its foothold
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.parts import PART_NAMES
+    from assimilate.engine.rotations import matrix_to_quat
+    from assimilate.engine.stages.adapt import VARIABLES, adaptation_problem
+    from assimilate.engine.stages.legs import STRAIGHT_KNEE, ik_flexion, legs_of, sole_depth, solve_legs
+    b = body()
+    _, legs, _ = _standing_with_bent_knees(b)  # which way the knees bend
+    count = 61
+    motion = still(b, count)
+    rotation = motion.rotation.copy()
+    roll = np.radians(3.0) * np.sin(np.linspace(0.0, 4 * np.pi, count))  # the pelvis rolls: a hip up, the other down
+    rotation[:, 0] = rotvec_to_quat(roll[:, None] * [0.0, 1.0, 0.0])
+    root = motion.root_position - [0.0, 0.0, 0.005]  # low enough for the upper hip's leg to reach, nearly straight
+    quat0, _, position0 = forward_kinematics(b, motion)
+    quat, _, position = forward_kinematics(b, Motion(motion.dt, root, rotation))
+    feet = {leg.side: (position0[:, leg.foot], quat0[:, leg.foot], rotation[:, leg.toes]) for leg in legs}
+    rotation = solve_legs(b, list(legs), matrix_to_quat(b.rest_rotation), rotation[None], quat[None], position[None],
+                          feet, {leg.side: np.ones(count) for leg in legs}, ik_flexion(b, legs, quat, position))[0]
+    captured = Motion(motion.dt, root, rotation)  # M_T: the feet planted where they stand, each knee straight in turn
+    floor = ContactModel(floor=-float(sole_depth(b, FLOOR, captured).max()))
+    quat, frames, position = forward_kinematics(b, captured)
+    np.testing.assert_allclose(position[:, [leg.foot for leg in legs]], position0[:, [leg.foot for leg in legs]],
+                               atol=1e-6)
+    legs = legs_of(b, frames, position)
+    knee = ik_flexion(b, legs, quat, position)
+    straight = {leg.side: knee[leg.side] < STRAIGHT_KNEE for leg in legs}
+    assert all(s[20:41].any() and not s[20:41].all() for s in straight.values())
+    _, candidates = adaptation_problem(Evaluator(b, floor), Evaluator(b, floor), captured)
+    swaying = np.ones((1, VARIABLES))
+    swaying[0, PART_NAMES.index("pelvis")] = 1.6  # the roll about its smoothed path, 1.6 times as wide
+    adapted = candidates(swaying)
+    quat, _, position = forward_kinematics(b, Motion(motion.dt, adapted.root_position[0], adapted.rotation[0]))
+    bent = ik_flexion(b, legs, quat, position)
+    for leg in legs:
+        held = straight[leg.side]
+        # the foot on its foothold (a straight knee cannot reach further) and the knee as straight as M_T's
+        np.testing.assert_allclose(position[held, leg.foot], position0[held, leg.foot], atol=1e-5)
+        np.testing.assert_allclose(np.degrees(bent[leg.side][held]), np.degrees(knee[leg.side][held]), atol=0.5)
+    assert np.abs(adapted.rotation[0, 20:41, 0, 2]).max() > 1.3 * np.abs(captured.rotation[20:41, 0, 2]).max()  # wider
+    assert np.ptp(adapted.root_position[0, 20:41, 2]) > 1e-3  # the hip held up as the legs take turns
+
+
 def test_a_gap_s_floor_lifts_a_sinking_foot_straight_up_by_bending_the_knee():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.stages.legs import legs_of, sole_depth

@@ -30,7 +30,10 @@ Choices (docs/MODEL.md):
   (always the way the knee bends: a captured knee overextended by a degree that must bend bends
   forward, see :func:`.legs.flexion_to_take`), then the leg turns about the hip by the least rotation onto
   the point; the toes go with the foot. A leg's amplitudes therefore shape its swing; its stance
-  follows the pelvis, the bob and the surge. The feet keep M_T's contacts too: the ground
+  follows the pelvis, the bob and the surge, except that a leg M_T keeps straight on its foothold
+  holds the hip up: the root first rises or falls until that leg is as long as in M_T
+  (:func:`.legs.hip_rise`), since a near-straight knee cannot reach further and bends several
+  degrees for a hip a millimetre nearer. The feet keep M_T's contacts too: the ground
   reaction of every candidate is shared among the sole points M_T has planted (detecting them
   again would switch a contact on and off with every millimetre the IK leaves, and make the
   objective jump).
@@ -71,6 +74,7 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d
 
 from ..body import Body
 from ..costs import transition_costs
@@ -80,7 +84,7 @@ from ..motion import Motion
 from ..parts import AXIAL_PARTS, LIMB_PARTS, PART_NAMES
 from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
     quat_to_rotvec, rotvec_to_quat
-from .legs import ik_flexion, legs_of, solve_legs
+from .legs import ankle_aims, hip_rise, ik_flexion, legs_of, solve_legs, straightness
 from .transitions import Evaluator, velocity_jumps
 
 SMOOTHING = 0.5        # of the normalised residual (a load over its reference): smooth near the optimum
@@ -97,6 +101,7 @@ TOLERANCE = 1e-2       # stop when an iteration lowers the objective by less tha
 TRIAL_LENGTHS = (1.0, 0.5, 0.25)
 SINK_TOLERANCE = 1.5e-3  # m: no step may push a sole point deeper below the floor than M_T has it, beyond this
 SMOOTH_SECONDS = 0.3   # the root's height and rotation are scaled about paths low-passed this much (Gaussian sigma)
+HOLD_SECONDS = 0.067   # a leg M_T keeps straight holds the hip up from this long before to this long after
 BOB, SURGE = len(PART_NAMES), len(PART_NAMES) + 1  # the root's variables, after the parts' amplitudes
 VARIABLES = len(PART_NAMES) + 2
 
@@ -341,6 +346,12 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
     stance = {leg.side: stance_weight(planted[:, leg.side]) for leg in legs}
     target = {leg.side: (position0[:, leg.foot], quat0[:, leg.foot], motion.rotation[:, leg.toes]) for leg in legs}
     captured = ik_flexion(body, legs, quat0, position0)  # M_T's knee flexion (T,) rad per leg
+    reach = {leg.side: np.linalg.norm(position0[:, leg.foot] - position0[:, leg.thigh], axis=-1) for leg in legs}
+    # the legs M_T keeps straight hold the hip up (legs.hip_rise), from a little before to a little
+    # after: a knee that straightens or bends within a state or two would make the root jump
+    spread = 2 * int(round(HOLD_SECONDS / dt)) + 1
+    holding = {leg.side: smoothed(maximum_filter1d(stance[leg.side] * straightness(captured[leg.side]), spread,
+                                                   mode="nearest"), dt, 0.5 * HOLD_SECONDS) for leg in legs}
     part_segments = [np.flatnonzero(part_of == p) for p in range(len(PART_NAMES))]
     blocks = {}  # (part, amplitude) -> the part's segment rotations (T, n, 4): nudges change one part
 
@@ -364,7 +375,8 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
         root's bob and surge), ramped to 1 at I and G.
 
         The root's deviation from its route is scaled, vertically by the bob and horizontally by
-        the surge; the legs then reach for M_T's footholds (see :func:`.legs.solve_legs`).
+        the surge; the root then rises or falls for the legs M_T keeps straight on a foothold
+        (:func:`.legs.hip_rise`), and the legs reach for M_T's footholds (:func:`.legs.solve_legs`).
         """
         amplitude = np.asarray(amplitude, float)
         n = len(amplitude)
@@ -378,6 +390,9 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
         moved = np.flatnonzero(~unchanged)
         if moved.size and legs:
             quat, _, position = forward_kinematics(body, Motion(dt, new_root[moved], rotation[moved]))
+            rise = hip_rise(legs, position, ankle_aims(legs, position, target, stance), reach, holding)  # (n, T)
+            new_root[moved, :, 2] += rise
+            position = position + rise[..., None, None] * np.array([0.0, 0.0, 1.0])  # the whole body goes with the root
             rotation[moved] = solve_legs(body, legs, rest, rotation[moved], quat, position, target, stance, captured)
         return Motion(dt, new_root, rotation)
 

@@ -5,8 +5,9 @@ A leg (:class:`Leg`) is the chain of a thigh, a calf and a foot part's top segme
 bends about the plane of thigh and shank (its hinge where the leg is nearly straight) until hip
 and ankle are as far apart as needed, always the way it bends (:func:`flexion_to_take`); the leg
 then turns about the hip by the least rotation onto the point; the foot and its toes go to their
-target rotations. Shapes: ``(..., T, B, 4)`` world quaternions w-x-y-z, ``(..., T, B, 3)`` joint
-origins in m, world.
+target rotations. A leg whose knee the capture has nearly straight holds the hip up instead
+(:func:`hip_rise`: the root rises or falls until that leg is as long as it was). Shapes:
+``(..., T, B, 4)`` world quaternions w-x-y-z, ``(..., T, B, 3)`` joint origins in m, world.
 """
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ from ..rotations import matrix_to_quat, quat_conjugate, quat_multiply, quat_norm
 HINGE_SHARE = 0.02     # a knee bends about its plane's normal, plus this much of its hinge (for a straight leg)
 PLANE_SIDE = 0.05      # of |thigh| |shank|: a plane this far from the hinge's side (about 3 degrees of bend
                        # about the hinge) is turned to it in full; nearer, in proportion, so never flipped
+STRAIGHT_KNEE = np.radians(5.0)  # a knee M_T has this straight (or past) holds the hip up in full (straightness);
+BENT_KNEE = np.radians(15.0)     # one bent this far not at all (a millimetre of hip moves it a degree); between, in part
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -131,6 +134,39 @@ def flexion_to_take(needed: np.ndarray, captured: np.ndarray) -> np.ndarray:
     return np.where(needed <= over, -needed, through)
 
 
+def straightness(flexion: np.ndarray) -> np.ndarray:
+    """``(..., T)`` in [0, 1]: how far a knee of flexion ``flexion`` (rad, :func:`ik_flexion`) holds its hip
+    up as a straight leg does: 1 up to :data:`STRAIGHT_KNEE` (or past straight), 0 from :data:`BENT_KNEE`."""
+    return np.clip((BENT_KNEE - flexion) / (BENT_KNEE - STRAIGHT_KNEE), 0.0, 1.0)
+
+
+def ankle_aims(legs: list, position: np.ndarray, target: dict, weight: dict) -> dict:
+    """``{side: (..., T, 3)}`` m: where :func:`solve_legs` puts each leg's ankle, ``weight`` of the way
+    from where the joint origins ``position (..., T, B, 3)`` have it to ``target``'s ankle."""
+    return {leg.side: position[..., leg.foot, :] + weight[leg.side][..., None]
+            * (target[leg.side][0] - position[..., leg.foot, :]) for leg in legs}
+
+
+def hip_rise(legs: list, position: np.ndarray, aims: dict, reach: dict, share: dict) -> np.ndarray:
+    """``(..., T)`` m: how far to raise the root (< 0: lower it) so that each leg's hip is ``reach``
+    (per leg ``(T,)``: M_T's hip-to-ankle distance) from its ankle's aim ``aims`` (:func:`ankle_aims`),
+    the legs weighed by ``share`` (per leg ``(T,)``; where the shares add up to less than 1, that share
+    of the rise). A knee near straight cannot reach further, and bends several degrees for a hip a
+    millimetre nearer: a leg M_T keeps straight holds the hip up where it is, as a walker's does at
+    heel strike, rather than bend because the pelvis sways or surges a little more. A leg whose aim is
+    further than ``reach`` across the floor has no say (no height would do)."""
+    rise, total = 0.0, 0.0
+    for leg in legs:
+        to_hip = position[..., leg.thigh, :] - aims[leg.side]
+        across = np.sum(to_hip[..., :2] ** 2, axis=-1)
+        reachable = across < reach[leg.side] ** 2
+        height = np.sqrt(np.where(reachable, reach[leg.side] ** 2 - across, 0.0))
+        weight = np.where(reachable, share[leg.side], 0.0)
+        rise = rise + weight * (height - to_hip[..., 2])
+        total = total + weight
+    return rise / np.maximum(total, 1.0)
+
+
 def solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, quat: np.ndarray,
                 position: np.ndarray, target: dict, weight: dict, captured: dict) -> np.ndarray:
     """Each leg's hip, knee and ankle rotations ``rotation (N, T, B, 4)`` changed so that its ankle
@@ -145,11 +181,12 @@ def solve_legs(body: Body, legs: list, rest: np.ndarray, rotation: np.ndarray, q
     the hip is near enough, the foot is exactly where and as M_T has it."""
     out = rotation.copy()
     parents = body.parents
+    aims = ankle_aims(legs, position, target, weight)
     for leg in legs:
         w = weight[leg.side][..., None]
-        goal_ankle, goal_foot, goal_toes = target[leg.side]
-        hip, knee, ankle = position[..., leg.thigh, :], position[..., leg.calf, :], position[..., leg.foot, :]
-        aim = ankle + w * (goal_ankle - ankle)
+        _, goal_foot, goal_toes = target[leg.side]
+        hip, knee = position[..., leg.thigh, :], position[..., leg.calf, :]
+        aim = aims[leg.side]
         # the knee: about the plane's normal (the hinge where the leg is nearly straight), by the
         # angle that makes |hip -> ankle| = |hip -> aim|
         v, u, n, along, a, b = knee_plane(body, leg, quat, position)
