@@ -14,7 +14,9 @@ deepest sole point of the complements below its planted height (cm), the largest
 force over the whole motion (and its peak: a junction where the root changes pace at once) and
 over the complements' states (N: what no contact explains, so what holds a body up that nothing
 bears), the complements' lengths and how far their root goes
-below the lower of their ends (cm: a lunge). The last line is JSON:
+below the lower of their ends (cm: a lunge), how far the largest residual force peak of any
+character rises over M_T's (N), and the most any character bends a knee that M_T has planted and straight (within
+``legs.STRAIGHT_KNEE``; degrees). The last line is JSON:
 the worst of each over all runs, and ``junction_over_m_t``, the largest ratio of a character's junction jump to
 what adapt allows there (the limit, or M_T's own where M_T's is larger; <= 1 means no pop).
 """
@@ -35,7 +37,8 @@ from assimilate.blender.clips import analyse_bvh  # noqa: E402
 from assimilate.engine.parts import list_presets, load_preset  # noqa: E402
 from assimilate.engine.stages.experiment import generate, goal_from_offset, rest_state  # noqa: E402
 from assimilate.engine.stages.identify import StageError  # noqa: E402
-from assimilate.engine.stages.legs import sole_depth  # noqa: E402
+from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
+from assimilate.engine.stages.legs import STRAIGHT_KNEE, ik_flexion, legs_of, sole_depth  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 
@@ -74,6 +77,16 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout, rest: bool = Fa
         z = motion.root_position[:, 2]
         gaps = [(a, b) for a, b in ((0, s_star), (after - 1, motion.state_count - 1)) if b > a + 1]  # their ends
         allowed = {j: max(1.0, r) for j, r in quality["standard"]["junction_jump_ratios"].items()}
+        quat, frames, position = forward_kinematics(body, motion)
+        legs = legs_of(body, frames, position)
+        knee = ik_flexion(body, legs, quat, position)  # M_T's, per leg (T,) rad
+        straight = {leg.side: dyn.planted[1:-1, leg.side].any(axis=-1) & (knee[leg.side] < STRAIGHT_KNEE) for leg in legs}
+        bent_more = 0.0  # deg: the most a character bends a knee that M_T has planted and straight
+        for name, adapted in generation.adapted.items():
+            quat, _, position = forward_kinematics(characters[name], adapted)
+            for side, flexion in ik_flexion(characters[name], legs, quat, position).items():
+                if straight[side].any():
+                    bent_more = max(bent_more, float(np.degrees((flexion - knee[side])[straight[side]].max())))
         run = {"clip": path.name, "goal": text,
                "m_t_junction": quality["standard"]["junction_jump_ratio"],
                "junction": max(q["junction_jump_ratio"] for q in quality.values()),
@@ -84,6 +97,9 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout, rest: bool = Fa
                "penetration_cm": max(q["penetration_cm"] for q in quality.values()),
                "residual_rms_N": quality["standard"]["residual_force_rms_N"],
                "residual_peak_N": quality["standard"]["residual_force_peak_N"],
+               "characters_residual_peak_rise_N": max((q["residual_force_peak_N"] - quality["standard"]["residual_force_peak_N"]
+                                                       for name, q in quality.items() if name != "standard"), default=0.0),
+               "straight_knee_bent_deg": bent_more,
                "complement_residual_rms_N": float(np.sqrt(np.mean(residual[inserted] ** 2))) if inserted.size else 0.0,
                "complement_states": [gap.states.state_count for gap in generation.complements],
                "complement_dip_cm": float(100 * max((min(z[a], z[b]) - z[a + 1:b].min() for a, b in gaps), default=0.0))}
@@ -94,7 +110,8 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout, rest: bool = Fa
               f"{run['residual_rms_N']:.0f} N (peak {run['residual_peak_N']:.0f} N), complements' "
               f"{run['complement_residual_rms_N']:.0f} N "
               f"({'+'.join(map(str, run['complement_states']))} states), the root {run['complement_dip_cm']:.1f} cm "
-              f"below their ends", file=out)
+              f"below their ends; characters' residual peak {run['characters_residual_peak_rise_N']:+.0f} N on M_T's, straight "
+              f"knees bent {run['straight_knee_bent_deg']:.1f} deg", file=out)
     return runs
 
 
@@ -115,7 +132,7 @@ def main(argv=None) -> int:
     worst = {key: max((r[key] for r in runs), default=0.0)
              for key in ("m_t_junction", "junction", "junction_over_m_t", "complement_depth_cm", "skate_cm",
                          "penetration_cm", "residual_rms_N", "residual_peak_N", "complement_residual_rms_N",
-                         "complement_dip_cm")}
+                         "complement_dip_cm", "characters_residual_peak_rise_N", "straight_knee_bent_deg")}
     print(json.dumps({"runs": len(runs), "presets": len(presets), "worst": worst}))
     return 0
 
