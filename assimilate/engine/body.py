@@ -27,7 +27,7 @@ import numpy as np
 from .anthropometry import kind_of, segment_inertia
 from .mapping import BoneMap
 from .parts import PART_NAMES, Preset
-from .skeleton import Skeleton
+from .skeleton import Skeleton, tree_depths
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2, Blender's Z-up world
 MIN_SEGMENT_LENGTH = 0.01  # m; shorter segments carry no mass
@@ -224,14 +224,18 @@ class ArmatureBinding:
     Attributes:
         bone_index: ``(B,)`` index into the skeleton's bones for every segment.
         unit_scale: metres per armature unit (the object's scale included).
-        scheme: the bone naming scheme used.
+        bone_map: which bone is which part, and how each was found.
         unit_name: ``"m"``, ``"cm"``, ``"cmu"`` or ``"given"``.
     """
 
     bone_index: np.ndarray
     unit_scale: float
-    scheme: str
+    bone_map: BoneMap
     unit_name: str
+
+    @property
+    def scheme(self) -> str:
+        return self.bone_map.scheme
 
 
 UNITS = {"m": 1.0, "cm": 0.01, "cmu": 0.056444}  # CMU units: 1 unit = 0.056444 m
@@ -308,15 +312,7 @@ def body_from_skeleton(skeleton: Skeleton, bone_map: BoneMap, preset: Preset,
         soles[s] = (heel, ball, tip)
     body = assemble_body([names[k] for k in bones], classes, parents, heads[bones], distals, rot[bones],
                          preset, soles)
-    return body, ArmatureBinding(np.array(bones), float(unit_scale), bone_map.scheme, unit_name)
-
-
-def tree_depths(parents) -> np.ndarray:
-    """``(K,)`` depth of every node of a tree given parents first (-1 for a root)."""
-    depth = np.zeros(len(parents), dtype=int)
-    for k, p in enumerate(parents):
-        depth[k] = depth[p] + 1 if p >= 0 else 0
-    return depth
+    return body, ArmatureBinding(np.array(bones), float(unit_scale), bone_map, unit_name)
 
 
 def _kept_ancestor(parents, k, kept) -> int:

@@ -99,7 +99,7 @@ def analyse_clip(skeleton: Skeleton, animation: SkeletonAnimation, preset: Prese
     """
     if rate <= 0 or not np.isfinite(rate):
         raise ValueError(f"the state rate must be a positive number, got {rate}")
-    bone_map = map_bones(skeleton.names, scheme=scheme, override=bone_override)
+    bone_map = map_bones(skeleton, scheme=scheme, override=bone_override)
     body, binding = body_from_skeleton(skeleton, bone_map, preset, unit_scale)
     motion, info = motion_from_animation(body, binding, skeleton, animation, rate=rate, cutoff=cutoff)
     dyn = inverse_dynamics(body, motion)

@@ -62,6 +62,14 @@ class Skeleton:
         return self.object_matrix @ self.rest_matrix
 
 
+def tree_depths(parents) -> np.ndarray:
+    """``(K,)`` depth of every node of a tree given parents first (-1 for a root)."""
+    depth = np.zeros(len(parents), dtype=int)
+    for k, p in enumerate(parents):
+        depth[k] = depth[p] + 1 if p >= 0 else 0
+    return depth
+
+
 @dataclass(frozen=True)
 class SkeletonAnimation:
     """Pose channels of every bone, sampled at a constant rate.

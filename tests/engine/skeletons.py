@@ -58,7 +58,7 @@ def cmu_bones(root=False):
         ("Head", "Neck1", (0, 0, 1.54), (0, 0, 1.74)),
     ]
     bones += _arm("Left", 1.0) + _arm("Right", -1.0)
-    return _parents_first(bones)
+    return parents_first(bones)
 
 
 def cmu_3dsmax_bones():
@@ -94,10 +94,10 @@ def cmu_3dsmax_bones():
         if name in ("LThumb", "RThumb"):
             parent = "lhand" if name.startswith("L") else "rhand"
         bones.append((new, parent, head, tail))
-    return _parents_first(bones)
+    return parents_first(bones)
 
 
-def _parents_first(bones):
+def parents_first(bones):
     order, placed = [], set()
     pending = list(bones)
     while pending:

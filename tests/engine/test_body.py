@@ -141,7 +141,7 @@ def test_subtree_matrix(std):
 def cmu_body(unit=1.0, root=True, object_matrix=None, unit_scale=None, bones=None, preset=None):
     bones = cmu_bones(root=root) if bones is None else bones
     skeleton = make_skeleton(bones, unit=unit, object_matrix=object_matrix)
-    return body_from_skeleton(skeleton, map_bones(skeleton.names), preset or standard_preset(), unit_scale)
+    return body_from_skeleton(skeleton, map_bones(skeleton), preset or standard_preset(), unit_scale)
 
 
 def test_armature_body_masses_follow_the_documented_rules():
@@ -215,7 +215,7 @@ def test_units_are_detected_and_give_the_same_body(unit, name):
 def test_rest_heads_are_the_bone_heads_in_metres():
     bones = cmu_bones(root=True)
     skeleton = make_skeleton(bones, unit=0.01)
-    body, binding = body_from_skeleton(skeleton, map_bones(skeleton.names), standard_preset())
+    body, binding = body_from_skeleton(skeleton, map_bones(skeleton), standard_preset())
     expected = {name: np.asarray(head, float) for name, _, head, _ in bones}
     for b, name in enumerate(body.segment_names):
         np.testing.assert_allclose(body.rest_heads()[b], expected[name], atol=1e-9, err_msg=name)
@@ -228,9 +228,9 @@ def test_a_skeleton_of_absurd_size_is_refused(unit):
     with pytest.raises(ValueError, match="cannot tell the skeleton's units.*units tall.*--units"):
         detect_unit_scale(skeleton)
     with pytest.raises(ValueError, match="cannot tell the skeleton's units"):
-        body_from_skeleton(skeleton, map_bones(skeleton.names), standard_preset())
+        body_from_skeleton(skeleton, map_bones(skeleton), standard_preset())
     # given explicitly, the same skeleton is fine
-    body, binding = body_from_skeleton(skeleton, map_bones(skeleton.names), standard_preset(), unit_scale=unit)
+    body, binding = body_from_skeleton(skeleton, map_bones(skeleton), standard_preset(), unit_scale=unit)
     assert binding.unit_name == "given"
     assert standing_height(body) == pytest.approx(1.72)
 

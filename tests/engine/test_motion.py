@@ -22,7 +22,7 @@ RATE = 120.0
 
 def rig(unit=1.0, object_matrix=None):
     skeleton = make_skeleton(cmu_bones(root=True), unit=unit, object_matrix=object_matrix)
-    body, binding = body_from_skeleton(skeleton, map_bones(skeleton.names), standard_preset())
+    body, binding = body_from_skeleton(skeleton, map_bones(skeleton), standard_preset())
     return skeleton, body, binding
 
 

@@ -22,7 +22,7 @@ def _random_motion(body, states=40, seed=0):
 def test_pose_channels_replay_the_motion_through_blenders_pose_evaluation():
     # a centimetre armature under an object scale of 0.01, with a root bone above the pelvis
     skeleton = make_skeleton(cmu_bones(root=True), unit=1.0, object_matrix=scale_matrix(0.01))
-    body, binding = body_from_skeleton(skeleton, map_bones(skeleton.names), standard_preset())
+    body, binding = body_from_skeleton(skeleton, map_bones(skeleton), standard_preset())
     motion = _random_motion(body)
     location, rotation, driven = pose_channels(body, binding, skeleton, motion)
     assert driven.sum() == body.segment_count and not driven.all()  # fingers and the root bone hold still
