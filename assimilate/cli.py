@@ -50,7 +50,8 @@ def _add_clip_options(parser: argparse.ArgumentParser, many: bool = False) -> No
                             help="preset name from presets/ or a JSON file (default: standard)")
     parser.add_argument("--rate", type=float, default=30.0, help="working state rate in Hz (default: 30)")
     parser.add_argument("--cutoff", type=float, default=6.0, help="low-pass filter cut-off in Hz, 0 = off (default: 6)")
-    parser.add_argument("--units", default="auto", help="units of the file: auto, m, cm or cmu (default: auto)")
+    parser.add_argument("--units", default="auto", help="units of the file: auto, m, cm, mm, in, ft, dm or cmu "
+                        "(CMU units, 0.056444 m; default: auto, from the figure's height)")
     parser.add_argument("--scheme", default=None, help="bone naming scheme (default: detected)")
     parser.add_argument("--map", action="append", default=[], metavar="PART=BONE",
                         help="map a bone onto a part, overriding the detected scheme (repeatable)")

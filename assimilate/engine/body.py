@@ -19,7 +19,7 @@ exactly the preset's.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -27,7 +27,7 @@ import numpy as np
 from .anthropometry import kind_of, segment_inertia
 from .mapping import BoneMap
 from .parts import PART_NAMES, Preset
-from .skeleton import Skeleton, tree_depths
+from .skeleton import Skeleton, SkeletonAnimation, tree_depths, world_matrices
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2, Blender's Z-up world
 MIN_SEGMENT_LENGTH = 0.01  # m; shorter segments carry no mass
@@ -225,7 +225,7 @@ class ArmatureBinding:
         bone_index: ``(B,)`` index into the skeleton's bones for every segment.
         unit_scale: metres per armature unit (the object's scale included).
         bone_map: which bone is which part, and how each was found.
-        unit_name: ``"m"``, ``"cm"``, ``"cmu"`` or ``"given"``.
+        unit_name: a key of :data:`UNITS` (detected) or ``"given"``.
     """
 
     bone_index: np.ndarray
@@ -238,36 +238,85 @@ class ArmatureBinding:
         return self.bone_map.scheme
 
 
-UNITS = {"m": 1.0, "cm": 0.01, "cmu": 0.056444}  # CMU units: 1 unit = 0.056444 m
+# Metres per unit. CMU units: the CMU database's ASF/AMC scale, 1 unit = 0.056444 m.
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048, "dm": 0.1, "cmu": 0.056444}
+# The prior on a skeleton's measured height (m, feet to the top of the head bones: short of the
+# stature, the bundled CMU skeletons measure 1.37-1.45 m). Nearly every capture is of an adult; a
+# child or a giant is possible. No two units put one height in the adult band: neighbouring scales
+# differ by 1.77 at least (cmu to dm), more than the band's 2.0 / 1.15 = 1.74.
+ADULT_HEIGHT_M = (1.15, 2.0)
+HUMAN_HEIGHT_M = (0.5, 2.6)
+UPRIGHT_DEG = 25.0  # a rest pose whose head is this close above the pelvis, and the feet below it, stands
+_UNIT_FRAMES = 60  # frames of a clip searched for the most upright one
 
 
-def detect_unit_scale(skeleton: Skeleton) -> tuple:
-    """``(metres per unit, unit name)`` from the rest skeleton's height.
+def unit_from_height(height: float) -> tuple:
+    """``(metres per unit, unit name)`` for a figure ``height`` units tall: the unit that makes it
+    an adult, else the only one that makes it human. Two human heights or none are refused (one
+    line that gives the candidates)."""
+    metres = {name: height * scale for name, scale in UNITS.items()}
+    adult = [n for n, m in metres.items() if ADULT_HEIGHT_M[0] <= m <= ADULT_HEIGHT_M[1]]
+    human = [n for n, m in metres.items() if HUMAN_HEIGHT_M[0] <= m <= HUMAN_HEIGHT_M[1]]
+    chosen = adult if len(adult) == 1 else human if len(human) == 1 else None
+    if chosen:
+        return UNITS[chosen[0]], chosen[0]
+    if not human:
+        raise ValueError(f"cannot tell the skeleton's units: it stands {height:.3g} units tall, no human height "
+                         f"({HUMAN_HEIGHT_M[0]}-{HUMAN_HEIGHT_M[1]} m) in {', '.join(UNITS)}; give --units")
+    candidates = " or ".join(f"{metres[n]:.2f} m in {n}" for n in human)
+    raise ValueError(f"cannot tell the skeleton's units: it stands {height:.3g} units tall, {candidates}; give "
+                     f"--units {' or --units '.join(human)}")
 
-    Humans are 1-2.5 m tall: a skeleton 1-2.5 units tall is in metres, 100-250 in centimetres,
-    18-45 in CMU units (x 0.056444). Anything else is refused.
-    """
-    world = skeleton.rest_world()
-    points = np.concatenate((world[:, :3, 3], (skeleton.object_matrix[:3, :3] @ skeleton.tail.T).T
-                             + skeleton.object_matrix[:3, 3]))
-    extent = float(np.ptp(points, axis=0).max())
-    for name, lo, hi in (("m", 0.8, 2.6), ("cm", 80.0, 260.0), ("cmu", 15.0, 46.0)):
-        if lo <= extent <= hi:
-            return UNITS[name], name
-    raise ValueError(f"cannot tell the skeleton's units: it is {extent:.3g} units tall "
-                     "(expected about 1.7 m, 170 cm or 30 CMU units); give --units")
+
+def body_chain_height(skeleton: Skeleton, bone_map: BoneMap, animation: SkeletonAnimation | None = None) -> float:
+    """The figure's standing height in armature units (object scale applied): from the lowest
+    point of the feet to the top of the head and what hangs from it (not the root, a prop or an IK
+    target), in the rest pose when it stands upright, else in the clip's most upright frame."""
+    index = {n: i for i, n in enumerate(skeleton.names)}
+    feet = [index[b] for b, c in bone_map.bone_class.items() if c.startswith(("foot_", "toe_"))]
+    heads = [index[b] for b in bone_map.bones_of("head")]
+    crown = sorted(set(heads).union(*(_descendants(skeleton, k) for k in heads)))
+    depth = tree_depths(skeleton.parents)
+    pelvis = min((index[b] for b in bone_map.bones_of("pelvis")), key=lambda k: depth[k])
+    lengths = np.linalg.norm(skeleton.tail - skeleton.rest_matrix[:, :3, 3], axis=1)
+    tip = np.zeros((len(lengths), 4))
+    tip[:, 1], tip[:, 3] = lengths, 1.0  # a bone's tail in its own frame (Y along the bone)
+
+    def ends(world, bones):  # (..., 2n, 3) heads and tails of ``bones`` in world
+        frames = world[..., bones, :3, :]
+        return np.concatenate([frames[..., 3], np.einsum("...kij,kj->...ki", frames, tip[bones])], axis=-2)
+
+    rest = skeleton.rest_world()
+    top, bottom = ends(rest, crown), ends(rest, feet)
+    up, down = top.mean(axis=0) - rest[pelvis, :3, 3], bottom.mean(axis=0) - rest[pelvis, :3, 3]
+    cos = np.cos(np.radians(UPRIGHT_DEG))
+    if up[2] >= cos * np.linalg.norm(up) and -down[2] >= cos * np.linalg.norm(down):
+        return float(top[:, 2].max() - bottom[:, 2].min())
+    if animation is None:
+        raise ValueError("cannot tell the skeleton's units: its rest pose does not stand upright; give --units")
+    frames = np.unique(np.linspace(0, animation.frame_count - 1, _UNIT_FRAMES).round().astype(int))
+    world = world_matrices(skeleton, replace(animation, location=animation.location[frames],
+                                             rotation=animation.rotation[frames]))
+    return float((ends(world, crown)[..., 2].max(axis=-1) - ends(world, feet)[..., 2].min(axis=-1)).max())
 
 
-def body_from_skeleton(skeleton: Skeleton, bone_map: BoneMap, preset: Preset,
-                       unit_scale: float | None = None) -> tuple:
+def detect_unit_scale(skeleton: Skeleton, bone_map: BoneMap, animation: SkeletonAnimation | None = None) -> tuple:
+    """``(metres per unit, unit name)`` from the figure's standing height (:func:`body_chain_height`,
+    :func:`unit_from_height`)."""
+    return unit_from_height(body_chain_height(skeleton, bone_map, animation))
+
+
+def body_from_skeleton(skeleton: Skeleton, bone_map: BoneMap, preset: Preset, unit_scale: float | None = None,
+                       unit_name: str = "given") -> tuple:
     """The body of an armature, and its binding: ``(Body, ArmatureBinding)``.
+
+    ``unit_scale`` (metres per unit) is detected from the rest pose when None.
 
     Segments are the mapped bones plus every bone between the pelvis bone and a mapped bone
     (massless links). Bones above the pelvis bone are folded into its world placement.
     """
-    unit_name = "given"
     if unit_scale is None:
-        unit_scale, unit_name = detect_unit_scale(skeleton)
+        unit_scale, unit_name = detect_unit_scale(skeleton, bone_map)
     names = skeleton.names
     index = {n: i for i, n in enumerate(names)}
     mapped = {index[b]: c for b, c in bone_map.bone_class.items()}

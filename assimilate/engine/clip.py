@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .body import ArmatureBinding, Body, body_from_skeleton
+from .body import ArmatureBinding, Body, body_from_skeleton, detect_unit_scale
 from .costs import TransitionCosts, transition_costs
 from .dynamics import Dynamics, inverse_dynamics
 from .mapping import map_bones
@@ -92,23 +92,32 @@ class ClipAnalysis:
 def analyse_clip(skeleton: Skeleton, animation: SkeletonAnimation, preset: Preset, *, rate: float = DEFAULT_RATE,
                  cutoff: float | None = DEFAULT_CUTOFF, bone_override: dict | None = None, scheme: str | None = None,
                  unit_scale: float | None = None, height: float | None = None) -> ClipAnalysis:
-    """Map the armature, build the body, make the states and run the dynamics.
+    """Map the armature (once), tell its units, build the body, make the states and run the dynamics.
 
     Args:
+        bone_override, scheme: as :func:`mapping.map_bones`.
+        unit_scale: metres per armature unit; None detects it from the figure's standing height
+            (:func:`body.detect_unit_scale`, the clip's most upright frame if its rest pose is not).
         height: scale the captured figure to this standing height (m); None keeps its own.
     """
     if rate <= 0 or not np.isfinite(rate):
         raise ValueError(f"the state rate must be a positive number, got {rate}")
     bone_map = map_bones(skeleton, scheme=scheme, override=bone_override)
-    body, binding = body_from_skeleton(skeleton, bone_map, preset, unit_scale)
-    motion, info = motion_from_animation(body, binding, skeleton, animation, rate=rate, cutoff=cutoff)
-    dyn = inverse_dynamics(body, motion)
-    analysis = ClipAnalysis(body, binding, motion, info, dyn, transition_costs(dyn))
+    unit_name = "given"
+    if unit_scale is None:
+        unit_scale, unit_name = detect_unit_scale(skeleton, bone_map, animation)
+    analysis = _analyse(skeleton, animation, bone_map, preset, rate, cutoff, unit_scale, unit_name)
     if height is None:
         return analysis
     scale = height / analysis.figure_height()
-    return analyse_clip(skeleton, animation, preset, rate=rate, cutoff=cutoff, bone_override=bone_override,
-                        scheme=scheme, unit_scale=binding.unit_scale * scale)
+    return _analyse(skeleton, animation, bone_map, preset, rate, cutoff, unit_scale * scale, "given")
+
+
+def _analyse(skeleton, animation, bone_map, preset, rate, cutoff, unit_scale, unit_name) -> ClipAnalysis:
+    body, binding = body_from_skeleton(skeleton, bone_map, preset, unit_scale, unit_name)
+    motion, info = motion_from_animation(body, binding, skeleton, animation, rate=rate, cutoff=cutoff)
+    dyn = inverse_dynamics(body, motion)
+    return ClipAnalysis(body, binding, motion, info, dyn, transition_costs(dyn))
 
 
 def standing_height(body: Body) -> float:

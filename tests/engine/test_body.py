@@ -222,11 +222,11 @@ def test_rest_heads_are_the_bone_heads_in_metres():
         assert skeleton.names[binding.bone_index[b]] == name
 
 
-@pytest.mark.parametrize("unit", [0.2, 0.001, 1e-5])
+@pytest.mark.parametrize("unit", [10.0, 1e-5])
 def test_a_skeleton_of_absurd_size_is_refused(unit):
-    skeleton = make_skeleton(cmu_bones(), unit=unit)  # 8.7, 1740, 174000 units tall
+    skeleton = make_skeleton(cmu_bones(), unit=unit)  # 0.172 and 172000 units tall: no unit makes it human
     with pytest.raises(ValueError, match="cannot tell the skeleton's units.*units tall.*--units"):
-        detect_unit_scale(skeleton)
+        detect_unit_scale(skeleton, map_bones(skeleton))
     with pytest.raises(ValueError, match="cannot tell the skeleton's units"):
         body_from_skeleton(skeleton, map_bones(skeleton), standard_preset())
     # given explicitly, the same skeleton is fine
