@@ -97,7 +97,7 @@ def print_summary(name: str, analysis, out=sys.stdout) -> None:
           + (f" (dropped {info.dropped_leading_frames} leading T-pose frame)" if info.dropped_leading_frames else ""),
           file=out)
     print(f"body       {s['body_mass_kg']:.1f} kg, {s['segments']} segments, {s['bones_mapped']} bones mapped "
-          f"(scheme {s['scheme']}, units {s['units']})", file=out)
+          f"by {s['mapping']} (units {s['units']})", file=out)
     print(f"ground     mean vertical reaction {s['mean_vertical_grf_over_weight']:.3f} x body weight; "
           f"a foot on the ground in {100 * s['contact_share']:.0f}% of states", file=out)
     print(f"residual   force peak {s['residual_force_peak_N']:.0f} N, rms {s['residual_force_rms_N']:.0f} N; "

@@ -133,7 +133,8 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
     report = generation.report
     report["source"] = {"action": source_action.name, "frames": len(analysis.info.source_frames),
                         "rate_hz": analysis.info.source_rate, "states": analysis.motion.state_count,
-                        "state_rate_hz": analysis.motion.rate}
+                        "state_rate_hz": analysis.motion.rate, "units": analysis.binding.unit_name}
+    report["mapping"] = analysis.binding.bone_map.to_json()  # a map file's document
     report["characters"] = {name: preset.to_json() for name, preset in request.characters.items()}
     report["actions"] = {label: action.name for label, action in actions.items()}
     return StageRun(analysis, generation, actions, report)

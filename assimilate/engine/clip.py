@@ -44,6 +44,7 @@ class ClipAnalysis:
             "segments": body.segment_count,
             "bones_mapped": sum(c != "link" for c in body.segment_class),
             "scheme": self.binding.scheme,
+            "mapping": self.binding.bone_map.describe(),
             "units": self.binding.unit_name,
             "states": self.motion.state_count,
             "rate_hz": self.motion.rate,
@@ -86,7 +87,15 @@ class ClipAnalysis:
             "contact_force": dyn.contact_force, "contact_point": dyn.contact_point, "planted": dyn.planted,
             "joint_force": dyn.joint_force, "joint_torque": dyn.joint_torque,
             "g_tau": self.costs.g_tau, "g_phi": self.costs.g_phi, "h_N": self.costs.h_N, "h_F": self.costs.h_F,
+            **self.map_arrays(),
         }
+
+    def map_arrays(self) -> dict:
+        """The bone map, a row per mapped bone: ``map_bone``, ``map_class``, ``map_found_by``."""
+        bone_map = self.binding.bone_map
+        rows = [(bone, cls, bone_map.found_by[cls]) for cls, bones in bone_map.classes().items() for bone in bones]
+        return {key: np.array([row[i] for row in rows]) for i, key in enumerate(("map_bone", "map_class",
+                                                                                 "map_found_by"))}
 
 
 def analyse_clip(skeleton: Skeleton, animation: SkeletonAnimation, preset: Preset, *, rate: float = DEFAULT_RATE,

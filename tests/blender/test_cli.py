@@ -1,4 +1,5 @@
 """The headless command line, run as a user would: ``python -m assimilate ...`` in a subprocess."""
+import json
 import os
 import subprocess
 import sys
@@ -39,8 +40,13 @@ def test_dynamics_writes_every_documented_array_with_its_shape(tmp_path):
     assert data["dt"] == pytest.approx(1 / 30)
     assert data["mass"].sum() == pytest.approx(60.0)
     assert data["parents"][0] == -1 and (data["parents"][1:] < np.arange(1, B)).all()
+    # the bone map, a row per mapped bone, and how each class was found
+    assert data["map_bone"].shape == data["map_class"].shape == data["map_found_by"].shape == (27,)
+    assert set(data["map_found_by"]) == {"table:cmu_3dsmax"}
+    assert dict(zip(data["map_bone"], data["map_class"]))["lhand"] == "hand_l"
     # the summary a user reads
-    for words in ("60.0 kg", "27 segments", "cmu_3dsmax", "x body weight", "residual", "h / g", "wrote"):
+    for words in ("60.0 kg", "27 segments", "mapped by table cmu_3dsmax (units m)", "x body weight", "residual",
+                  "h / g", "wrote"):
         assert words in result.stdout, words
 
 
@@ -61,6 +67,9 @@ def test_run_prints_the_dynamics_summary_of_the_bundled_walk_and_its_stages(tmp_
     for stage in ("identify", "complement", "compose", "quality"):
         assert any(line.startswith(stage) for line in result.stdout.splitlines()), stage
     assert (tmp_path / "demo.blend").is_file() and (tmp_path / "demo.json").is_file()
+    report = json.loads((tmp_path / "demo.json").read_text())  # the map, as a map file holds it
+    assert report["mapping"]["classes"]["hand_l"] == {"bones": ["LeftWrist", "lhand"], "found_by": "table:cmu_3dsmax"}
+    assert report["mapping"]["format"] == "assimilate-bone-map" and report["source"]["units"] == "m"
 
 
 def _bvh(path, hierarchy, frames):
