@@ -205,7 +205,7 @@ def run_task_here(task: dict) -> dict:
 
     from .blender import pipeline
     from .blender.bvh import new_empty_scene
-    from .blender.clips import AnalysisOptions, import_clip
+    from .blender.clips import AnalysisOptions, clip_options, import_clip
     from .cli import _save_outputs
     from .engine.parts import preset_from_json
 
@@ -225,7 +225,7 @@ def run_task_here(task: dict) -> dict:
         start = pipeline.StateChoice(None, task.get("start_frame"))
     characters = {name: preset_from_json(data) for name, data in task["characters"].items()}
     request = pipeline.StageRequest(start, tuple(task["goal_offset"]), None, characters, task["budget"],
-                                    AnalysisOptions(**task["options"]))
+                                    clip_options(clip, AnalysisOptions(**task["options"])))
     pipeline.assign(obj, source_action)
     run = pipeline.run_stages(obj, source_action, request)
     if helper is not None:

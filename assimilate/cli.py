@@ -69,7 +69,8 @@ def _options(args):
     if not np.isfinite(args.cutoff) or args.cutoff < 0:
         raise UsageError(f"--cutoff must be 0 or a positive number, got {args.cutoff}")
     return AnalysisOptions(rate=args.rate, cutoff=args.cutoff or None, units=args.units, scheme=args.scheme,
-                           bone_override=parse_map_arguments(args.map) or None, height=args.height)
+                           bone_override=parse_map_arguments(args.map) or None, height=args.height,
+                           map_where_present=args.command in ("rank", "batch"))
 
 
 def _preset(args):
@@ -209,11 +210,11 @@ def command_run(args) -> int:
 
     from .blender import pipeline
     from .blender.bvh import new_empty_scene
-    from .blender.clips import import_clip
+    from .blender.clips import clip_options, import_clip
 
-    options = _options(args)
-    new_empty_scene()
     source_path = Path(args.source)
+    options = clip_options(source_path, _options(args))
+    new_empty_scene()
     obj = import_clip(source_path)
     source_action = obj.animation_data.action
     helpers = []  # armatures imported only to lend an action to the start or goal

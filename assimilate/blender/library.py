@@ -18,7 +18,7 @@ import bpy
 
 from ..engine import library as engine_library
 from ..engine.parts import Preset, standard_preset
-from .clips import AnalysisOptions, analyse_action, import_clip
+from .clips import AnalysisOptions, analyse_action, clip_options, import_clip
 
 
 @dataclass
@@ -77,7 +77,13 @@ def _cache_file(path: Path, settings: dict) -> Path:
 
 def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Library):
     """One .bvh file's features, from the cache where it is valid, else analysed and cached; None
-    if the file cannot be read (the reason goes to ``tally.skipped``; hits and misses are counted)."""
+    if the file cannot be read (the reason goes to ``tally.skipped``; hits and misses are counted).
+    The clip's own map file is part of its settings (and so of its cache key)."""
+    try:
+        options = clip_options(path, options)
+    except ValueError as error:
+        tally.skipped.append((path.name, str(error)))
+        return None
     settings = analysis_settings(preset, options)
     where = _cache_file(path, settings)
     try:
@@ -131,13 +137,13 @@ def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions =
     """The .bvh files of ``folder`` whose cached features are missing or not made from the file as
     it is now (its size and mtime) with these settings: the ones a read would analyse. From each
     cache file's header alone (a damaged one that passes is still caught, and analysed, on reading)."""
-    settings = analysis_settings(preset or standard_preset(), options)
     stale = []
     for path in library_files(folder):
         try:
+            settings = analysis_settings(preset or standard_preset(), clip_options(path, options))
             current = engine_library.cache_is_current(_cache_file(path, settings), engine_library.file_stamp(path),
                                                       settings)
-        except OSError:
+        except (OSError, ValueError):
             current = False
         if not current:
             stale.append(path)
@@ -168,8 +174,9 @@ def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = N
             raise ValueError(f"--start clip cannot be read: {dict(tally.skipped)[reference_path.name]}")
         read[reference_path.name] = reference
     else:
-        key = engine_library.cache_key(engine_library.file_digest(reference_path), analysis_settings(preset, options))
-        reference = bvh_features(reference_path, preset, options, key)
+        own = clip_options(reference_path, options)
+        key = engine_library.cache_key(engine_library.file_digest(reference_path), analysis_settings(preset, own))
+        reference = bvh_features(reference_path, preset, own, key)
     start = reference.state(reference.state_index(frame))
     other = []
     clips = with_structure(folder_features(folder, preset, options, tally, read, progress), reference, other)
