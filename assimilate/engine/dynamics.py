@@ -73,20 +73,6 @@ class Dynamics:
         return self.joint_torque[..., 0, :]
 
 
-def subtree_sum(body: Body, values: np.ndarray) -> np.ndarray:
-    """``(..., B, k)`` sums of ``values (..., B, k)`` over each segment's subtree."""
-    return np.moveaxis(np.tensordot(body.subtree, values, axes=([1], [-2])), 0, -2)
-
-
-def segment_wrenches(body: Body, kin: Kinematics) -> tuple:
-    """``(F (..., T, B, 3), N about the COM (..., T, B, 3))`` from each segment's own motion."""
-    force = body.mass[:, None] * (kin.com_acceleration - GRAVITY)
-    planes = _planes_of(kin, ("rotation", "angular_velocity", "angular_acceleration"))
-    torque = _torque_planes(_Constants(body), planes["rotation"], planes["angular_velocity"],
-                            planes["angular_acceleration"])
-    return force, np.moveaxis(torque, 0, -1).reshape(force.shape)
-
-
 class _Constants:
     """Per-call constants of a body in component-plane layout."""
 

@@ -83,32 +83,6 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     return q * np.where(q[..., :1] < 0.0, -1.0, 1.0)
 
 
-def axis_angle_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` about unit ``axis (..., 3)`` by ``angle (...)`` radians."""
-    axis = np.asarray(axis, dtype=float)
-    angle = np.asarray(angle, dtype=float)
-    return rotvec_to_matrix(axis * angle[..., None])
-
-
-def rotvec_to_matrix(v: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation matrices ``(..., 3, 3)`` from rotation vectors ``(..., 3)`` (radians)."""
-    v = np.asarray(v, dtype=float)
-    angle = np.linalg.norm(v, axis=-1)
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 1.0 - angle ** 2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - angle ** 2 / 24.0, (1.0 - np.cos(safe)) / safe ** 2)
-    k = skew(v)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
-
-
-def matrix_to_rotvec(m: np.ndarray) -> np.ndarray:
-    """Rotation vectors ``(..., 3)`` (radians, angle in [0, pi]) from matrices ``(..., 3, 3)``."""
-    q = matrix_to_quat(m)
-    return quat_to_rotvec(q)
-
-
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vectors ``(..., 3)`` of unit quaternions ``(..., 4)``, shortest arc."""
     q = quat_normalize(q)
@@ -159,27 +133,6 @@ def quat_make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     sign = np.concatenate((np.ones((1,) + flips.shape[1:]), np.where(flips == 1, -1.0, 1.0)))
     q = q * sign[..., None]
     return np.moveaxis(q, 0, axis)
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrices ``(..., 3, 3)`` with ``skew(a) @ b == cross(a, b)``."""
-    v = np.asarray(v, dtype=float)
-    zero = np.zeros(v.shape[:-1])
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack((
-        np.stack((zero, -z, y), axis=-1),
-        np.stack((z, zero, -x), axis=-1),
-        np.stack((-y, x, zero), axis=-1),
-    ), axis=-2)
-
-
-def yaw_matrix(angle: np.ndarray) -> np.ndarray:
-    """Rotations ``(..., 3, 3)`` about the world Z (up) axis by ``angle (...)`` radians."""
-    angle = np.asarray(angle, dtype=float)
-    c, s = np.cos(angle), np.sin(angle)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    return np.stack((np.stack((c, -s, zero), -1), np.stack((s, c, zero), -1),
-                     np.stack((zero, zero, one), -1)), -2)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -44,11 +44,6 @@ class Evaluator:
         dyn = self.dynamics(_as_batch(windows))
         return transition_costs(dyn), velocity_jumps(dyn)
 
-    def chain_g(self, chain: Motion) -> np.ndarray:
-        """g of every transition ``(T-1,)`` of one sequence, its first and last states held still."""
-        padded = hold_ends(chain)
-        return self.costs(padded).g[0, 1:-1]
-
 
 def _as_batch(windows: Motion) -> Motion:
     """A single sequence ``(W)`` as a batch of one ``(1, W)``; a batch as it is."""
