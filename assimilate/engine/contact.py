@@ -63,22 +63,19 @@ def sole_positions(body: Body, position: np.ndarray, rotation: np.ndarray) -> np
     return position[..., seg, :] + np.einsum("...ij,...j->...i", rotation[..., seg, :, :], body.sole_point)
 
 
-def calibrate(body: Body, soles: np.ndarray, dt: float) -> ContactModel:
-    """A contact model fitted to a captured clip: its floor plane and each sole point's planted height.
+def calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> ContactModel:
+    """A contact model fitted to a captured clip's sole points ``soles (..., T, 2, 3, 3)`` (the first
+    motion of a batch): its floor plane and each sole point's planted height. ``speed``: the
+    points' :func:`horizontal_speed`, where the caller has it already.
 
     Sole samples that barely move (under 0.3 m/s horizontally) are taken as planted. The floor is
     the plane through them (least squares, after removing each point's own planted height, twice);
     a point's planted height is the 10th percentile of its height above that plane while slow, at
     most 0.12 m. A clip with too few slow samples gets a level floor at its lowest sole point.
     """
-    return _calibrate(soles, dt)
-
-
-def _calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> ContactModel:
-    """:func:`calibrate`, given (optionally) ``_horizontal_speed(soles, dt)`` already computed."""
     points = soles.reshape((-1,) + soles.shape[-4:])[0] if soles.ndim > 4 else soles  # (T, 2, 3, 3)
     if speed is None:
-        speed = _horizontal_speed(points, dt)
+        speed = horizontal_speed(points, dt)
     elif speed.ndim > 3:
         speed = speed.reshape((-1,) + speed.shape[-3:])[0]
     slow = speed < 0.3
@@ -137,7 +134,8 @@ def _distinct_rows(rows: np.ndarray, enough: int) -> int:
     return len(np.unique(rows, axis=0))
 
 
-def _horizontal_speed(soles: np.ndarray, dt: float) -> np.ndarray:
+def horizontal_speed(soles: np.ndarray, dt: float) -> np.ndarray:
+    """``(..., T, 2, 3)`` m/s: how fast each sole point of ``soles (..., T, 2, 3, 3)`` moves along the floor."""
     if soles.shape[-4] < 2:
         return np.zeros(soles.shape[:-1])
     velocity = np.gradient(soles[..., :2], dt, axis=-4)
@@ -157,16 +155,12 @@ def _any3(flags: np.ndarray) -> np.ndarray:
     return flags[..., 0] | flags[..., 1] | flags[..., 2]
 
 
-def detect(model: ContactModel, soles: np.ndarray, dt: float) -> np.ndarray:
-    """Planted flags ``(..., T, 2, 3)`` for sole positions ``(..., T, 2, 3, 3)``, with hysteresis."""
-    return _detect(model, soles, dt)
-
-
-def _detect(model: ContactModel, soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> np.ndarray:
-    """:func:`detect`, given (optionally) ``_horizontal_speed(soles, dt)`` already computed."""
+def detect(model: ContactModel, soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> np.ndarray:
+    """Planted flags ``(..., T, 2, 3)`` for sole positions ``(..., T, 2, 3, 3)``, with hysteresis.
+    ``speed``: the points' :func:`horizontal_speed`, where the caller has it already."""
     height = -model.depth(soles)
     if speed is None:
-        speed = _horizontal_speed(soles, dt)
+        speed = horizontal_speed(soles, dt)
     on = (height < model.height_on) & (speed < model.speed_on)
     off = (height > model.height_off) | (speed > model.speed_off)
     steps = np.arange(soles.shape[-4]).reshape((-1, 1, 1))

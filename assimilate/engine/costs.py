@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import Dynamics
-from .kinematics import _chunks
+from .planes import chunks
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def _power_squared(load: np.ndarray, step: np.ndarray, dt: float) -> np.ndarray:
     flat_step = step.reshape((-1,) + step.shape[-3:])
     count, T = load.shape[:2]
     out = np.empty(flat_step.shape[:-1])
-    for m0, m1, _, _, s0, s1 in _chunks(count, T - 1, overlap=0):  # chunks of transitions stay in cache
+    for m0, m1, _, _, s0, s1 in chunks(count, T - 1, overlap=0):  # chunks of transitions stay in cache
         motions = slice(m0, m1)
         steps = flat_step[motions, s0:s1]
         first = _dot3(load[motions, s0:s1], steps)

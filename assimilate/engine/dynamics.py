@@ -30,9 +30,9 @@ import numpy as np
 
 from . import contact, workers
 from .body import GRAVITY, Body
-from .kinematics import CHUNK_STATES, Kinematics, _chunks, _components_last, _kept_shapes, _kinematics, _put
+from .kinematics import Kinematics, kept_shapes, kinematics
 from .motion import Motion
-from .rotations import _cross_planes, _rotate_planes
+from .planes import CHUNK_STATES, chunks, components_last, cross_planes, put, rotate_planes
 
 
 @dataclass(frozen=True)
@@ -97,11 +97,11 @@ class _Constants:
 def _torque_planes(c: _Constants, rotation: np.ndarray, omega: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """N about each COM, planes ``(3, ...)``: ``R (I w + w x I w)`` with w, alpha in the segment frame."""
     inertia = c.tiled_inertia(rotation.shape[2:])
-    omega_local = _rotate_planes(rotation, omega, transpose=True)
-    spin = _rotate_planes(inertia, omega_local)
-    local = _rotate_planes(inertia, _rotate_planes(rotation, alpha, transpose=True))
-    local += _cross_planes(omega_local, spin)
-    return _rotate_planes(rotation, local)
+    omega_local = rotate_planes(rotation, omega, transpose=True)
+    spin = rotate_planes(inertia, omega_local)
+    local = rotate_planes(inertia, rotate_planes(rotation, alpha, transpose=True))
+    local += cross_planes(omega_local, spin)
+    return rotate_planes(rotation, local)
 
 
 # What the contacts and the costs read of the kinematics; the other fields are computed again if read.
@@ -153,18 +153,18 @@ def _visit(constants: _Constants, body: Body, out: dict, chunk: dict, where: tup
     rotation, position, com = chunk["rotation"], chunk["position"], chunk["com_position"]
     force = constants.mass * (chunk["com_acceleration"] - GRAVITY[:, None, None, None])
     torque_com = _torque_planes(constants, rotation, chunk["angular_velocity"], chunk["angular_acceleration"])
-    moment_origin = torque_com + _cross_planes(com, force)
+    moment_origin = torque_com + cross_planes(com, force)
     joint_force = _subtree_planes(constants, force)
     joint_torque = _subtree_planes(constants, moment_origin)
     total_moment = joint_torque[..., 0].copy()  # the root's subtree is the whole body
-    joint_torque -= _cross_planes(position, joint_force)
-    segment_torque = torque_com + _cross_planes(com - position, force)
+    joint_torque -= cross_planes(position, joint_force)
+    segment_torque = torque_com + cross_planes(com - position, force)
     for name, planes in (("segment_force", force), ("segment_torque", segment_torque),
                          ("joint_force", joint_force), ("joint_torque", joint_torque),
                          ("total_force", joint_force[..., 0]), ("total_moment", total_moment)):
-        _put(out[name], where, planes, keep, segments=not name.startswith("total_"))
+        put(out[name], where, planes, keep, segments=not name.startswith("total_"))
     # sole points: (3, m, t, 2, 3) planes
-    soles = position[..., seg] + _rotate_planes(rotation[..., seg], np.moveaxis(body.sole_point, -1, 0))
+    soles = position[..., seg] + rotate_planes(rotation[..., seg], np.moveaxis(body.sole_point, -1, 0))
     for c in range(3):
         out["soles"][where + (Ellipsis, c)] = soles[c, :, keep]
 
@@ -181,16 +181,16 @@ def _chunk_phase(body: Body, constants: _Constants, motion: Motion, count: int, 
     out = {name: np.empty(shape) for name, shape in shapes.items()}
     visit = partial(_visit, constants, body, out)
     if count != 1 or T < PARALLEL_STATES or workers.count() < 2 or not workers.LOCK.acquire(blocking=False):
-        return _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS), out
+        return kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS), out
     try:
-        shapes.update(_kept_shapes(KEPT_KINEMATICS, count, T, body.segment_count))
+        shapes.update(kept_shapes(KEPT_KINEMATICS, count, T, body.segment_count))
         kept = {name: np.empty(shapes[name]) for name in KEPT_KINEMATICS}
         shared = {name: workers.shared_buffer(name, shape) for name, shape in shapes.items()}
         split = CHUNK_STATES * int(np.ceil((1.0 - WORKER_SHARE) * T / CHUNK_STATES))  # at a chunk boundary
         later = workers.submit(_fill_later_chunks, body, motion, (split, T),
                                {name: (path, shapes[name]) for name, (_, path) in shared.items()})
         try:
-            kin = _kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS, kept=kept, span=(0, split))
+            kin = kinematics(body, motion, visit, keep_fields=KEPT_KINEMATICS, kept=kept, span=(0, split))
         finally:
             done = later.exception()  # waits: the buffers are not handed on while the worker writes them
         if done is not None:
@@ -213,7 +213,7 @@ def _fill_later_chunks(body: Body, motion: Motion, span: tuple, paths: dict) -> 
     """In the worker process: the chunks of ``span`` into the shared arrays at ``paths``."""
     arrays = {name: workers.open_shared(path, shape) for name, (path, shape) in paths.items()}
     kept = {name: arrays.pop(name) for name in KEPT_KINEMATICS}
-    _kinematics(body, motion, partial(_visit, _Constants(body), body, arrays), keep_fields=KEPT_KINEMATICS,
+    kinematics(body, motion, partial(_visit, _Constants(body), body, arrays), keep_fields=KEPT_KINEMATICS,
                 kept=kept, span=span)
 
 
@@ -236,7 +236,7 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
         out = {name: np.empty(shape) for name, shape in _result_shapes(body, count, T).items()}
         names = ("rotation", "position", "com_position", "com_acceleration", "angular_velocity",
                  "angular_acceleration")
-        for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
+        for m0, m1, w0, w1, s0, s1 in chunks(count, T, overlap=0):
             _visit(constants, body, out, _planes_of(kin, names, (slice(m0, m1), slice(w0, w1))),
                    (slice(m0, m1), slice(s0, s1)), slice(None))
     else:
@@ -244,12 +244,12 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
         kin, out = _chunk_phase(body, constants, motion, count, T)
     batch = kin.position.shape[:-3]
     soles = out["soles"].reshape(batch + out["soles"].shape[1:])
-    total_force, total_moment = (_components_last(out[name], batch, segments=False)
+    total_force, total_moment = (components_last(out[name], batch, segments=False)
                                  for name in ("total_force", "total_moment"))
-    speed = contact._horizontal_speed(soles, kin.dt)  # once, for the fit and the detection
-    model = contact_model if contact_model is not None else contact._calibrate(soles, kin.dt, speed)
+    speed = contact.horizontal_speed(soles, kin.dt)  # once, for the fit and the detection
+    model = contact_model if contact_model is not None else contact.calibrate(soles, kin.dt, speed)
     if planted is None:
-        planted = contact._detect(model, soles, kin.dt, speed)
+        planted = contact.detect(model, soles, kin.dt, speed)
     else:
         planted = np.broadcast_to(np.asarray(planted, bool), soles.shape[:-1])
     side_force, side_point = contact.ground_reaction(model, planted, soles, total_force, total_moment)
@@ -257,7 +257,7 @@ def inverse_dynamics(body: Body, motion: Motion | Kinematics, contact_model: con
     _subtract_contacts(body, out["joint_force"], out["joint_torque"], contact_force, contact_point, kin, count, T)
     fields = (contact_force, contact_point, out["joint_force"], out["joint_torque"], out["segment_force"],
               out["segment_torque"])
-    return Dynamics(kin, model, soles, planted, *(_components_last(planes, batch) for planes in fields))
+    return Dynamics(kin, model, soles, planted, *(components_last(planes, batch) for planes in fields))
 
 
 def _contact_planes(body: Body, kin: Kinematics, side_force: np.ndarray, side_point: np.ndarray, count: int,
@@ -288,4 +288,4 @@ def _subtract_contacts(body: Body, joint_force: np.ndarray, joint_torque: np.nda
         for f in feet[body.subtree[row, feet] > 0]:
             force_row -= ground[f]
             np.subtract(lever[f], origin, out=arm)
-            torque_row -= _cross_planes(arm, ground[f])
+            torque_row -= cross_planes(arm, ground[f])

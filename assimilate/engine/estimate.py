@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .body import GRAVITY
-from .kinematics import CHUNK_STATES, forward_kinematics
+from .kinematics import forward_kinematics
 from .motion import Motion
-from .rotations import _cross_planes, _qmatrix_planes, _qmul_planes, _qrotvec_planes, _rotate_planes
+from .planes import CHUNK_STATES, cross_planes, qmatrix_planes, qmul_planes, qrotvec_planes, rotate_planes
 
 
 @dataclass(frozen=True)
@@ -39,14 +39,14 @@ class WorldStates:
 def world_states(body, motion: Motion) -> WorldStates:
     """Forward kinematics of ``motion`` (T states) as :class:`WorldStates` ``(T, ...)``."""
     quat, matrix, position = forward_kinematics(body, motion)  # views of component planes
-    planes = _rotate_planes(np.moveaxis(matrix, (-2, -1), (0, 1)), np.ascontiguousarray(body.com.T))
+    planes = rotate_planes(np.moveaxis(matrix, (-2, -1), (0, 1)), np.ascontiguousarray(body.com.T))
     planes += np.moveaxis(position, -1, 0)
     return WorldStates(quat, position, np.moveaxis(planes, 0, -1))
 
 
 def _world_inertia_planes(body, q: np.ndarray) -> np.ndarray:
     """``(6, ...)`` world inertia R I R^T (xx, yy, zz, xy, xz, yz) of quaternion planes ``(4, ..., B)``."""
-    m = _qmatrix_planes(q)  # (3, 3, ..., B)
+    m = qmatrix_planes(q)  # (3, 3, ..., B)
     inertia = np.moveaxis(body.inertia, 0, -1)  # (3, 3, B): rows broadcast over the states
     mi = [[m[i, 0] * inertia[0, k] + m[i, 1] * inertia[1, k] + m[i, 2] * inertia[2, k] for k in range(3)]
           for i in range(3)]  # R I
@@ -101,7 +101,7 @@ def identify_estimates(planes: dict, body, dt: float, start: WindowEnd, goal: Wi
     :func:`sequence_planes`; I = ``start`` and G = ``goal`` (:func:`window_end`) in the sequence's
     frame. ``forces_only``: only the h_F part (a lower bound of h: h = h_N + h_F, both >= 0).
 
-    :data:`kinematics.CHUNK_STATES` candidates at a time, so that the products stay in cache."""
+    :data:`planes.CHUNK_STATES` candidates at a time, so that the products stay in cache."""
     T = planes["q"].shape[1]
     k_start = np.arange(1, T - 1) if k_start is None else np.asarray(k_start)
     k_goal = np.arange(1, T - 1) if k_goal is None else np.asarray(k_goal)
@@ -145,25 +145,25 @@ def _window_estimates(planes: dict, body, dt: float, end: WindowEnd, k, toward_g
     # h_N: N at S_k (between its half steps) and at the end state (still), on the joint steps
     f_end, f_state = _force_planes(mass, to_end / dt ** 2), _force_planes(mass, (to_neighbour - to_end) / dt ** 2)
     qk = q[:, k]
-    step = _qmul_planes(end.q, qk, conj_b=True) if toward_goal else _qmul_planes(qk, end.q, conj_b=True)
-    w1 = _qrotvec_planes(step, 1.0 / dt)
+    step = qmul_planes(end.q, qk, conj_b=True) if toward_goal else qmul_planes(qk, end.q, conj_b=True)
+    w1 = qrotvec_planes(step, 1.0 / dt)
     if toward_goal:  # the half step into S_k from S_k-1
-        w_before, w_after = _qrotvec_planes(_qmul_planes(qk, q[:, _shift(k, -1)], conj_b=True), 1.0 / dt), w1
+        w_before, w_after = qrotvec_planes(qmul_planes(qk, q[:, _shift(k, -1)], conj_b=True), 1.0 / dt), w1
     else:  # the half step from S_k on to S_k+1
-        w_before, w_after = w1, _qrotvec_planes(_qmul_planes(q[:, _shift(k, 1)], qk, conj_b=True), 1.0 / dt)
+        w_before, w_after = w1, qrotvec_planes(qmul_planes(q[:, _shift(k, 1)], qk, conj_b=True), 1.0 / dt)
     iw = _world_inertia_planes(body, qk)
     parents = np.maximum(body.parents, 0)
     # over all B segments (contiguous planes; the root's entry is replaced), as kinematics does
-    joint = _qrotvec_planes(_qmul_planes(step[..., parents], step, conj_a=True))
-    joint[..., 0] = _qrotvec_planes(step[..., 0])
+    joint = qrotvec_planes(qmul_planes(step[..., parents], step, conj_a=True))
+    joint[..., 0] = qrotvec_planes(step[..., 0])
     n_state = _sym_times(iw, (w_after - w_before) / dt)
     omega = 0.5 * (w_before + w_after)
-    n_state += _cross_planes(omega, _sym_times(iw, omega))
-    n_state += _cross_planes(ck - pk, f_state)
+    n_state += cross_planes(omega, _sym_times(iw, omega))
+    n_state += cross_planes(ck - pk, f_state)
     omega_end = 0.5 * w1
     n_end = _sym_times(end.iw, sign * w1 / dt)
-    n_end += _cross_planes(omega_end, _sym_times(end.iw, omega_end))
-    n_end += _cross_planes(end.lever, f_end)
+    n_end += cross_planes(omega_end, _sym_times(end.iw, omega_end))
+    n_end += cross_planes(end.lever, f_end)
     h += np.square(_dot(n_state, joint)) + np.square(_dot(n_end, joint))
     return h.sum(-1) * (0.5 / dt ** 2)
 

@@ -8,10 +8,10 @@ steps over dt. At the first and last state the neighbouring state's acceleration
 ends show no spikes. Noise is removed
 before this, when the states are made (:mod:`motion`).
 
-Implementation: the work runs over chunks of about :data:`CHUNK_STATES` states (whole short motions
-of a batch, or overlapping windows of a long clip: each window carries one neighbouring state on
-either side for the derivatives), in component-first arrays (see :mod:`rotations`), so that the
-working set stays in cache and long clips need little memory beyond their results. The results
+Implementation: the work runs over chunks (:func:`planes.chunks`: whole short motions of a batch,
+or overlapping windows of a long clip, each window carrying one neighbouring state on either side
+for the derivatives), in component-first arrays (:mod:`planes`), so that the working set stays in
+cache and long clips need little memory beyond their results. The results
 are stored in that layout too (``(C..., M, T, B)``; the fields are views in the documented shapes),
 and a caller can keep only the fields it reads (:class:`Kinematics` computes the others on demand).
 """
@@ -21,9 +21,8 @@ import numpy as np
 
 from .body import Body
 from .motion import Motion
-from .rotations import _qmatrix_planes, _qmul_planes, _qrotvec_planes, _rotate_planes, matrix_to_quat
-
-CHUNK_STATES = 512  # states per chunk (several short motions, or a window of a long clip): fastest here
+from .planes import chunks, components_last, put, qmatrix_planes, qmul_planes, qrotvec_planes, rotate_planes
+from .rotations import matrix_to_quat
 
 
 class _Field:
@@ -94,18 +93,13 @@ def forward_kinematics(body: Body, motion: Motion) -> tuple:
     rotation_in, root_in, batch, count = _flat_motion(motion)
     T, B = motion.state_count, body.segment_count
     quat, matrix, position = (np.empty(lead + (count, T, B)) for lead in ((4,), (3, 3), (3,)))
-    for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=0):
+    for m0, m1, w0, w1, s0, s1 in chunks(count, T, overlap=0):
         q, rot, pos = _fk_planes(tree, rotation_in[m0:m1, w0:w1], root_in[m0:m1, w0:w1])
         where = (slice(m0, m1), slice(s0, s1))
-        _put(quat, where, q)
-        _put(matrix, where, rot)
-        _put(position, where, pos)
-    return tuple(_components_last(planes, batch) for planes in (quat, matrix, position))
-
-
-def kinematics(body: Body, motion: Motion) -> Kinematics:
-    """Forward kinematics plus finite-difference derivatives (see the module docstring)."""
-    return _kinematics(body, motion)
+        put(quat, where, q)
+        put(matrix, where, rot)
+        put(position, where, pos)
+    return tuple(components_last(planes, batch) for planes in (quat, matrix, position))
 
 
 class _Tree:
@@ -141,44 +135,6 @@ def _flat_motion(motion: Motion) -> tuple:
     return rotation.reshape((count,) + rotation.shape[-3:]), root.reshape((count,) + root.shape[-2:]), batch, count
 
 
-def _chunks(count: int, states: int, overlap: int):
-    """Chunks of ``count`` motions of ``states`` states: ``(m0, m1, w0, w1, s0, s1)``.
-
-    Motions m0:m1, states w0:w1 computed (the window), states s0:s1 of it kept. Short motions go
-    whole, several at a time; a long one goes in windows that reach ``overlap`` states beyond the
-    kept ones (so derivatives there see their neighbours) and are never shorter than 3 states.
-    """
-    if states <= CHUNK_STATES:
-        step = max(1, CHUNK_STATES // states)
-        for m0 in range(0, count, step):
-            yield m0, min(m0 + step, count), 0, states, 0, states
-        return
-    bounds = list(range(0, states, CHUNK_STATES)) + [states]
-    if bounds[-1] - bounds[-2] < 2:  # a last chunk of one state joins the one before
-        del bounds[-2]
-    for m in range(count):
-        for s0, s1 in zip(bounds[:-1], bounds[1:]):
-            yield m, m + 1, max(s0 - overlap, 0), min(s1 + overlap, states), s0, s1
-
-
-def _put(out: np.ndarray, where: tuple, planes: np.ndarray, keep: slice = slice(None), segments: bool = True) -> None:
-    """Write a window's planes ``(C..., m, t[, B])``, its states ``keep``, into ``out`` of the same
-    layout ``(C..., M, T[, B])`` at ``where`` (the motions and states slices)."""
-    tail = (slice(None),) if segments else ()
-    out[(Ellipsis,) + where + tail] = planes[(Ellipsis, slice(None), keep) + tail]
-
-
-def _components_last(planes: np.ndarray, batch: tuple, segments: bool = True) -> np.ndarray:
-    """The ``(*batch, T[, B], C...)`` view of results stored as planes ``(C..., M, T[, B])``, M = prod(batch).
-
-    Results are kept component-first, the layout they are computed in (writing them is a block
-    copy, and later steps read whole contiguous planes); the fields show the documented shape.
-    """
-    lead = planes.ndim - (3 if segments else 2)
-    view = np.moveaxis(planes, tuple(range(lead)), tuple(range(-lead, 0)))
-    return view.reshape(batch + view.shape[1:])
-
-
 def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
     """Planes of world quaternions ``(4, m, t, B)``, matrices ``(3, 3, m, t, B)``, joint origins ``(3, m, t, B)``
     from a window's rotations ``(m, t, B, 4)`` and root positions ``(m, t, 3)``.
@@ -187,16 +143,16 @@ def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
     and their parents are whole blocks (cheap to gather and scatter), and the results are turned
     back to component-first planes once.
     """
-    local = _qmul_planes(tree.rest_sm, np.ascontiguousarray(np.moveaxis(rotation, (-1, -2), (0, 1))))
+    local = qmul_planes(tree.rest_sm, np.ascontiguousarray(np.moveaxis(rotation, (-1, -2), (0, 1))))
     quat = local  # segment frame in parent frame, turned into the world frame one depth at a time
     for segments, parents in tree.levels:
-        quat[:, segments] = _qmul_planes(quat[:, parents], local[:, segments])
+        quat[:, segments] = qmul_planes(quat[:, parents], local[:, segments])
     quat = np.ascontiguousarray(np.moveaxis(quat, 1, -1))
-    matrix = _qmatrix_planes(quat)
+    matrix = qmatrix_planes(quat)
     # Every joint offset rotated into the world at once (each segment by its parent's frame), then
     # the origins accumulate down the tree one depth at a time: the same sums as placing each segment
     # at its parent's origin plus its rotated offset.
-    offset = _rotate_planes(matrix[..., tree.parents], tree.tiled("offset", matrix.shape[2:]))
+    offset = rotate_planes(matrix[..., tree.parents], tree.tiled("offset", matrix.shape[2:]))
     offset[..., 0] = np.moveaxis(root, -1, 0)
     position = np.ascontiguousarray(np.moveaxis(offset, -1, 1))
     for segments, parents in tree.levels:
@@ -204,23 +160,23 @@ def _fk_planes(tree: _Tree, rotation: np.ndarray, root: np.ndarray) -> tuple:
     return quat, matrix, np.ascontiguousarray(np.moveaxis(position, 1, -1))
 
 
-def _kept_shapes(keep_fields, count: int, T: int, B: int) -> dict:
-    """Shapes of the planes :func:`_kinematics` keeps: ``(C..., M, T or T-1[, B])``."""
+def kept_shapes(keep_fields, count: int, T: int, B: int) -> dict:
+    """Shapes of the planes :func:`kinematics` keeps: ``(C..., M, T or T-1[, B])``."""
     leads = {"rotation": (3, 3), "quaternion": (4,), "root_velocity": (3,), "root_acceleration": (3,)}
     return {name: leads.get(name, (3,)) + (count, T - 1 if name in ("joint_step", "position_step") else T)
             + (() if name.startswith("root_") else (B,)) for name in keep_fields}
 
 
-def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS, kept=None, span=None) -> Kinematics:
-    """:func:`kinematics`, calling ``visit(chunk, where, keep)`` on every chunk's planes, keeping only
-    ``keep_fields`` (the others are computed again if they are read).
+def kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS, kept=None, span=None) -> Kinematics:
+    """Forward kinematics plus finite-difference derivatives (see the module docstring).
 
-    ``kept``: the planes to write them into (``_kept_shapes``; default: new arrays); ``span``: only
-    the chunks that start in these states (two processes share a long clip this way).
-
-    ``chunk`` maps Kinematics field names to the window's component planes (``(C, m, t, B)``,
-    rotation ``(3, 3, m, t, B)``), ``where`` is the (motions, states) slice of the results it fills
-    and ``keep`` the window's states kept. Lets :mod:`dynamics` work on each chunk while it is in cache.
+    ``visit(chunk, where, keep)``, if given, is called on every chunk's planes while they are in
+    cache (:mod:`dynamics` works on each chunk so): ``chunk`` maps Kinematics field names to the
+    window's component planes (``(C, m, t, B)``, rotation ``(3, 3, m, t, B)``), ``where`` is the
+    (motions, states) slice of the results it fills and ``keep`` the window's states kept.
+    Only ``keep_fields`` are kept (the others are computed again if they are read); ``kept``: the
+    planes to write them into (:func:`kept_shapes`; default: new arrays); ``span``: only the
+    chunks that start in these states (two processes share a long clip this way).
     """
     if motion.state_count < 3:
         raise ValueError("a motion needs at least 3 states for accelerations")
@@ -229,49 +185,49 @@ def _kinematics(body: Body, motion: Motion, visit=None, keep_fields=FIELDS, kept
     rotation_in, root_in, batch, count = _flat_motion(motion)
     T, B = motion.state_count, body.segment_count
     if kept is None:
-        kept = {name: np.empty(shape) for name, shape in _kept_shapes(keep_fields, count, T, B).items()}
-    for m0, m1, w0, w1, s0, s1 in _chunks(count, T, overlap=1):
+        kept = {name: np.empty(shape) for name, shape in kept_shapes(keep_fields, count, T, B).items()}
+    for m0, m1, w0, w1, s0, s1 in chunks(count, T, overlap=1):
         if span is not None and not span[0] <= s0 < span[1]:
             continue
         where, keep = (slice(m0, m1), slice(s0, s1)), slice(s0 - w0, s1 - w0)
         steps_where, kept_steps = (where[0], slice(s0, min(s1, T - 1))), slice(s0 - w0, min(s1, T - 1) - w0)
         chunk = {}
 
-        def put(name, planes, states=keep, out_where=where):  # write each kept result while it is still in cache
+        def store(name, planes, states=keep, out_where=where):  # write each kept result while it is still in cache
             chunk[name] = planes
             if name in kept:
-                _put(kept[name], out_where, planes, states, segments=not name.startswith("root_"))
+                put(kept[name], out_where, planes, states, segments=not name.startswith("root_"))
 
         quat, matrix, position = _fk_planes(tree, rotation_in[m0:m1, w0:w1], root_in[m0:m1, w0:w1])
-        put("quaternion", quat)
-        put("rotation", matrix)
-        put("position", position)
-        put("position_step", np.diff(position, axis=-2), kept_steps, steps_where)
-        com = position + _rotate_planes(matrix, tree.tiled("com", matrix.shape[2:]))
-        put("com_position", com)
+        store("quaternion", quat)
+        store("rotation", matrix)
+        store("position", position)
+        store("position_step", np.diff(position, axis=-2), kept_steps, steps_where)
+        com = position + rotate_planes(matrix, tree.tiled("com", matrix.shape[2:]))
+        store("com_position", com)
         com_velocity, com_acceleration = _linear_derivatives(com, dt, velocity="com_velocity" in kept)
-        put("com_velocity", com_velocity)
-        put("com_acceleration", com_acceleration)
+        store("com_velocity", com_velocity)
+        store("com_acceleration", com_acceleration)
         if "root_velocity" in kept or "root_acceleration" in kept:  # nothing in the chunk reads them
             root_velocity, root_acceleration = _linear_derivatives(position[..., 0], dt)
-            put("root_velocity", root_velocity)
-            put("root_acceleration", root_acceleration)
+            store("root_velocity", root_velocity)
+            store("root_acceleration", root_acceleration)
         # half-step rotations in world: q[t+1] = step[t] q[t]
-        step = _qmul_planes(quat[:, :, 1:], quat[:, :, :-1], conj_b=True)
-        half_omega = _qrotvec_planes(step, 1.0 / dt)
+        step = qmul_planes(quat[:, :, 1:], quat[:, :, :-1], conj_b=True)
+        half_omega = qrotvec_planes(step, 1.0 / dt)
         # Joint step in world: R_t rotvec(rel_t^-1 rel_t+1) = rotvec(step[parent]^-1 step[b]) (rel = parent^-1 q).
         # Over all B segments (the root "relative to itself", then replaced): whole contiguous
         # planes run several times faster than the strided views of segments 1..B-1.
-        joint_step = _qrotvec_planes(_qmul_planes(step[..., tree.parents], step, conj_a=True))
+        joint_step = qrotvec_planes(qmul_planes(step[..., tree.parents], step, conj_a=True))
         joint_step[..., 0] = half_omega[..., 0] * dt
-        put("joint_step", joint_step, kept_steps, steps_where)
+        store("joint_step", joint_step, kept_steps, steps_where)
         angular_velocity, angular_acceleration = _from_half_steps(half_omega, dt)
-        put("angular_velocity", angular_velocity)
-        put("angular_acceleration", angular_acceleration)
+        store("angular_velocity", angular_velocity)
+        store("angular_acceleration", angular_acceleration)
         if visit is not None:
             visit(chunk, where, keep)
-    shaped = {name: _components_last(out, batch, segments=not name.startswith("root_")) for name, out in kept.items()}
-    return Kinematics(dt, shaped, None if len(kept) == len(FIELDS) else lambda: _kinematics(body, motion)._fields)
+    shaped = {name: components_last(out, batch, segments=not name.startswith("root_")) for name, out in kept.items()}
+    return Kinematics(dt, shaped, None if len(kept) == len(FIELDS) else lambda: kinematics(body, motion)._fields)
 
 
 def _linear_derivatives(x: np.ndarray, dt: float, velocity: bool = True) -> tuple:
