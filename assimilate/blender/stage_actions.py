@@ -9,7 +9,8 @@ import numpy as np
 
 import bpy
 
-from ..engine.motion import Motion, pose_channels
+from ..engine.motion import Motion
+from ..engine.playback import pose_channels
 from ..engine.stages.compose import resample_for_output
 from .armature_data import skeleton_from_armature, write_action
 

@@ -3,8 +3,9 @@ import numpy as np
 
 from assimilate.engine.body import body_from_skeleton
 from assimilate.engine.mapping import map_bones
-from assimilate.engine.motion import Motion, motion_from_animation, pose_channels
+from assimilate.engine.motion import Motion, motion_from_animation
 from assimilate.engine.parts import standard_preset
+from assimilate.engine.playback import pose_channels
 from assimilate.engine.rotations import quat_multiply, quat_conjugate, quat_to_rotvec, rotvec_to_quat
 from assimilate.engine.skeleton import SkeletonAnimation, world_matrices
 
