@@ -133,3 +133,9 @@ def quat_make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     sign = np.concatenate((np.ones((1,) + flips.shape[1:]), np.where(flips == 1, -1.0, 1.0)))
     q = q * sign[..., None]
     return np.moveaxis(q, 0, axis)
+
+
+def quat_mean(q: np.ndarray) -> np.ndarray:
+    """``(..., 4)`` the mean rotation of quaternions ``(T, ..., 4)`` over their first axis (a
+    sequence): their normalised average, made sign-continuous along it first."""
+    return quat_normalize(quat_make_continuous(q, axis=0).mean(axis=0))

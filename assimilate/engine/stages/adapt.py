@@ -82,8 +82,8 @@ from ..dynamics import Dynamics
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..parts import AXIAL_PARTS, LIMB_PARTS, PART_NAMES
-from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
-    quat_to_rotvec, rotvec_to_quat
+from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_mean, quat_multiply, \
+    quat_normalize, quat_to_rotvec, rotvec_to_quat
 from .legs import ankle_aims, hip_rise, ik_flexion, legs_of, solve_legs, straightness
 from .transitions import Evaluator, velocity_jumps
 
@@ -146,12 +146,6 @@ def summary_lines(summary: dict) -> list:
 def _part_index(body: Body) -> np.ndarray:
     """``(B,)`` index into PART_NAMES of each segment's host part (the root belongs to the pelvis)."""
     return np.array([PART_NAMES.index(h) for h in body.host_part])
-
-
-def _mean_pose(rotation: np.ndarray) -> np.ndarray:
-    """``(B, 4)`` the mean rotation of each segment over a sequence ``(T, B, 4)`` (normalised average)."""
-    continuous = quat_make_continuous(rotation, axis=0)
-    return quat_normalize(continuous.mean(axis=0))
 
 
 def ramp(T: int, dt: float, seconds: float = RAMP_SECONDS) -> np.ndarray:
@@ -320,7 +314,7 @@ def _problem(standard: Evaluator, character: Evaluator, motion: Motion, junction
     part_of = _part_index(body)
     # each segment's rotation is scaled about a centre: its mean pose, the root about its own
     # smoothed path (so the walk keeps its heading and only the pelvis's sway is scaled)
-    centre = np.broadcast_to(_mean_pose(motion.rotation), motion.rotation.shape).copy()
+    centre = np.broadcast_to(quat_mean(motion.rotation), motion.rotation.shape).copy()
     centre[:, 0] = quat_normalize(smoothed(quat_make_continuous(motion.rotation[:, 0], axis=0), dt))
     deviation = quat_to_rotvec(quat_multiply(quat_conjugate(centre), motion.rotation))  # (T, B, 3)
     weight = ramp(T, dt)

@@ -18,14 +18,13 @@ from ..body import Body
 from ..dynamics import Dynamics
 from ..motion import Motion
 from ..parts import PART_NAMES
-from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec
-from .adapt import _mean_pose
+from ..rotations import quat_conjugate, quat_mean, quat_multiply, quat_to_rotvec
 from .transitions import velocity_jumps
 
 
 def range_of_motion(body: Body, motion: Motion) -> dict:
     """``{part: degrees}``: per joint axis range about the mean pose, summed over the part."""
-    mean = _mean_pose(motion.rotation)
+    mean = quat_mean(motion.rotation)
     deviation = np.degrees(quat_to_rotvec(quat_multiply(quat_conjugate(mean), motion.rotation)))
     spread = np.ptp(deviation, axis=0).sum(axis=-1)  # (B,)
     return {p: float(spread[body.segments_of(p)].sum()) for p in PART_NAMES}
