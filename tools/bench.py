@@ -249,7 +249,7 @@ def experiment_inputs() -> dict:
     from assimilate.engine.body import assemble_body
     from assimilate.engine.contact import ContactModel as Contact
     from assimilate.engine.parts import load_preset
-    from assimilate.engine.stages.experiment import goal_from_offset
+    from assimilate.engine.placement import goal_from_offset
     from assimilate.engine.stages.states import take
 
     data = np.load(BENCH_DATA)
@@ -277,7 +277,7 @@ def tiled(source: Motion, states: int) -> Motion:
 
 def _reach(body, source: Motion, start: Motion) -> float:
     """How far (m) ahead of I, along the way I faces, the source's root gets."""
-    from assimilate.engine.stages.states import heading, offset_in_world
+    from assimilate.engine.placement import heading, offset_in_world
 
     forward = offset_in_world(float(heading(body, start)[0]), (0.0, 1.0, 0.0))
     return float(np.max((source.root_position - start.root_position[0]) @ forward))
@@ -285,7 +285,8 @@ def _reach(body, source: Motion, start: Motion) -> float:
 
 def section_stages(body, args) -> dict:
     """The four stages on the paper's experiment (bundled inputs, no bpy)."""
-    from assimilate.engine.stages.experiment import generate, goal_from_offset
+    from assimilate.engine.placement import goal_from_offset
+    from assimilate.engine.stages.experiment import generate
 
     if not os.path.exists(BENCH_DATA):
         print(f"\nstages: {BENCH_DATA} is missing (make it with tools/make_bench_data.py in a Blender env)")

@@ -35,8 +35,9 @@ sys.path.insert(0, str(REPO))
 from assimilate.blender.bvh import new_empty_scene  # noqa: E402
 from assimilate.blender.clips import analyse_bvh  # noqa: E402
 from assimilate.engine.parts import list_presets, load_preset  # noqa: E402
-from assimilate.engine.stages.experiment import generate, goal_from_offset, rest_state  # noqa: E402
-from assimilate.engine.stages.identify import StageError  # noqa: E402
+from assimilate.engine.placement import goal_from_offset, rest_state  # noqa: E402
+from assimilate.engine.stages.experiment import generate  # noqa: E402
+from assimilate.engine.errors import StageError  # noqa: E402
 from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.stages.legs import STRAIGHT_KNEE, ik_flexion, legs_of, sole_depth  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402

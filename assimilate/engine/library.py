@@ -51,13 +51,13 @@ from .estimate import WindowEnd, WorldStates, identify_estimates, sequence_plane
 from .files import load_arrays, read_header, save_arrays_atomic
 from .motion import Motion
 from .parts import preset_from_json
+from .placement import GOAL_REACH, goal_from_offset, nearest_bend
 from .rotations import quat_multiply
 
 FORMAT_VERSION = 3  # 3: an arrays file, not an .npz; 2: the whole Body (1 held only the fields ranking reads)
 CACHE_DIR = ".assimilate-cache"
 CACHE_SUFFIX = ".features"
 _OLD_SUFFIX = ".npz"  # versions 1 and 2: replaced by the new file when a clip is cached again
-GOAL_REACH = 1.0  # m, as stages.experiment: a goal farther from the placed (bent) source's path is refused by run
 
 
 # ------------------------------------------------------------------------------------------------
@@ -413,8 +413,6 @@ def into_clip_frame(features: ClipFeatures, start: Motion, goal: Motion, worlds:
 
 def _goal_distance(features: ClipFeatures, g_state: WorldStates) -> float:
     """m: how near G (in the clip's frame) the clip's path comes once ``run`` has bent it toward G."""
-    from .stages.experiment import nearest_bend
-
     return nearest_bend(features.root_position[:, :2], g_state.position[0, 0, :2])[1]
 
 
@@ -447,8 +445,6 @@ def rank(library, start: Motion, goal_offset=(0.0, 3.0, 0.0), goal_pose: Motion 
     ``library`` may be any iterable (a generator reading clips one at a time): each clip's features
     are let go once it is scored. Clips of fewer than four states are left out.
     """
-    from .stages.experiment import goal_from_offset
-
     known = {}  # clips of one capture subject share a body: I and G's kinematics once per body
     candidates = []
     for features in library:

@@ -13,9 +13,9 @@ from assimilate.engine.estimate import world_states
 from assimilate.engine.files import load_arrays, save_arrays_atomic
 from assimilate.engine.kinematics import forward_kinematics, kinematics
 from assimilate.engine.motion import Motion
-from assimilate.engine.stages.experiment import goal_from_offset, level_and_place, nearest_bend
+from assimilate.engine.placement import goal_from_offset, level_and_place, nearest_bend, turn_and_move
 from assimilate.engine.stages.identify import identify
-from assimilate.engine.stages.states import take, turn_and_move
+from assimilate.engine.stages.states import take
 from assimilate.engine.stages.transitions import Evaluator
 
 from synthetic import body, smooth_random

@@ -3,14 +3,15 @@ import numpy as np
 import pytest
 
 from assimilate.engine.contact import ContactModel
+from assimilate.engine.errors import StageError
 from assimilate.engine.motion import Motion
+from assimilate.engine.placement import goal_from_offset, heading, offset_in_world, turn_and_move
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from assimilate.engine.stages import complement as C
 from assimilate.engine.stages.adapt import adapt
 from assimilate.engine.stages.compose import compose
-from assimilate.engine.stages.experiment import goal_from_offset
-from assimilate.engine.stages.identify import StageError, identify
-from assimilate.engine.stages.states import heading, join, offset_in_world, slerp, take, turn_and_move
+from assimilate.engine.stages.identify import identify
+from assimilate.engine.stages.states import join, slerp, take
 from assimilate.engine.stages.transitions import Evaluator
 
 from synthetic import body, smooth_random, still, with_rotation
@@ -1044,7 +1045,7 @@ def test_the_adaptation_summary_reads_part_by_part_with_sides_apart_only_where_t
 
 
 def test_bending_turns_each_state_about_its_root_and_bends_the_path_to_match():
-    from assimilate.engine.stages.states import bend
+    from assimilate.engine.placement import bend
     b = body()
     walk = still(b, 30)  # the standard body faces -Y: walk that way, 4 cm a state
     root = walk.root_position.copy()
@@ -1062,7 +1063,7 @@ def test_bending_turns_each_state_about_its_root_and_bends_the_path_to_match():
 
 
 def test_the_source_bends_toward_a_goal_off_its_path_within_its_limits_and_not_when_on_it():
-    from assimilate.engine.stages.experiment import BEND_LIMIT, bend_toward, nearest_bend
+    from assimilate.engine.placement import BEND_LIMIT, bend_toward, nearest_bend
     path = np.stack((np.linspace(0.0, 3.0, 300), np.zeros(300)), -1)  # 3 m straight ahead, along +X
     yaw, distance = nearest_bend(path, np.array([2.5, 0.4]))  # G 0.4 m to the left, 2.5 m ahead
     assert 0.0 < yaw < BEND_LIMIT and distance < 0.01
@@ -1099,9 +1100,8 @@ def _winding_walk(seed):
 
 
 def test_the_bend_is_found_exactly_as_if_every_bend_of_the_whole_path_were_tried():
-    from assimilate.engine.stages.experiment import BEND_LIMIT, BEND_PER_STATE, BEND_STEPS, bend_ramp, \
+    from assimilate.engine.placement import BEND_LIMIT, BEND_PER_STATE, BEND_STEPS, bend_ramp, bent_path, \
         nearest_bend, path_distance
-    from assimilate.engine.stages.states import bent_path
 
     def every_bend(path, goal):  # what nearest_bend promises, the long way
         ramp = bend_ramp(path, goal)

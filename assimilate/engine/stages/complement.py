@@ -53,10 +53,10 @@ import numpy as np
 
 from ..body import GRAVITY, Body
 from ..costs import transition_costs
+from ..errors import StageError
 from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
-from .identify import StageError
 from .legs import legs_of, lift_feet, sole_depth
 from .states import batch, interpolate, join, slerp, take
 from .steps import STEP_STRETCHES, Stepping, stretched

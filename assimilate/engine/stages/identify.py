@@ -12,13 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import StageError
 from ..estimate import identify_estimates, sequence_planes, window_end, world_states
 from ..motion import Motion
 from .transitions import Evaluator
-
-
-class StageError(ValueError):
-    """A stage cannot do what was asked; the message is one line meant for the user."""
 
 
 @dataclass(frozen=True)
