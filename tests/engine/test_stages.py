@@ -584,7 +584,6 @@ def test_a_foot_in_the_air_at_s0_steps_down_onto_the_floor_on_its_way():
 def test_a_stepping_chain_can_go_on_as_it_came_into_s0():
     # leaving a walk, the root need not stop dead at s0: with a horizon it goes on at the pace it
     # came in (the first inserted state one step on), the feet standing still where they stood
-    from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.stages import steps
     b = body()
     stand, legs, _ = _standing_with_bent_knees(b)
