@@ -17,8 +17,8 @@ from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.parts import load_preset  # noqa: E402
 from assimilate.engine.placement import goal_from_offset, rest_state  # noqa: E402
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
-from assimilate.engine.stages.complement import STEP_CROUCH, Footing  # noqa: E402
 from assimilate.engine.stages.experiment import generate  # noqa: E402
+from assimilate.engine.stages.gap import STEP_CROUCH, Footing  # noqa: E402
 from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 

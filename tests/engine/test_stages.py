@@ -8,6 +8,8 @@ from assimilate.engine.motion import Motion
 from assimilate.engine.placement import goal_from_offset, heading, offset_in_world, turn_and_move
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from assimilate.engine.stages import complement as C
+from assimilate.engine.stages import gap as G
+from assimilate.engine.stages import repairs as R
 from assimilate.engine.stages.adapt import adapt
 from assimilate.engine.stages.compose import compose
 from assimilate.engine.stages.identify import identify
@@ -52,7 +54,7 @@ def test_search_budget_too_small_ends_with_a_clear_message():
 def test_complement_lowers_the_gap_cost_and_keeps_its_ends():
     b = body()
     s0, s1 = _slide(b, 0.3)
-    result = C.complement(Evaluator(b, FLOOR), s0, s0, s1, s1, 2e5, C.Pace(0.04, np.full(b.segment_count, 0.05)))
+    result = C.complement(G.Gap(Evaluator(b, FLOOR), s0, s0, s1, s1, 2e5), C.Pace(0.04, np.full(b.segment_count, 0.05)))
     assert result.states.state_count > 0
     assert result.gap_cost_after < result.gap_cost_before
     # the inserted states lie between the ends: the root moves forward monotonically
@@ -76,8 +78,8 @@ def test_the_search_ends_only_where_the_chain_reaches_s1_as_smoothly_as_the_limi
     tau = 2e5
     free, _, _ = C.search(evaluator, s0, s0, s1, s1, tau, pace)
     smooth, _, _ = C.search(evaluator, s0, s0, s1, s1, tau, pace, jump_limit=2.0)
-    g_free, jumps_free = C.chain_figures(evaluator, s0, s0, free, s1, s1)
-    g, jumps = C.chain_figures(evaluator, s0, s0, smooth, s1, s1)
+    g_free, jumps_free = G.chain_figures(evaluator, s0, s0, free, s1, s1)
+    g, jumps = G.chain_figures(evaluator, s0, s0, smooth, s1, s1)
     assert jumps_free[-1] > 5.0  # without the limit the forearm stops dead at s1 (15 rad/s)
     assert jumps[-1] <= 2.0 and g[-1] <= tau  # with it, the chain slows it first, still naturally
     assert smooth.state_count > free.state_count
@@ -102,10 +104,10 @@ def test_a_gap_into_a_state_that_already_moves_fast_is_still_closed_naturally():
     pace, tau = C.Pace(0.04, np.full(b.segment_count, 0.5)), 2e5
     with pytest.raises(C.SearchBudgetError):  # the successors ease into s1: no chain arrives that smoothly
         C.search(evaluator, s0, s0, s1, after, tau, pace, jump_limit=2.0)
-    result = C.complement(evaluator, s0, s0, s1, after, tau, pace, jump_limit=2.0)
-    g, _ = C.chain_figures(evaluator, s0, s0, result.states, s1, after)
+    result = C.complement(G.Gap(evaluator, s0, s0, s1, after, tau, jump_limit=2.0), pace)
+    g, _ = G.chain_figures(evaluator, s0, s0, result.states, s1, after)
     assert result.states.state_count > 0 and g[-1] <= tau  # but one that arrives naturally is found
-    assert result.expanded > C.complement(evaluator, s0, s0, s1, after, tau, pace).expanded  # after trying
+    assert result.expanded > C.complement(G.Gap(evaluator, s0, s0, s1, after, tau), pace).expanded  # after trying
 
 
 def test_easing_leaves_a_moving_s0_going_on_as_it_came_and_fades_out_before_s1():
@@ -116,7 +118,7 @@ def test_easing_leaves_a_moving_s0_going_on_as_it_came_and_fades_out_before_s1()
     before = with_rotation(s0, fore, [0.0, 0.0, 0.1])  # the forearm comes into s0 at -3 rad/s about z
     inserted = still(b, 4)
     inserted.rotation[:, fore] = rotvec_to_quat(np.array([[0.0, 0.0, a] for a in (0.05, 0.1, 0.15, 0.2)]))
-    eased = C.ease_departure(before, s0, inserted, limit)
+    eased = R.ease_departure(before, s0, inserted, limit)
     angle = lambda m: 2 * np.arctan2(m.rotation[:, fore, 3], m.rotation[:, fore, 0])  # about z
     into = (0.0 - 0.1) / dt
     out_of = (angle(eased)[0] - 0.0) / dt
@@ -128,7 +130,7 @@ def test_easing_leaves_a_moving_s0_going_on_as_it_came_and_fades_out_before_s1()
     np.testing.assert_allclose(eased.rotation[:, others], inserted.rotation[:, others], atol=1e-15)
     np.testing.assert_array_equal(eased.root_position, inserted.root_position)
     # a segment that changes its velocity at s0 by no more than the limit is left as it is
-    calm = C.ease_departure(before, s0, inserted, 1e3)
+    calm = R.ease_departure(before, s0, inserted, 1e3)
     np.testing.assert_allclose(calm.rotation, inserted.rotation, atol=1e-15)
 
 
@@ -448,8 +450,8 @@ def test_a_gap_s_floor_lifts_a_sinking_foot_straight_up_by_bending_the_knee():
     _, frames, position = forward_kinematics(b, stand)
     legs = legs_of(b, frames, position)
     assert len(legs) == 2
-    footing = C.Footing(tuple(legs), root_jump=0.0)
-    lifted = C.Floor.of_gap(Evaluator(b, floor), footing, stand, stand)(inserted)
+    footing = G.Footing(tuple(legs), root_jump=0.0)
+    lifted = R.Floor.of_gap(Evaluator(b, floor), footing, stand, stand)(inserted)
     depth = sole_depth(b, floor, lifted)  # (T, 2) m
     assert np.all(depth <= 1e-9) and np.all(depth[1:] >= -1e-6)  # on the floor, not above it
     np.testing.assert_array_equal(lifted.root_position, inserted.root_position)
@@ -462,11 +464,11 @@ def test_a_gap_s_floor_lifts_a_sinking_foot_straight_up_by_bending_the_knee():
     np.testing.assert_allclose(p1[:, feet, 2] - p0[:, feet, 2], np.repeat(drop[:, None], 2, axis=1), atol=1e-6)
     np.testing.assert_allclose(np.abs(np.sum(q1[:, feet] * q0[:, feet], axis=-1)), 1.0, atol=1e-9)  # feet as turned
     # lifted part of the way: the rest of the depth stays
-    np.testing.assert_allclose(sole_depth(b, floor, C.Floor.of_gap(Evaluator(b, floor), footing, stand, stand)(
+    np.testing.assert_allclose(sole_depth(b, floor, R.Floor.of_gap(Evaluator(b, floor), footing, stand, stand)(
         inserted, strength=0.25)).max(axis=1), 0.75 * drop, atol=1e-6)
     # a gap whose end sinks is held only to that depth
     low = Motion(stand.dt, stand.root_position - [0.0, 0.0, 0.014], stand.rotation)
-    floor_of_gap = C.Floor.of_gap(Evaluator(b, floor), footing, low, stand)
+    floor_of_gap = R.Floor.of_gap(Evaluator(b, floor), footing, low, stand)
     np.testing.assert_allclose(floor_of_gap.allowed, 0.014, atol=1e-9)
     np.testing.assert_allclose(sole_depth(b, floor, floor_of_gap(inserted)).max(axis=1), np.minimum(drop, 0.014),
                                atol=1e-6)
@@ -489,19 +491,24 @@ def _standing_with_bent_knees(b):
     return stand, tuple(legs_of(b, frames, position)), floor
 
 
+def _stepping(b, legs, before, s0, s1, floor=ContactModel(), landing=None, after=None, rising=None):
+    """A gap's stepping from its ends alone (no touchdown or take-off of the capture's)."""
+    from assimilate.engine.stages import steps
+    return steps.Stepping.of(steps.GapEnds.of(b, legs, before, s0, s1, floor, after, rising), landing)
+
+
 def test_feet_that_must_move_between_a_gap_s_ends_step_there_one_at_a_time():
     from assimilate.engine.kinematics import forward_kinematics
     from assimilate.engine.stages import steps
     b = body()
     stand, legs, floor = _standing_with_bent_knees(b)
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)  # the same stance 30 cm on
-    stepping = steps.Stepping.of_gap(b, legs, stand, stand, ahead)
+    stepping = _stepping(b, legs, stand, stand, ahead)
     assert stepping.moves.tolist() == [True, True] and len(stepping.orders()) == 2
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))  # both feet slide along with the root
     count = 29
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead,
-                      [steps.Variant(order) for order in stepping.orders()])
+    chains = stepping(steps.stretched(stand, glide, ahead, count), [steps.Variant(order) for order in stepping.orders()])
     assert chains.root_position.shape == (2, count, 3)
     feet = [leg.foot for leg in legs]
     _, _, start = forward_kinematics(b, stand)
@@ -537,15 +544,14 @@ def test_feet_that_must_go_far_take_as_many_steps_as_keep_them_within_a_stride_o
     b = body()
     stand, legs, _ = _standing_with_bent_knees(b)
     side = Motion(stand.dt, stand.root_position + [1.0, 0.0, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, stand, stand, side)
-    allowed = steps.STEP_SPREAD * stepping.length.mean()
+    stepping = _stepping(b, legs, stand, stand, side)
+    allowed = steps.STEP_SPREAD * stepping.ends.length.mean()
     assert all(steps.widest(stepping.ankle, order) > allowed for order in ([0, 1], [1, 0]))
     assert stepping.most_steps() == 2 and stepping.orders() and all(
         order == order[:2] * 2 and steps.widest(stepping.ankle, order) <= allowed for order in stepping.orders())
     glide = join(*(Motion(stand.dt, stand.root_position + [1.0 * f, 0.0, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    chains = stepping(stand, steps.stretched(stand, glide, side, 59), side,
-                      [steps.Variant(order) for order in stepping.orders()])
+    chains = stepping(steps.stretched(stand, glide, side, 59), [steps.Variant(order) for order in stepping.orders()])
     feet = [leg.foot for leg in legs]
     for order, root, rotation in zip(stepping.orders(), chains.root_position, chains.rotation):
         _, _, position = forward_kinematics(b, Motion(stand.dt, root, rotation))
@@ -565,13 +571,12 @@ def test_feet_that_must_go_far_take_as_many_steps_as_keep_them_within_a_stride_o
 def test_a_foot_in_the_air_at_s0_steps_down_onto_the_floor_on_its_way():
     # a foot mid-swing at s0 is not a foothold: halfway to s1's, it would stand in the air
     from assimilate.engine.kinematics import forward_kinematics
-    from assimilate.engine.stages import steps
     b = body()
     stand, legs, _ = _standing_with_bent_knees(b)
     leg = legs[0]
     swinging = with_rotation(stand, leg.calf, [0.9, 0.0, 0.0])  # its knee bent: the foot up and tilted
     side = Motion(stand.dt, stand.root_position + [1.0, 0.0, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, swinging, swinging, side)
+    stepping = _stepping(b, legs, swinging, swinging, side)
     quat, _, position = forward_kinematics(b, join(swinging, side))
     assert position[0, leg.foot, 2] > position[1, leg.foot, 2] + 0.05 and stepping.most_steps() == 2
     ankles, feet = stepping.footholds(0, 2)
@@ -590,14 +595,14 @@ def test_a_stepping_chain_can_go_on_as_it_came_into_s0():
     came = np.array([0.0, 0.04, 0.0])  # m per state: 1.2 m/s
     before = Motion(stand.dt, stand.root_position - came, stand.rotation)
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
-    np.testing.assert_allclose(stepping.root_step, came)
-    np.testing.assert_allclose(stepping.ankle_step, np.tile(came, (2, 1)), atol=1e-12)  # feet carried along
+    stepping = _stepping(b, legs, before, stand, ahead)
+    np.testing.assert_allclose(stepping.came.root, came)
+    np.testing.assert_allclose(stepping.came.ankle, np.tile(came, (2, 1)), atol=1e-12)  # feet carried along
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     count = 29
     order = stepping.orders()[0]
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, count), ahead, [steps.Variant(order, 0), steps.Variant(order, 5)])
+    chains = stepping(steps.stretched(stand, glide, ahead, count), [steps.Variant(order, 0), steps.Variant(order, 5)])
     first = chains.root_position[:, 0] - stand.root_position[0]
     assert np.linalg.norm(first[0]) < 1e-3  # no horizon: from rest
     np.testing.assert_allclose(first[1], came, atol=1e-12)  # horizon 5: one step on, as it came
@@ -616,12 +621,12 @@ def test_a_stepping_chain_turns_every_joint_on_as_it_came_into_s0():
     came = np.array([0.05, 0.0, 0.0])  # rad per state into s0
     before = with_rotation(stand, arm, -came)
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
-    np.testing.assert_allclose(stepping.turn_step[arm], came, atol=1e-12)
+    stepping = _stepping(b, legs, before, stand, ahead)
+    np.testing.assert_allclose(stepping.came.turn[arm], came, atol=1e-12)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))  # the arm held where s0 has it
     order = stepping.orders()[0]
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(order, 0), steps.Variant(order, 5)])
+    chains = stepping(steps.stretched(stand, glide, ahead, 29), [steps.Variant(order, 0), steps.Variant(order, 5)])
     turned = quat_to_rotvec(quat_multiply(quat_conjugate(stand.rotation[0, arm]), chains.rotation[:, :, arm]))
     np.testing.assert_allclose(turned[0], 0.0, atol=1e-12)      # no horizon: as the glide has it
     np.testing.assert_allclose(turned[1, 0], came, atol=1e-12)  # horizon 5: one step on, as it came
@@ -641,13 +646,12 @@ def test_a_stepping_chain_reaches_s1_moving_as_the_root_goes_on_from_there():
     after = Motion(stand.dt, ahead.root_position + onward, ahead.rotation)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    order = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor).orders()[0]
+    order = _stepping(b, legs, stand, stand, ahead, floor).orders()[0]
     variants = [steps.Variant(order, 0), steps.Variant(order, 5)]
-    held = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)(stand, steps.stretched(stand, glide, ahead, 29),
-                                                                       ahead, variants)
-    going = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor, after=after)
-    np.testing.assert_allclose(going.root_onward, onward, atol=1e-12)
-    chains = going(stand, steps.stretched(stand, glide, ahead, 29), ahead, variants)
+    held = _stepping(b, legs, stand, stand, ahead, floor)(steps.stretched(stand, glide, ahead, 29), variants)
+    going = _stepping(b, legs, stand, stand, ahead, floor, after=after)
+    np.testing.assert_allclose(going.ends.onward.root, onward, atol=1e-12)
+    chains = going(steps.stretched(stand, glide, ahead, 29), variants)
     np.testing.assert_allclose(chains.root_position[0], held.root_position[0], atol=1e-12)  # no horizon: as before
     np.testing.assert_allclose(chains.root_position[1, 0], held.root_position[1, 0], atol=5e-4)  # leaving s0 as before
     last = ahead.root_position[0] - chains.root_position[:, -1]
@@ -676,24 +680,23 @@ def test_a_stepping_chain_reaches_a_moving_s1_as_its_joints_and_a_foot_in_the_ai
     rotation[:, thigh] = rotvec_to_quat(np.array([-0.45, 0.0, 0.0]))  # ... and so does the leg
     after = Motion(stand.dt, ahead.root_position + [0.0, 0.04, 0.0], rotation)
     rising = np.array([leg.side == 1 for leg in legs])
-    going = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor, after=after, rising=rising)
-    np.testing.assert_allclose(going.turn_onward[arm], [0.05, 0.0, 0.0], atol=1e-9)
+    going = _stepping(b, legs, stand, stand, ahead, floor, after=after, rising=rising)
+    np.testing.assert_allclose(going.ends.onward.turn[arm], [0.05, 0.0, 0.0], atol=1e-9)
     order = going.orders()[0]
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], slerp(stand.rotation, swung, f))
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    chains = going(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(order, 0),
+    chains = going(steps.stretched(stand, glide, ahead, 29), [steps.Variant(order, 0),
                                                                              steps.Variant(order, 5)])
-    held = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)(stand, steps.stretched(stand, glide, ahead, 29),
-                                                                       ahead, [steps.Variant(order, 0)])
+    held = _stepping(b, legs, stand, stand, ahead, floor)(steps.stretched(stand, glide, ahead, 29), [steps.Variant(order, 0)])
     np.testing.assert_allclose(chains.rotation[0], held.rotation[0], atol=1e-12)  # no horizon: as before
     last = quat_to_rotvec(quat_multiply(quat_conjugate(chains.rotation[1, -1, arm]), ahead.rotation[0, arm]))
-    np.testing.assert_allclose(last, going.turn_onward[arm], atol=1e-9)  # horizon 5: into s1 as the arm goes on
+    np.testing.assert_allclose(last, going.ends.onward.turn[arm], atol=1e-9)  # horizon 5: into s1 as the arm goes on
     leg = next(leg for leg in legs if leg.side == 1)
     _, _, position = forward_kinematics(b, join(Motion(stand.dt, chains.root_position[1], chains.rotation[1]), ahead))
     step_in = position[-1, leg.foot] - position[-2, leg.foot]
     index = legs.index(leg)
-    assert np.linalg.norm(going.ankle_onward[index]) > 0.01  # the foot goes on from s1 ...
-    np.testing.assert_allclose(step_in, going.ankle_onward[index], atol=2e-3)  # ... and reaches it so
+    assert np.linalg.norm(going.ends.onward.ankle[index]) > 0.01  # the foot goes on from s1 ...
+    np.testing.assert_allclose(step_in, going.ends.onward.ankle[index], atol=2e-3)  # ... and reaches it so
     _, _, position = forward_kinematics(b, join(Motion(stand.dt, held.root_position[0], held.rotation[0]), ahead))
     assert np.linalg.norm(position[-1, leg.foot] - position[-2, leg.foot]) < 0.2 * np.linalg.norm(step_in)
 
@@ -712,11 +715,11 @@ def test_a_stepping_root_leaves_s0_s_height_smoothly_where_a_straight_leg_makes_
     came = np.array([0.0, 0.04, 0.0])
     before = Motion(stand.dt, stand.root_position - came, stand.rotation)
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead)
-    assert np.all(stepping.reach > 0.999)
+    stepping = _stepping(b, legs, before, stand, ahead)
+    assert np.all(stepping.ends.reach > 0.999)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(stepping.orders()[0], 5)])
+    chain = stepping(steps.stretched(stand, glide, ahead, 29), [steps.Variant(stepping.orders()[0], 5)])
     height = np.concatenate(([0.0], chain.root_position[0, :, 2] - stand.root_position[0, 2], [0.0]))
     assert height.min() < -0.003  # it comes down a few millimetres or more ...
     assert -height[1] < 0.01 * -height.min() and -height[-2] < 0.01 * -height.min()  # ... not at once
@@ -740,11 +743,11 @@ def test_a_foot_that_comes_into_s0_flattening_stops_rolling_where_it_is_flat():
     down = np.array([0.05, 0.0, 0.0]) * (1.0 if tip([0.05, 0.0, 0.0]) < soles[2, 2] else -1.0)
     before = with_rotation(stand, leg.foot, -down)  # toes up a state before: flattening into s0
     ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], stand.rotation)
-    stepping = steps.Stepping.of_gap(b, legs, before, stand, ahead, floor)
+    stepping = _stepping(b, legs, before, stand, ahead, floor)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     order = [leg.side] + [other.side for other in legs if other is not leg]
-    chain = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead, [steps.Variant(order[::-1], 5)])
+    chain = stepping(steps.stretched(stand, glide, ahead, 29), [steps.Variant(order[::-1], 5)])
     quat, _, position = forward_kinematics(b, Motion(stand.dt, chain.root_position[0], chain.rotation[0]))
     held = foot_soles(b, leg, position[:, leg.foot], quat[:, leg.foot], chain.rotation[0, :, leg.toes])
     assert tip(3 * down) < soles[2, 2] - 0.01  # carried on unchecked, the tip would sink a centimetre
@@ -778,11 +781,11 @@ def test_a_landing_foot_flattens_down_to_the_floor_even_where_both_ends_have_its
     came = pace * up  # rad per state: flattening into s0
     before = with_rotation(stand, leg.foot, up + came)
     ahead = Motion(stand.dt, heel_down.root_position + [0.0, 0.3, 0.0], heel_down.rotation)  # toes up there too
-    stepping = steps.Stepping.of_gap(b, legs, before, heel_down, ahead, floor)
+    stepping = _stepping(b, legs, before, heel_down, ahead, floor)
     glide = join(*(Motion(stand.dt, heel_down.root_position + [0.0, 0.3 * f, 0.0], heel_down.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     order = [other.side for other in legs if other is not leg] + [leg.side]  # it stays down first
-    chain = stepping(heel_down, steps.stretched(heel_down, glide, ahead, 29), ahead, [steps.Variant(order, 5)])
+    chain = stepping(steps.stretched(heel_down, glide, ahead, 29), [steps.Variant(order, 5)])
     world, _, origin = forward_kinematics(b, Motion(stand.dt, chain.root_position[0], chain.rotation[0]))
     held = foot_soles(b, leg, origin[:, leg.foot], world[:, leg.foot], chain.rotation[0, :, leg.toes])
     assert held[:, 2, 2].min() < soles[2, 2] - 0.01  # it flattens (held to the ends' heights: not at all) ...
@@ -815,13 +818,13 @@ def test_a_foot_in_the_air_at_s0_is_taken_over_by_the_leg_ik_gradually():
     from assimilate.engine.rotations import quat_to_rotvec
     from assimilate.engine.stages import steps
     b, stand, legs, floor, leg, knee, before, s0, ahead, glide = _a_foot_landing_at_s0()
-    at_once = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor)
-    landing = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
+    at_once = _stepping(b, legs, before, s0, ahead, floor)
+    landing = _stepping(b, legs, before, s0, ahead, floor, landing=[True, False])
     assert len(landing.variants(29)) == 3 * len(at_once.variants(29)) // 2  # carried on: at once, or gradually
     order = [leg.side] + [other.side for other in legs if other is not leg]
     stretched = steps.stretched(s0, glide, ahead, 29)
-    chains = landing(s0, stretched, ahead, [steps.Variant(order, 5, 0), steps.Variant(order, 5, 5)])
-    np.testing.assert_allclose(chains.rotation[0], at_once(s0, stretched, ahead, [steps.Variant(order, 5)]).rotation[0],
+    chains = landing(stretched, [steps.Variant(order, 5, 0), steps.Variant(order, 5, 5)])
+    np.testing.assert_allclose(chains.rotation[0], at_once(stretched, [steps.Variant(order, 5)]).rotation[0],
                                atol=1e-12)  # taken over at once: as without a landing foot
 
     def knee_change(rotation):  # rad per state: how the knee's turn changes at s0
@@ -844,10 +847,11 @@ def test_a_foot_in_the_air_at_s0_can_come_down_where_the_capture_brings_it_down(
     from assimilate.engine.stages import steps
     b, stand, legs, floor, leg, knee, before, s0, ahead, glide = _a_foot_landing_at_s0()
     coming = join(*(with_rotation(stand, leg.calf, f * knee) for f in (2.2, 1.5, 1.0, 1.0)))  # then down, flat
-    stepping = steps.Stepping.of_gap(b, legs, before, s0, ahead, floor, landing=[True, False])
+    stepping = _stepping(b, legs, before, s0, ahead, floor, landing=[True, False])
     flat = np.array([[False, True], [False, True], [True, True], [True, True]])  # (k, L)
-    assert stepping.landed(coming, np.zeros_like(flat) | [False, True]) is None  # it never comes down flat
-    landed = stepping.landed(coming, flat)
+    never = steps.touchdowns(b, legs, coming, np.zeros_like(flat) | [False, True])
+    assert steps.Stepping.of(stepping.ends, stepping.landing, never) is None  # it never comes down flat
+    landed = steps.Stepping.of(stepping.ends, stepping.landing, steps.touchdowns(b, legs, coming, flat))
     assert landed.captured_states() == 3 and not landed.landing.any()
     quat, _, position = forward_kinematics(b, coming)
     np.testing.assert_allclose(landed.ankle[0, 0], position[2, leg.foot], atol=1e-12)  # its foothold: flat
@@ -855,14 +859,14 @@ def test_a_foot_in_the_air_at_s0_can_come_down_where_the_capture_brings_it_down(
     order = [leg.side] + [other.side for other in legs if other is not leg]
     count = 29
     assert landed.double_support(count, order) >= landed.captured_states()
-    chains = landed(s0, steps.stretched(s0, glide, ahead, count), ahead, [steps.Variant(order, 5)])
+    chains = landed(steps.stretched(s0, glide, ahead, count), [steps.Variant(order, 5)])
     _, _, chain = forward_kinematics(b, Motion(stand.dt, chains.root_position[0], chains.rotation[0]))
     ankle = chain[:, leg.foot]
     np.testing.assert_allclose(ankle[:3], position[:3, leg.foot], atol=1e-6)  # down as the capture comes down
     lifts = np.flatnonzero(np.linalg.norm(ankle - position[2, leg.foot], axis=-1) > 1e-6)
     assert lifts[lifts > 2].min() >= landed.double_support(count, order)  # and stands there until it steps
     # carried on as it came (the foot's and the knee's pace at s0), it lands further on
-    carried = stepping(s0, steps.stretched(s0, glide, ahead, count), ahead, [steps.Variant(order, 5, 5)])
+    carried = stepping(steps.stretched(s0, glide, ahead, count), [steps.Variant(order, 5, 5)])
     _, _, free = forward_kinematics(b, Motion(stand.dt, carried.root_position[0], carried.rotation[0]))
     assert np.linalg.norm(free[5, leg.foot] - position[2, leg.foot]) > 0.01
 
@@ -879,23 +883,55 @@ def test_a_foot_in_the_air_at_s1_can_leave_the_floor_as_the_capture_lifts_it():
                      for f in (1.0, 1.0, 1.5, 2.2)))  # the capture before s1: standing, then going up
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    stepping = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)
+    stepping = _stepping(b, legs, stand, stand, ahead, floor)
     planted = np.ones((5, 2, 3), bool)
     planted[2:, 0] = [[False, True, True], [False, False, False], [False, False, False]]  # heel off, then up
-    assert stepping.lifted(lifting, np.ones((5, 2, 3), bool)) is None  # no foot in the air at s1
-    lifted = stepping.lifted(lifting, planted)
+    assert steps.Takeoff.of(b, legs, lifting, np.ones((5, 2, 3), bool)) is None  # no foot in the air at s1
+    lifted = steps.Stepping.of(stepping.ends, takeoff=steps.Takeoff.of(b, legs, lifting, planted))
     assert lifted.captured_states() == 1  # it last stands (on its ball) at the lead-up's third state
     quat, _, position = forward_kinematics(b, lifting)
     np.testing.assert_allclose(lifted.ankle[1, 0], position[2, leg.foot], atol=1e-12)  # its foothold: where it last stood
     np.testing.assert_allclose(lifted.ankle[:, 1], stepping.ankle[:, 1], atol=1e-12)  # the other foot's: as they were
     order = [leg.side] + [other.side for other in legs if other is not leg]
     count = 29
-    chains = lifted(stand, steps.stretched(stand, glide, ahead, count), ahead, [steps.Variant(order)])
+    chains = lifted(steps.stretched(stand, glide, ahead, count), [steps.Variant(order)])
     _, _, chain = forward_kinematics(b, Motion(stand.dt, chains.root_position[0], chains.rotation[0]))
     np.testing.assert_allclose(chain[-1, leg.foot], position[3, leg.foot], atol=1e-6)  # up as the capture goes up
     standing = np.linalg.norm(chain[:, leg.foot] - position[2, leg.foot], axis=-1) < 1e-6
     assert standing[count - lifted.double_support(count, order):count - 1].all()  # from its step on
     assert not standing[0]  # it steps there from s0's foothold
+
+
+def test_a_stepping_is_built_once_from_the_capture_s_touchdown_and_take_off_together():
+    from assimilate.engine.kinematics import forward_kinematics
+    from assimilate.engine.stages import steps
+    b, stand, legs, floor, leg, knee, before, s0, _, _ = _a_foot_landing_at_s0()
+    ahead = Motion(stand.dt, stand.root_position + [0.0, 0.3, 0.0], s0.rotation)  # s1: the left foot up too
+    coming = join(*(with_rotation(stand, leg.calf, f * knee) for f in (2.2, 1.5, 1.0, 1.0)))  # down, flat at the third
+    flat = np.array([[False, True], [False, True], [True, True], [True, True]])
+    lifting = join(*(Motion(stand.dt, ahead.root_position, with_rotation(stand, leg.calf, f * knee).rotation)
+                     for f in (1.0, 1.0, 1.5, 2.2)))  # it last stands at the second
+    planted = np.ones((5, 2, 3), bool)
+    planted[2:, 0] = False
+    ends = steps.GapEnds.of(b, legs, before, s0, ahead, floor, rising=[True, False])
+    touchdown, takeoff = steps.touchdowns(b, legs, coming, flat), steps.Takeoff.of(b, legs, lifting, planted)
+    both = steps.Stepping.of(ends, [True, False], touchdown, takeoff)
+    _, _, down = forward_kinematics(b, coming)
+    _, _, up = forward_kinematics(b, lifting)
+    np.testing.assert_allclose(both.ankle[:, 0], [down[2, leg.foot], up[1, leg.foot]], atol=1e-12)
+    np.testing.assert_allclose(both.ankle[:, 1], ends.ankle[:, 1], atol=1e-12)  # the other foot's: as they were
+    assert not both.landing.any() and not both.rising.any() and both.captured_states() == 3
+    assert not both.came.ankle[0].any() and not both.came.turn[leg.calf].any()  # it comes down and stands
+    np.testing.assert_array_equal(ends.came.turn[leg.calf] != 0, [True, False, False])  # the ends keep theirs
+    # each alone as if the other were not used
+    landed, lifted = steps.Stepping.of(ends, [True, False], touchdown), steps.Stepping.of(ends, takeoff=takeoff)
+    np.testing.assert_array_equal(landed.ankle[0], both.ankle[0])
+    np.testing.assert_array_equal(lifted.ankle[1], both.ankle[1])
+    assert landed.rising[0] and lifted.ankle[0, 0].tolist() == ends.ankle[0, 0].tolist()
+    # a touchdown no foot in the air at s0 needs, or that a landing foot never makes, is no stepping
+    assert steps.Stepping.of(ends, [False, False], touchdown, takeoff) is None
+    never = steps.touchdowns(b, legs, coming, np.zeros_like(flat))
+    assert steps.Stepping.of(ends, [True, False], never, takeoff) is None
 
 
 def test_a_stepping_chain_keeps_a_knee_no_further_past_straight_than_the_gap_s_ends():
@@ -914,9 +950,8 @@ def test_a_stepping_chain_keeps_a_knee_no_further_past_straight_than_the_gap_s_e
         past = with_rotation(past, leg.calf, -2.5 * quat_to_rotvec(stand.rotation[0, leg.calf]))
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], past.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    stepping = steps.Stepping.of_gap(b, legs, stand, stand, ahead, floor)
-    chains = stepping(stand, steps.stretched(stand, glide, ahead, 29), ahead,
-                      [steps.Variant(order) for order in stepping.orders()])
+    stepping = _stepping(b, legs, stand, stand, ahead, floor)
+    chains = stepping(steps.stretched(stand, glide, ahead, 29), [steps.Variant(order) for order in stepping.orders()])
     _, _, start = forward_kinematics(b, stand)
     _, _, end = forward_kinematics(b, ahead)
     for root, rotation in zip(chains.root_position, chains.rotation):
@@ -937,7 +972,7 @@ def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
     glide = join(*(Motion(stand.dt, stand.root_position + [0.0, 0.3 * f, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
     evaluator = Evaluator(b, floor)
-    footing = C.Footing(legs, root_jump=0.0)
+    footing = G.Footing(legs, root_jump=0.0)
 
     def support(states):  # planted feet at each of s0 ... s1, and the RMS residual force there
         dyn = evaluator.dynamics(join(stand, stand, states, ahead, ahead))
@@ -946,13 +981,14 @@ def test_a_gap_whose_feet_glide_steps_where_the_floor_then_bears_the_body():
 
     gliding, held = support(glide)
     assert not gliding[1:-1].any() and held > 100.0  # nothing planted: the residual holds the body up
-    stepped = C.step_in_turn(evaluator, footing, stand, stand, glide, ahead, ahead, 1e6, np.inf)
+    gap = G.Gap(evaluator, stand, stand, ahead, ahead, 1e6, footing=footing)
+    stepped = R.stepped(gap, gap.chain(glide)).states
     assert stepped.state_count > glide.state_count  # two steps take longer than the glide
     planted, borne = support(stepped)
-    assert np.all(planted.any(axis=1)) and borne <= C.STEP_SUPPORT * held
-    # feet that need not move do not step: the chain stays as it is
-    still_chain = join(*(take(stand, 0) for _ in range(4)))
-    assert C.step_in_turn(evaluator, footing, stand, stand, still_chain, stand, stand, 1e6, np.inf) is still_chain
+    assert np.all(planted.any(axis=1)) and borne <= G.STEP_SUPPORT * held
+    # feet that need not move do not step: no stepping chain
+    still = G.Gap(evaluator, stand, stand, stand, stand, 1e6, footing=footing)
+    assert R.stepped(still, still.chain(join(*(take(stand, 0) for _ in range(4))))) is None
 
 
 def test_where_the_fewest_steps_would_crouch_too_low_each_foot_takes_one_more(monkeypatch):
@@ -967,28 +1003,29 @@ def test_where_the_fewest_steps_would_crouch_too_low_each_foot_takes_one_more(mo
     side = Motion(stand.dt, stand.root_position + [0.5, 0.0, 0.0], stand.rotation)
     glide = join(*(Motion(stand.dt, stand.root_position + [0.5 * f, 0.0, 0.0], stand.rotation)
                    for f in np.linspace(0, 1, 9)[1:-1]))
-    stepping = steps.Stepping.of_gap(b, legs, stand, stand, side)
+    stepping = _stepping(b, legs, stand, stand, side)
     assert stepping.most_steps() == 1 and stepping.most_steps(1) == 2
     assert all(order == order[:2] * 2 for order in stepping.orders(1))
     for fewest, more in zip(stepping.orders(), stepping.orders(1)):  # the same foot first, a narrower stance
         assert more[0] == fewest[0] and steps.widest(stepping.ankle, more) < steps.widest(stepping.ankle, fewest)
     crouch = 0.02  # of a leg: tighter than the default, so that one step each crouches too low here
-    monkeypatch.setattr(C, "STEP_CROUCH", crouch)
+    monkeypatch.setattr(G, "STEP_CROUCH", crouch)
     top = float(stand.root_position[0, 2])
-    footing = C.Footing(legs, root_jump=0.0, lowest_root=top)
+    footing = G.Footing(legs, root_jump=0.0, lowest_root=top)
     evaluator = Evaluator(b, floor)
-    one_each = stepping(stand, steps.stretched(stand, glide, side, 26), side, stepping.variants(26))
-    assert np.all(top - one_each.root_position[..., 2].min(axis=-1) > crouch * stepping.length.mean())
-    stepped = C.step_in_turn(evaluator, footing, stand, stand, glide, side, side, 1e6, np.inf)
-    assert stepped is not glide
-    assert top - stepped.root_position[:, 2].min() <= crouch * stepping.length.mean()
+    one_each = stepping(steps.stretched(stand, glide, side, 26), stepping.variants(26))
+    assert np.all(top - one_each.root_position[..., 2].min(axis=-1) > crouch * stepping.ends.length.mean())
+    gap = G.Gap(evaluator, stand, stand, side, side, 1e6, footing=footing)
+    stepped = R.stepped(gap, gap.chain(glide)).states
+    assert top - stepped.root_position[:, 2].min() <= crouch * stepping.ends.length.mean()
     _, _, position = forward_kinematics(b, stepped)
     for leg in legs:  # two steps each: the ankle leaves the floor twice
         lifted = position[:, leg.foot, 2] > position[0, leg.foot, 2] + 0.01
         assert np.count_nonzero(np.diff(lifted.astype(int)) == 1) == 2
     # where they do not, the fewest steps are kept
-    monkeypatch.setattr(C, "STEP_CROUCH", 0.05)
-    fewest = C.step_in_turn(evaluator, footing, stand, stand, glide, side, side, 1e6, np.inf)
+    monkeypatch.setattr(G, "STEP_CROUCH", 0.05)
+    gap = G.Gap(evaluator, stand, stand, side, side, 1e6, footing=footing)
+    fewest = R.stepped(gap, gap.chain(glide)).states
     _, _, position = forward_kinematics(b, fewest)
     lifted = position[:, legs[0].foot, 2] > position[0, legs[0].foot, 2] + 0.01
     assert np.count_nonzero(np.diff(lifted.astype(int)) == 1) == 1
@@ -1018,14 +1055,14 @@ def test_settling_lets_the_root_s_height_go_on_as_it_came_into_s0_and_fade_out()
     inserted = Motion(s0.dt, np.repeat(s0.root_position, 6, axis=0) - drop[:, None] * [0.0, 0.0, 1.0],
                       np.repeat(s0.rotation, 6, axis=0))
     evaluator = Evaluator(b, FLOOR)
-    settled = C.Floor.of_gap(evaluator, C.Footing((), root_jump=0.0), s0, s0).settle(before, s0, inserted)
+    settled = R.Floor.of_gap(evaluator, G.Footing((), root_jump=0.0), s0, s0).settle(before, s0, inserted)
     z = settled.root_position[:, 2] - s0.root_position[0, 2]
     assert z[0] == pytest.approx(0.01, abs=1e-12)  # the first state goes on as the root came
     assert abs(z[-1] + drop[-1]) < 0.1 * drop[-1]  # the last is nearly where the chain had it
     np.testing.assert_array_equal(settled.rotation, inserted.rotation)
     np.testing.assert_array_equal(settled.root_position[:, :2], inserted.root_position[:, :2])
     # a change of pace (here 0.04 m a state, 1.2 m/s) within 0.9 of the source's own is left as it is
-    calm = C.Floor.of_gap(evaluator, C.Footing((), root_jump=2.0), s0, s0).settle(before, s0, inserted)
+    calm = R.Floor.of_gap(evaluator, G.Footing((), root_jump=2.0), s0, s0).settle(before, s0, inserted)
     np.testing.assert_allclose(calm.root_position, inserted.root_position, atol=1e-12)
 
 

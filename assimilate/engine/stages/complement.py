@@ -1,5 +1,8 @@
 """Stage 2, complement: insert states into a gap (s0, s1) until every transition is natural.
 
+:func:`complement` searches, refines, then applies each repair of :mod:`.repairs`, keeping the
+best candidate of each that the gap's rules admit (:class:`~.gap.Admissibility`).
+
 The search (the paper's A*-style procedure, made exact):
 
 - A node is a chain s0, x_1, ..., x_k of inserted states. A transition costs ``1 + g / tau``:
@@ -29,20 +32,6 @@ The search (the paper's A*-style procedure, made exact):
 Steepest descent then refines the states found (:func:`refine`): block coordinates (one state
 at a time), batched forward-difference gradients of the chain's total g over the parameters that
 carry its gradient (the root's, and the few segments a screening picks), a batched line search.
-
-Then a chain that turns a segment abruptly where it leaves s0 (a swinging leg at S** sent
-straight towards G's pose) is eased out of it (:func:`ease_departure`, inertialization): the
-segment goes on as it came and turns over the gap instead, as far as that keeps the chain
-natural.
-
-Then, where the chain has states that no foot bears (feet gliding from s0's footholds to s1's
-together), the feet step there one at a time (:func:`step_in_turn`, :mod:`.steps`), the chain
-taking longer, as far as it still leaves s0 and reaches s1 as smoothly.
-
-Last, a foot the chain pushes into the floor (the successors move the root and the joints towards
-s1 regardless of it) is lifted straight up by the leg IK, no deeper than the gap's ends
-(:class:`Floor`), with the root's height as it is or eased out of s0 as segments are, as far as
-the chain still leaves s0 and reaches s1 as smoothly and costs at most a tenth more.
 """
 from __future__ import annotations
 
@@ -51,20 +40,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..body import GRAVITY, Body
-from ..costs import transition_costs
 from ..errors import StageError
-from ..kinematics import forward_kinematics
 from ..motion import Motion
 from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
-from .legs import legs_of, lift_feet, sole_depth
+from .gap import MAX_INSERTED, Admissibility, Gap, chain_figures
+from .repairs import REPAIRS
 from .states import batch, interpolate, join, slerp, take
-from .steps import STEP_STRETCHES, Stepping, stretched
-from .transitions import Evaluator, velocity_jumps
+from .transitions import Evaluator
 
 DEFAULT_BUDGET = 400
 TOP_JOINTS = 2
-MAX_INSERTED = 90
 BEAM = 256
 SEARCH_WEIGHT = 3.0  # weighted A*: within 3x of the optimal path cost, and fast on running starts
 PROBE_STEPS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 90)
@@ -72,15 +57,6 @@ PROBE_BATCHES = (6, 4, 3)  # PROBE_STEPS in batches of similar lengths, shortest
 REFINE_SCREEN = 0.99       # refine the segments carrying this share of the gradient's squared norm
 REFINE_STEPS = tuple(np.geomspace(3e-4, 0.1, 8))  # line search, m / rad along the unit direction
 REFINE_MIN_GAIN = 0.01     # stop sweeping when a sweep lowers the chain's g by less than this fraction
-EASE_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of the offsets that ease a chain out of s0, strongest first
-EASE_MARGIN = 0.9          # easing aims a segment's velocity change at s0 at this share of the limit
-FLOOR_STRENGTHS = (1.0, 0.75, 0.5, 0.25)  # of a sinking foot's lift out of the floor, strongest first
-FLOOR_EFFORT = 1.1         # a chain lifted out of the floor may cost this many times its g (last transition, all)
-STEP_SUPPORT = 0.5         # a stepping chain is kept where its RMS residual force is at most this share of the glide's
-STEP_DEPTH = 0.005         # m: how much deeper than the chain a stepping chain's soles may go (capture scatter)
-STEP_CROUCH = 0.05         # of a leg's length: how much lower a stepping chain's root may go than the source's ever does
-STEP_RESIDUAL_BAND = 0.05  # of the body's weight: stepping chains whose residuals are this close count as alike
-FOOTING_STATES = 256       # the source's knees are read from this many states spread over it
 PACE_FLOOR = 1e-3          # m or rad per state: a source that moves a joint less never moves it
 
 
@@ -159,70 +135,6 @@ class Pace:
         relative = quat_multiply(quat_conjugate(a.rotation[..., 0, :, :]), b.rotation[..., 0, :, :])
         angle = np.linalg.norm(quat_to_rotvec(relative), axis=-1)[..., self.moving] / self.joint[self.moving]
         return np.maximum(np.ceil(np.maximum(root, angle.max(axis=-1, initial=0.0)) - 1e-9), 1.0)
-
-
-@dataclass(frozen=True)
-class Footing:
-    """What keeps inserted states' feet on the floor, taken from the source: its legs (which way
-    each knee bends, :func:`~.legs.legs_of`), how abruptly its root's height changes pace (95th
-    percentile of the change of its vertical velocity at a state, m/s) and how low its root ever
-    goes (m, world z: a stepping chain crouches no lower, :func:`step_in_turn`)."""
-
-    legs: tuple
-    root_jump: float
-    lowest_root: float = -np.inf
-
-    @classmethod
-    def of(cls, body: Body, source: Motion) -> "Footing":
-        """From the source ``(T)`` (its knees from at most :data:`FOOTING_STATES` states spread over it)."""
-        climb = np.diff(source.root_position[:, 2]) / source.dt
-        jump = float(np.percentile(np.abs(np.diff(climb)), 95)) if len(climb) > 1 else 0.0
-        spread = np.unique(np.linspace(0, source.state_count - 1, FOOTING_STATES).astype(int))
-        _, frames, position = forward_kinematics(body, take(source, spread))
-        return cls(tuple(legs_of(body, frames, position)), jump, float(source.root_position[:, 2].min()))
-
-
-@dataclass(frozen=True)
-class Floor:
-    """Keeps the feet of a gap's inserted states out of the floor: no foot deeper below its
-    planted height (:func:`~.legs.sole_depth`) than ``allowed`` ``(2,)`` m, the deeper of the gap's
-    two ends (0 where both are above it); a sinking foot is raised straight up by the leg IK
-    (:func:`~.legs.lift_feet`: the knee bends, the foot keeps its place and turn). The successors
-    move the root and the joints towards s1 regardless of the floor: 12_01's walk towards G 2 m
-    ahead sank a foot 2.3 cm into it, and the crouch-to-walk's, lowered towards the crouch at G,
-    12 cm, its root dropping at once at 0.9 m/s where the capture had it rising."""
-
-    evaluator: Evaluator
-    footing: Footing
-    allowed: np.ndarray
-
-    @classmethod
-    def of_gap(cls, evaluator: Evaluator, footing: Footing, s0: Motion, s1: Motion) -> "Floor":
-        ends = sole_depth(evaluator.body, evaluator.contact, join(s0, s1))  # (2 states, 2 feet)
-        return cls(evaluator, footing, np.maximum(ends.max(axis=0), 0.0))
-
-    def sinks(self, states: Motion) -> bool:
-        """Whether a foot of the states ``(T)`` is deeper than allowed."""
-        return bool(np.any(sole_depth(self.evaluator.body, self.evaluator.contact, states) > self.allowed))
-
-    def __call__(self, states: Motion, strength: float = 1.0) -> Motion:
-        """States ``(T)`` with every sinking foot lifted ``strength`` of the way out of the floor
-        (the same arrays when none sinks)."""
-        body, contact = self.evaluator.body, self.evaluator.contact
-        allowed = np.maximum(self.allowed, (1.0 - strength) * sole_depth(body, contact, states))
-        return lift_feet(body, list(self.footing.legs), contact, states, allowed)
-
-    def settle(self, before: Motion, s0: Motion, states: Motion) -> Motion:
-        """The states with the root's height eased out of s0 (as :func:`ease_departure` eases a
-        segment): where its vertical velocity changes at s0 by more than the source's
-        :attr:`Footing.root_jump`, the excess goes on as it came and fades out over the gap. A
-        stance leg then bends as the body lowers instead of all at once at s0."""
-        climb_in = s0.root_position[0, 2] - before.root_position[0, 2]
-        mismatch = climb_in - (states.root_position[0, 2] - s0.root_position[0, 2])  # m per state
-        excess = np.sign(mismatch) * max(abs(mismatch) - EASE_MARGIN * self.footing.root_jump * s0.dt, 0.0)
-        root = states.root_position.copy()
-        root[:, 2] += _fade(states.state_count) * excess
-        return Motion(states.dt, root, states.rotation)
 
 
 def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
@@ -384,47 +296,6 @@ def chain_cost(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motio
     return float(chain_figures(evaluator, before, s0, inserted, s1, after)[0].sum())
 
 
-def chain_figures(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion,
-                  after: Motion) -> tuple:
-    """``(g (k+1,), jumps (k+2,))`` of the chain s0 -> inserted ... -> s1 in context: each
-    transition's cost, and the largest change of joint angular velocity (rad/s,
-    :func:`~.transitions.velocity_jumps`) at s0, at each inserted state and at s1."""
-    chain = join(before, s0, inserted, s1, after) if inserted.state_count else join(before, s0, s1, after)
-    costs, jumps = evaluator.costs_and_jumps(chain)
-    return costs.g[0, 1:-1], jumps[0, 1:-1]
-
-
-def ease_departure(before: Motion, s0: Motion, inserted: Motion, jump_limit: float, strength: float = 1.0) -> Motion:
-    """The inserted states offset so that no segment's angular velocity changes at s0 by more than
-    ``jump_limit`` (rad/s; :data:`EASE_MARGIN` of it, as each segment's own rotation measures it), the offsets
-    fading out before s1: inertialization, as game engines blend one motion into the next.
-
-    A segment whose rotation step (about its own axes) changes at s0 by more than the limit has
-    the excess share of that change added to inserted state i (1..k) times
-    ``i (1 - (i - 1) / k)^3``: all of it at the first, none and flat at s1; so the chain leaves
-    s0 going on as it came, and turns towards s1 over the gap. ``strength`` scales the offsets (1:
-    as much as needed). The other segments and the root's position stay as they are."""
-    k = inserted.state_count
-    if not k:
-        return inserted
-
-    def step(a, b):
-        return quat_to_rotvec(quat_multiply(quat_conjugate(a), b))
-
-    mismatch = step(before.rotation[0], s0.rotation[0]) - step(s0.rotation[0], inserted.rotation[0])  # (B, 3)
-    change = np.linalg.norm(mismatch, axis=-1) / s0.dt  # rad/s
-    excess = np.clip(1.0 - EASE_MARGIN * jump_limit / np.maximum(change, 1e-12), 0.0, 1.0)  # (B,)
-    offset = _fade(k)[:, None, None] * (strength * excess[:, None] * mismatch)[None]
-    return Motion(inserted.dt, inserted.root_position.copy(), quat_multiply(inserted.rotation, rotvec_to_quat(offset)))
-
-
-def _fade(k: int) -> np.ndarray:
-    """``(k,)`` how much of a change at s0 inserted state i (1..k) carries: ``i (1 - (i - 1) / k)^3``,
-    all of it at the first (so the chain goes on as it came), none and flat at s1."""
-    i = np.arange(1, k + 1)
-    return i * (1.0 - (i - 1) / k) ** 3
-
-
 def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s1: Motion, after: Motion, *,
            sweeps: int = 2, epsilon: float = 1e-3, moving: np.ndarray | None = None) -> Motion:
     """Steepest descent on the inserted states, one state at a time (block coordinates).
@@ -437,7 +308,7 @@ def refine(evaluator: Evaluator, before: Motion, s0: Motion, inserted: Motion, s
     - Only the parameters that carry the gradient are refined: a screening computes the full
       gradient at the state whose transitions cost most and keeps the root (position and
       rotation) and the segments that make up :data:`REFINE_SCREEN` of its squared norm with the
-      root's position (on the bundled walk the root position alone carries 98 %). Only segments
+      root's position (the root's position usually carries nearly all of it). Only segments
       in ``moving`` (``(B,)``, default all; :attr:`Pace.moving`) are candidates: a bone the
       source never rotates stays as it is, however much its rotation would lower g.
     - A state's cost is that of the transitions it changes, computed in its window of 7 states
@@ -541,190 +412,53 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def complement(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
-               pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2,
-               jump_limit: float = np.inf, footing: Footing | None = None, lead_in: Motion | None = None,
-               follow_on: Motion | None = None, lead_up: Motion | None = None) -> Complement:
-    """Search, then refine, ease and lift: the inserted states of the gap (s0, s1).
+def complement(gap: Gap, pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2) -> Complement:
+    """The inserted states of ``gap``: search, refine, then each repair (:data:`~.repairs.REPAIRS`).
 
-    A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within
-    ``jump_limit``, see :func:`search`) gets no states (what the search would return), without
-    probing or searching. Where no chain arrives that smoothly within the budget, the search runs
-    again for a natural arrival alone (``expanded`` counts both).
-    The refined states replace the searched ones only if the chain's g is not higher with them,
-    and they arrive at s1 within the limit or no more abruptly than the searched ones. The chain
-    is then eased out of s0 where it turns there (:func:`ease_departure`), as strongly as
-    :data:`EASE_STRENGTHS` allow without arriving less smoothly or unnaturally, or adding more than
-    one natural transition's cost (``threshold``) to the chain.
-    With a ``footing``, a foot the chain sinks into the floor is then lifted out of it
-    (:class:`Floor`), the root's height first as it is, then eased out of s0
-    (:meth:`Floor.settle`), as far as :data:`FLOOR_STRENGTHS` allow: the chain must leave s0
-    within ``jump_limit`` or no more abruptly, arrive as smoothly, and cost at most a tenth more,
-    its last transition and all of it (a foot through the floor is no motion, its loads no
-    baseline to hold it to). Before that, feet that must go from one foothold to another step
-    there in turn (:func:`step_in_turn`); ``lead_in`` (the states before s0 in the whole motion,
-    ending with ``before``) says which of s0's feet are down.
+    A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within the
+    gap's junction limit, see :func:`search`) gets no states (what the search would return),
+    without probing or searching. Where no chain arrives that smoothly within the budget, the
+    search runs again for a natural arrival alone (``expanded`` counts both). The refined states
+    replace the searched ones only if the chain costs no more with them and arrives at s1 as
+    smoothly (:class:`~.gap.Admissibility`). Then each repair's best admissible candidate, if it
+    has one, replaces the chain: eased out of s0, stepping in turn, lifted out of the floor.
     """
-    g, jumps = chain_figures(evaluator, before, s0, take(s0, []), s1, after)
-    cost_before = float(g.sum())
-    if cost_before <= threshold and jumps.max() <= jump_limit:
-        return Complement(take(s0, []), 0, 1.0 + cost_before / float(threshold), cost_before, cost_before)
-    needed = int(pace.steps(_batched(s0, 1), s1)[0])
+    direct = gap.chain(take(gap.s0, []))
+    cost_before = float(direct.figures.g.sum())
+    if cost_before <= gap.threshold and direct.figures.jumps.max() <= gap.jump_limit:
+        return Complement(direct.states, 0, 1.0 + cost_before / float(gap.threshold), cost_before, cost_before)
+    states, expanded, path_cost = _searched(gap, pace, budget)
+    chain = gap.chain(states)
+    refined = gap.chain(refine(gap.evaluator, gap.before, gap.s0, states, gap.s1, gap.after, sweeps=refine_sweeps,
+                               moving=pace.moving))
+    rules = Admissibility(gap, chain)
+    if rules.costs_no_more(refined.figures.g) and rules.arrives(refined.figures.jumps):
+        chain = refined
+    for repair in REPAIRS:
+        chain = repair(gap, chain) or chain
+    return Complement(chain.states, expanded, path_cost, cost_before, float(chain.figures.g.sum()))
+
+
+def _searched(gap: Gap, pace: Pace, budget: int) -> tuple:
+    """:func:`search` on the gap, ``(states, expanded, path cost)``: its estimate scaled by the
+    steps an evenly spaced chain needs (:func:`steps_by_uniform_probe`), arriving within the gap's
+    junction limit, or, where no chain does within the budget, naturally alone."""
+    needed = int(pace.steps(_batched(gap.s0, 1), gap.s1)[0])
 
     def searched(limit: float) -> tuple:
-        uniform = steps_by_uniform_probe(evaluator, before, s0, s1, after, threshold, limit)
+        uniform = steps_by_uniform_probe(gap.evaluator, gap.before, gap.s0, gap.s1, gap.after, gap.threshold, limit)
         # the successors take about `needed` steps (a share of what is left each), the probe `uniform`
-        return search(evaluator, before, s0, s1, after, threshold, pace, budget=budget,
+        return search(gap.evaluator, gap.before, gap.s0, gap.s1, gap.after, gap.threshold, pace, budget=budget,
                       steps_scale=max(1.0, uniform / needed), weight=SEARCH_WEIGHT,
                       max_inserted=max(8, 2 * max(uniform, needed)), jump_limit=limit)
 
     try:
-        states, expanded, path_cost = searched(jump_limit)
+        return searched(gap.jump_limit)
     except SearchBudgetError as smooth:
-        if not np.isfinite(jump_limit):
+        if not np.isfinite(gap.jump_limit):
             raise
         # The successors ease into s1 (a share of what is left each): a target that already moves
         # fast (a clip whose first frames walk, reached from the rest pose) is then reached
         # naturally, but not as smoothly.
         states, expanded, path_cost = searched(np.inf)
-        expanded += smooth.expanded
-    refined = refine(evaluator, before, s0, states, s1, after, sweeps=refine_sweeps, moving=pace.moving)
-    g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
-    g_refined, jumps_refined = chain_figures(evaluator, before, s0, refined, s1, after)
-    if g_refined.sum() <= g.sum() and jumps_refined[-1] <= max(jump_limit, jumps[-1]):
-        states, g, jumps = refined, g_refined, jumps_refined
-    # eased out of s0: the strongest easing that leaves s0 more smoothly (s0 and the state after it
-    # are junctions), still arrives smoothly and naturally, and costs the chain at most one natural
-    # transition's worth (the threshold) more
-    leaving = jumps[:2].max()
-    for strength in EASE_STRENGTHS if np.isfinite(jump_limit) else ():
-        eased = ease_departure(before, s0, states, jump_limit, strength)
-        g_eased, jumps_eased = chain_figures(evaluator, before, s0, eased, s1, after)
-        if jumps_eased[:2].max() < leaving and _still_arrives(g_eased, jumps_eased, g, jumps, threshold, jump_limit):
-            states, g, jumps = eased, g_eased, jumps_eased
-            break
-    if footing is not None:
-        stepped = step_in_turn(evaluator, footing, before if lead_in is None else lead_in, s0, states, s1, after,
-                               threshold, jump_limit, follow_on, lead_up)
-        if stepped is not states:
-            states = stepped
-            g, jumps = chain_figures(evaluator, before, s0, states, s1, after)
-    # the feet out of the floor, as far as the chain still leaves s0 within the limit or no more
-    # abruptly, and arrives as before
-    floor = Floor.of_gap(evaluator, footing, s0, s1) if footing is not None else None
-    if floor is not None and floor.sinks(states):
-        bases = (states, floor.settle(before, s0, states))
-        for lifted in (floor(base, strength) for strength in FLOOR_STRENGTHS for base in bases):
-            g_lifted, jumps_lifted = chain_figures(evaluator, before, s0, lifted, s1, after)
-            if jumps_lifted[:2].max() <= max(jump_limit, jumps[:2].max()) \
-                    and _still_arrives(g_lifted, jumps_lifted, g, jumps, threshold, jump_limit, FLOOR_EFFORT):
-                states, g = lifted, g_lifted
-                break
-    return Complement(states, expanded, path_cost, cost_before, float(g.sum()))
-
-
-def step_in_turn(evaluator: Evaluator, footing: Footing, lead_in: Motion, s0: Motion, inserted: Motion, s1: Motion,
-                 after: Motion, threshold: float, jump_limit: float, follow_on: Motion | None = None,
-                 lead_up: Motion | None = None) -> Motion:
-    """The inserted states with the feet that must move between s0's footholds and s1's stepping
-    there in turn (:class:`~.steps.Stepping`), or the states as they are (the same object).
-
-    The chain is resampled to :data:`~.steps.STEP_STRETCHES` times its length (two steps take
-    longer than a glide; where each foot takes more steps, each is quicker), each foot that must
-    move taking its turn first or second, the root and feet going on as they came into s0 over
-    each horizon, a foot in the air at s0 taken over by the leg IK at once or gradually
-    (:meth:`~.steps.Stepping.variants`), each foot taking the fewest steps that keep the stance
-    within a stride; where none of those chains will do, each foot takes one more (a narrower
-    stance, where the fewest steps stood the feet so wide that the root crouched to reach them).
-
-    Only a chain with states where no foot is down, or whose RMS residual force over s0 ... s1
-    exceeds :data:`STEP_RESIDUAL_BAND` of the body's weight (feet sliding slowly enough to count
-    as down while nothing bears the body), is stepped. A stepping chain may replace it if
-    it leaves s0 and reaches s1 within ``jump_limit`` or no more abruptly, puts no foot deeper
-    below its planted height than the chain does (and :data:`STEP_DEPTH`; the floor lift comes
-    after), takes the root no more than :data:`STEP_CROUCH` lower than the source's lowest
-    (:attr:`Footing.lowest_root`), the gap's ends or the chain do (a lunge the capture never
-    makes), has fewer states no foot bears, and an RMS residual force over s0 ... s1 at most
-    :data:`STEP_SUPPORT` of the chain's. Of those, the one with the fewest states no foot bears,
-    then the least residual (in bands of :data:`STEP_RESIDUAL_BAND` of the body's weight: a slower
-    chain always needs a little less force), then the one the search would take (the least path
-    cost, sum of ``1 + g / threshold``). Contacts are detected from ``lead_in`` (the states before
-    s0, ending with the one just before it) on, so that a foot down at s0 stays down."""
-    lead = lead_in.state_count
-
-    def figures(states: Motion) -> tuple:
-        """Of a batch ``(N, k)``: junction jumps ``(N, k + 2)`` at s0 ... s1, how many of those
-        states no foot bears ``(N,)``, their RMS residual force ``(N,)``, the path cost ``(N,)``,
-        each foot's depth below its planted height ``(N, k + 2, 2)`` m and which feet are down at
-        s0 ``(N, 2)``."""
-        count = states.state_count
-        dyn = evaluator.dynamics(batch(join(lead_in, s0, Motion(states.dt, root, rotation), s1, after)
-                                       for root, rotation in zip(states.root_position, states.rotation)))
-        chain = slice(lead, lead + count + 2)
-        unborne = np.sum(~dyn.planted[:, chain].any(axis=(-1, -2)), axis=-1)
-        residual = np.sqrt(np.mean(np.sum(dyn.residual_force[:, chain] ** 2, axis=-1), axis=-1))
-        cost = np.sum(1.0 + transition_costs(dyn).g[:, lead:lead + count + 1] / threshold, axis=-1)
-        depth = evaluator.contact.depth(dyn.soles[:, chain]).max(axis=-1)  # (N, k + 2, 2) m below the planted height
-        return velocity_jumps(dyn)[:, chain], unborne, residual, cost, depth, dyn.planted[:, lead].any(axis=-1)
-
-    jumps, unborne, held, _, depth, down = figures(batch([inserted]))
-    band = STEP_RESIDUAL_BAND * evaluator.body.total_mass * float(np.linalg.norm(GRAVITY))
-    if not unborne[0] and held[0] <= band:
-        return inserted  # the floor bears the chain already
-    sides = [leg.side for leg in footing.legs]
-    rising = None  # the legs whose foot is in the air at s1, as the capture has it (from lead_up on)
-    if lead_up is not None and lead_up.state_count:
-        planted_up = evaluator.dynamics(join(lead_up, s1, after)).planted[:-1][:, sides]  # (k + 1, L, 3)
-        rising = ~planted_up[-1].any(axis=-1)
-    stepping = Stepping.of_gap(evaluator.body, footing.legs, take(lead_in, lead - 1), s0, s1, evaluator.contact,
-                               landing=~down[0, sides], after=take(after, 0), rising=rising)
-    if not stepping.moves.any():
-        return inserted
-    steppings = [stepping]
-    if follow_on is not None and follow_on.state_count and stepping.landing.any():
-        # a foot in the air at s0 may come down as the capture brings it down: flat, heel and ball planted
-        planted = evaluator.dynamics(join(lead_in, s0, follow_on)).planted[lead + 1:]
-        landed = stepping.landed(follow_on, planted[:, sides, :2].all(axis=-1))
-        steppings += [landed] if landed is not None else []
-    if rising is not None:
-        # a foot in the air at s1 may leave the floor as the capture lifts it
-        steppings += [lifted for lifted in (stepper.lifted(lead_up, planted_up) for stepper in steppings)
-                      if lifted is not None]
-    leaving, arriving = max(jump_limit, jumps[0, :2].max()), max(jump_limit, jumps[0, -2:].max())
-    deepest = np.maximum(depth[0].max(axis=0), 0.0) + STEP_DEPTH  # (2,) per foot: no deeper than the chain
-    lowest = min(footing.lowest_root, s0.root_position[0, 2], s1.root_position[0, 2],
-                 inserted.root_position[:, 2].min()) - STEP_CROUCH * float(stepping.length.mean())
-    best, best_key = inserted, (unborne[0], np.inf, np.inf)
-    for more in (0, 1):  # the fewest steps; where none of those will do, one more each
-        if best is not inserted:
-            break
-        for stepper in steppings:
-            if not stepper.orders(more):
-                continue
-            counts = sorted({min(int(round(stretch * (inserted.state_count + 1))) - 1,
-                                 stepper.most_steps(more) * MAX_INSERTED)
-                             for stretch in STEP_STRETCHES})  # a long glide's stretches all reach the cap
-            for count in counts:
-                variants = [v for v in stepper.variants(count, more)
-                            if stepper.double_support(count, v.order) >= stepper.captured_states()]
-                if not variants:
-                    continue
-                candidates = stepper(s0, stretched(s0, inserted, s1, count), s1, variants)
-                jumps, unborne, residual, cost, depth, _ = figures(candidates)
-                for n in np.flatnonzero((jumps[:, :2].max(axis=1) <= leaving) & (jumps[:, -2:].max(axis=1) <= arriving)
-                                        & (residual <= STEP_SUPPORT * held[0]) & np.all(depth <= deepest, axis=(1, 2))
-                                        & (candidates.root_position[..., 2].min(axis=-1) >= lowest)):
-                    key = (unborne[n], np.floor(residual[n] / band), cost[n])
-                    if key < best_key:
-                        best, best_key = Motion(inserted.dt, candidates.root_position[n], candidates.rotation[n]), key
-    return best
-
-
-def _still_arrives(g_new: np.ndarray, jumps_new: np.ndarray, g: np.ndarray, jumps: np.ndarray, threshold: float,
-                   jump_limit: float, effort: float = 1.0) -> bool:
-    """Whether a changed chain (its :func:`chain_figures`) still arrives at s1 within ``jump_limit``
-    or no more abruptly than before, with a last transition as natural (within ``threshold``, or
-    no costlier than before, times ``effort``), and costs in all at most one natural transition's
-    worth more, or ``effort`` times as much."""
-    return jumps_new[-1] <= max(jump_limit, jumps[-1]) and g_new[-1] <= effort * max(threshold, g[-1]) \
-        and g_new.sum() <= max(g.sum() + threshold, effort * g.sum())
+        return states, expanded + smooth.expanded, path_cost

@@ -23,8 +23,9 @@ from ..placement import GOAL_REACH, bend_toward, level_and_place, path_distance
 from ..placement import check_goal_offset as check_goal_offset, goal_from_offset as goal_from_offset
 from ..placement import rest_state as rest_state
 from .adapt import adapt
-from .complement import DEFAULT_BUDGET, Footing, Pace, complement
+from .complement import DEFAULT_BUDGET, Pace, complement
 from .compose import Composition, compose
+from .gap import Footing, Gap
 from .identify import Identification, identify
 from .legs import sole_depth
 from .quality import quality, range_of_motion
@@ -33,7 +34,7 @@ from .transitions import Evaluator, hold_ends, natural_jump, natural_threshold
 
 LEAD_IN = 30      # states of M_R before S** whose contacts say which of its feet are down (hysteresis)
 FOLLOW_ON = 15    # states of the source after S** and before S*: where a foot in the air there comes down
-                  # (:meth:`.steps.Stepping.landed`) or went up (:meth:`.steps.Stepping.lifted`)
+                  # (:attr:`.gap.Gap.touchdown`) or went up (:attr:`.gap.Gap.takeoff`)
 
 
 STAGES = ("identify", "complement", "compose", "adapt")
@@ -111,12 +112,12 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     i, j = ident.s_star, ident.s_star_star
     pace = Pace.of(placed, source_dynamics.kinematics.joint_step)
     footing = Footing.of(standard, placed)
-    c0 = complement(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, pace, budget=budget,
-                    jump_limit=jump_limit, footing=footing, lead_up=take(placed, np.arange(max(0, i - FOLLOW_ON), i)))
-    c1 = complement(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, pace, budget=budget,
-                    jump_limit=jump_limit, footing=footing,
-                    lead_in=take(placed, np.arange(max(i, j - LEAD_IN), j)),
-                    follow_on=take(placed, np.arange(j + 1, min(j + 1 + FOLLOW_ON, placed.state_count))))
+    gap0 = Gap(evaluator, start, start, take(placed, i), take(placed, i + 1), threshold, jump_limit, footing,
+               lead_up=take(placed, np.arange(max(0, i - FOLLOW_ON), i)))
+    gap1 = Gap(evaluator, take(placed, j - 1), take(placed, j), goal, goal, threshold, jump_limit, footing,
+               lead_in=take(placed, np.arange(max(i, j - LEAD_IN), j)),
+               follow_on=take(placed, np.arange(j + 1, min(j + 1 + FOLLOW_ON, placed.state_count))))
+    c0, c1 = (complement(gap, pace, budget=budget) for gap in (gap0, gap1))
     seconds["complement"] = time.perf_counter() - clock
     generation.complements = (c0, c1)
     report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})
