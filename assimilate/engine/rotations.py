@@ -102,6 +102,17 @@ def rotvec_to_quat(v: np.ndarray) -> np.ndarray:
     return np.concatenate((np.cos(half), v * scale), axis=-1)
 
 
+def quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The least rotations ``(..., 4)`` taking directions ``a (..., 3)`` onto ``b (..., 3)`` (any
+    length); for opposite directions, a half turn about an axis perpendicular to ``a``."""
+    a = np.asarray(a, dtype=float) / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-300)
+    b = np.asarray(b, dtype=float) / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-300)
+    q = np.concatenate(((1.0 + np.sum(a * b, axis=-1))[..., None], np.cross(a, b)), axis=-1)
+    helper = np.where(np.abs(a[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    half_turn = np.concatenate((np.zeros(a.shape[:-1] + (1,)), np.cross(a, helper)), axis=-1)
+    return quat_normalize(np.where(q[..., :1] < 1e-9, half_turn, q))
+
+
 def euler_to_quat(angles: np.ndarray, order: str) -> np.ndarray:
     """Quaternions ``(..., 4)`` from Euler angles ``(..., 3)`` in radians, Blender's convention.
 
