@@ -83,16 +83,19 @@ def _angle_deg(a, b):
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
-def test_a_body_retargeted_onto_itself_keeps_every_segment_the_capture_drives():
+def test_a_body_retargeted_onto_itself_keeps_every_chain_and_turns_side_bones_with_their_class():
     body = _body(cmu_bones())
     plan = retarget.plan(body, body)
     assert plan.leg_ratio == pytest.approx(1.0)
     assert np.allclose(np.abs(plan.alignment[:, 0]), 1.0)
     quat, _, _ = forward_kinematics(body, smooth_random(body, states=30))
     world = retarget.world_rotations(plan, quat)
-    matched = plan.lower >= 0
-    assert matched.sum() >= 20  # the hip joints move rigidly with the pelvis; every part's bones match
-    assert np.allclose(np.abs(np.sum(world[:, matched] * quat[:, matched], -1)), 1.0, atol=1e-9)
+    chains = sorted({b for c in set(body.segment_class) - {"link"} for b in retarget.chain(body, c)})
+    assert len(chains) == body.segment_count - 2  # all but the hip joints (LHipJoint, RHipJoint)
+    assert np.allclose(np.abs(np.sum(world[:, chains] * quat[:, chains], -1)), 1.0, atol=1e-9)
+    change = _from_rest(body, world)
+    for hip_joint in set(range(body.segment_count)) - set(chains):  # they turn with the pelvis
+        assert np.allclose(np.abs(np.sum(change[:, hip_joint] * change[:, 0], -1)), 1.0, atol=1e-9)
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 90.0])

@@ -17,8 +17,9 @@ body:
    to lumbar, thigh to calf, ...; unmapped links skipped) each target segment takes the source's
    change at the same fraction of the chain (a spine of four bones from a capture's two). Where the
    two chains have as many segments, each pair aligns on its own directions; otherwise the chain's
-   overall direction aligns. Segments off the chains (side branches such as a capture's hip
-   joints, unmapped links, a class the source lacks) move rigidly with their parent.
+   overall direction aligns. A class's segments off its chain (a capture's hip joints, a rig's
+   second pelvis bone below its spine) turn with the class's top; unmapped links and classes the
+   source lacks move rigidly with their parent.
 3. **The root.** The hip centre travels as the source's, scaled by the legs' length ratio (hip to
    knee to ankle at rest): horizontally from the first state, vertically about the floor, as
    proportion-aware retargeters scale the pelvis. Then the root is raised or lowered by one
@@ -182,19 +183,24 @@ def plan(source: Body, target: Body) -> Retarget:
         lower[ours] = np.array(theirs)[low]
         upper[ours] = np.array(theirs)[np.minimum(low + 1, m - 1)]
         blend[ours] = where - low
-        if cls == "pelvis":
-            continue  # the facing turn alone
-        directions = [_directions(body, segments, *geometry[id(body)]) for body, segments in
-                      ((target, ours), (source, theirs))]
-        for i, b in enumerate(ours):
-            mine, goal = (directions[0][i], directions[1][i]) if n == m else (directions[0][-1], directions[1][-1])
-            mine = quat_rotate(turn, mine)
-            if cls in FLAT_CLASSES:
-                align = _yaw_quat(_yaw_between(mine, goal))
-            else:
-                align = quat_between(mine, goal)
-            alignment[b] = quat_multiply(align, turn)
+        if cls != "pelvis":  # the pelvis takes the facing turn alone
+            directions = [_directions(body, segments, *geometry[id(body)]) for body, segments in
+                          ((target, ours), (source, theirs))]
+            for i, b in enumerate(ours):
+                mine, goal = (directions[0][i], directions[1][i]) if n == m else (directions[0][-1], directions[1][-1])
+                alignment[b] = _alignment(cls, quat_rotate(turn, mine), goal, turn)
+        # the class's other segments (a capture's hip joints, a rig's second pelvis bone below its
+        # spine) turn with the class's top, as they do in any rig
+        others = [b for b, c in enumerate(target.segment_class) if c == cls and b not in ours]
+        lower[others], upper[others], alignment[others] = theirs[0], theirs[0], alignment[ours[0]]
     return Retarget(source, target, lower, upper, blend, alignment, leg_length(target) / leg_length(source))
+
+
+def _alignment(cls: str, mine: np.ndarray, goal: np.ndarray, turn: np.ndarray) -> np.ndarray:
+    """The rest alignment of a segment of class ``cls`` whose rest direction, turned to the source's
+    facing, is ``mine``, onto the source's ``goal``: the least rotation, about the vertical for feet."""
+    align = _yaw_quat(_yaw_between(mine, goal)) if cls in FLAT_CLASSES else quat_between(mine, goal)
+    return quat_multiply(align, turn)
 
 
 def _directions(body: Body, segments: list, heads, distals, rotations) -> list:
