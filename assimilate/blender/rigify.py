@@ -73,7 +73,8 @@ def body_skeleton(obj) -> tuple:
     tail = np.array([np.array(bones[f"ORG-{n}"].tail_local) for n in names])
     parents = np.array([-1 if METARIG_PARENT[n] is None else names.index(METARIG_PARENT[n]) for n in names])
     skeleton = Skeleton(tuple(f"ORG-{n}" for n in names), parents, rest, tail, np.array(obj.matrix_world))
-    return skeleton, BoneMap("rigify_generated", {f"ORG-{n}": METARIG_CLASS[n] for n in names})
+    classes = {f"ORG-{n}": METARIG_CLASS[n] for n in names}
+    return skeleton, BoneMap("rigify_generated", classes, {c: "table:rigify_generated" for c in classes.values()})
 
 
 def control_worlds(obj, skeleton: Skeleton, world: np.ndarray) -> dict:

@@ -26,7 +26,7 @@ def _body(bones, roll=0.0):
     about_y = np.array([[c, 0, s, 0], [0, 1, 0, 0], [-s, 0, c, 0], [0, 0, 0, 1]])
     skeleton = Skeleton(skeleton.names, skeleton.parents, skeleton.rest_matrix @ about_y, skeleton.tail,
                         skeleton.object_matrix)
-    return body_from_skeleton(skeleton, map_bones(skeleton.names), standard_preset())[0]
+    return body_from_skeleton(skeleton, map_bones(skeleton), standard_preset())[0]
 
 
 def _turned_about_y(point, centre, angle):
@@ -137,7 +137,7 @@ def test_a_four_bone_spine_takes_a_two_bone_spine_by_fractions_of_the_chain():
             spine.append((name, "Spine3" if parent == "Spine1" else parent, head, tail))
     skeleton = make_skeleton(spine)
     override = {"thoracic": ["Spine", "Spine1", "Spine2", "Spine3"]}
-    target = body_from_skeleton(skeleton, map_bones(skeleton.names, override=override), standard_preset())[0]
+    target = body_from_skeleton(skeleton, map_bones(skeleton, override=override), standard_preset())[0]
     source = _body(bones)
     plan = retarget.plan(source, target)
     ours, theirs = retarget.chain(target, "thoracic"), retarget.chain(source, "thoracic")
