@@ -18,7 +18,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..engine.parts import PresetError, load_preset, proportions_note
 from ..engine.stages.experiment import STAGES
-from . import pipeline, properties, user_presets
+from . import pipeline, properties, targets, user_presets
 
 
 # --- what the stage buttons need ---------------------------------------------------------------
@@ -66,6 +66,10 @@ def stage_problem(context) -> str | None:
             return problem
     if not all(math.isfinite(v) for v in settings.goal_offset):
         return "The goal offset is not a number"
+    if settings.target is not None and settings.target != obj:
+        problem = targets.target_problem(settings.target)
+        if problem:
+            return problem[0].upper() + problem[1:]
     return None
 
 
@@ -94,7 +98,7 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
-                                 standard=standard)
+                                 standard=standard, target=settings.target)
 
 
 def _snapshot(obj, scene) -> dict:
@@ -162,22 +166,6 @@ def summary(fig: dict) -> str:
     return "; ".join(parts)
 
 
-def _write_character_cost(obj, action, run, preset) -> None:
-    """The per-frame cost g of a character's adapted motion on its own body, as the custom property
-    curve ``pipeline.COST_PROPERTY`` of its Action (as the compose stage writes M_T's)."""
-    import numpy as np
-
-    from ..engine.stages.transitions import Evaluator, hold_ends
-
-    motion = run.generation.adapted[preset.name] if preset.name in run.generation.adapted else None
-    if motion is None:
-        return
-    body = run.analysis.body.with_preset(preset)
-    g = Evaluator(body, run.generation.contact).costs(hold_ends(motion)).g[0]
-    pipeline.write_cost_curve(obj, action, np.concatenate(([0.0], g[1:-1])), run.analysis.motion.rate,
-                              float(action.frame_range[0]))
-
-
 class _StageOperator:
     bl_options = {"REGISTER", "UNDO"}
     stage = "adapt"
@@ -203,7 +191,8 @@ class _StageOperator:
         source = source_action(obj)
         scene = context.scene
         wm = context.window_manager
-        before = _snapshot(obj, scene)
+        rigs = [obj] + ([settings.target] if settings.target not in (None, obj) else [])
+        before = [_snapshot(rig, scene) for rig in rigs]
         wm.progress_begin(0.0, 1.0)
         try:
             request = request_for(obj, self.stage)
@@ -211,19 +200,16 @@ class _StageOperator:
                                       write=self.write,
                                       progress=lambda fraction, label: wm.progress_update(fraction))
         except ValueError as error:  # PresetError, MappingError, MotionError, StageError, bad frames
-            _restore(obj, scene, before)
+            for rig, snapshot in zip(rigs, before):
+                _restore(rig, scene, snapshot)
             self.report({"ERROR"}, str(error).splitlines()[0] if str(error) else type(error).__name__)
             return {"CANCELLED"}
         finally:
             wm.progress_end()
         character = next(iter(request.characters))
         final = run.actions.get(f"adapt {character}") or (list(run.actions.values())[-1] if run.actions else None)
-        for label, action in run.actions.items():  # each character's own g next to its motion
-            name = label[len("adapt "):] if label.startswith("adapt ") else None
-            if name and action is not run.actions.get("compose"):
-                _write_character_cost(obj, action, run, request.characters[name])
         if final is not None:
-            pipeline.assign(obj, final)
+            pipeline.assign(run.rig.obj, final)
         if settings.source_action is None:
             settings.source_action = source
         fig = figures(run, self.stage, time.perf_counter() - clock, character)

@@ -36,6 +36,7 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
         box = layout.box()
         box.label(text="Motion", icon="ACTION")
         box.prop(s, "source_action")
+        box.prop(s, "target")
         box.prop(s, "start_mode", expand=True)
         if s.start_mode == "ACTION":
             col = box.column(align=True)

@@ -14,14 +14,17 @@ import numpy as np
 import bpy
 
 from ..engine.clip import ClipAnalysis
-from ..engine.motion import motion_from_animation
+from ..engine.motion import Motion, motion_from_animation
 from ..engine.parts import Preset, standard_preset
 from ..engine.skeleton import SkeletonAnimation
 from ..engine.stages.experiment import STAGES, Generation, generate, goal_from_offset, rest_state
+from ..engine.stages.retarget import mean_stride
 from ..engine.stages.states import take
+from ..engine.stages.transitions import Evaluator, hold_ends
 from . import stage_actions
 from .armature_data import skeleton_from_armature, write_custom_property_curve
 from .clips import AnalysisOptions, analyse_action
+from .targets import CharacterRig, character_rig
 
 COST_PROPERTY = "assimilate_cost_g"
 
@@ -48,6 +51,8 @@ class StageRequest:
     budget: int = 400
     options: AnalysisOptions = AnalysisOptions()
     standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
+    target: object = None  # the character rig (an armature Object); None = the capture's own armature
+    target_map: dict | None = None  # {class: bone(s)} over the target's automatic bone map
 
 
 @dataclass
@@ -58,6 +63,7 @@ class StageRun:
     generation: Generation
     actions: dict  # label -> Action written
     report: dict
+    rig: CharacterRig  # where the results went
 
 
 def animation_rate() -> float:
@@ -93,19 +99,22 @@ def current_pose_animation(obj, count: int = 5) -> SkeletonAnimation:
                              rotation=np.repeat(rotation[None], count, axis=0))
 
 
-def _state(obj, choice: StateChoice, source: ClipAnalysis, preset: Preset, options, what: str):
+def _state(source_obj, rig: CharacterRig, choice: StateChoice, preset: Preset, options, what: str):
+    """The state ``choice`` names, on the rig's body: the rig's current pose, the rest pose, or a
+    frame of an action of the capture's armature ``source_obj`` (carried onto the rig)."""
+    analysis = rig.analysis
     if choice.pose:
-        skeleton = skeleton_from_armature(obj)
-        animation = current_pose_animation(obj, max(3, int(np.ceil(2 * animation_rate() / source.motion.rate)) + 2))
-        motion, _ = motion_from_animation(source.body, source.binding, skeleton, animation,
-                                          rate=source.motion.rate, cutoff=None)
+        animation = current_pose_animation(rig.obj, max(3, int(np.ceil(2 * animation_rate() / analysis.motion.rate)) + 2))
+        motion, _ = motion_from_animation(analysis.body, analysis.binding, rig.skeleton, animation,
+                                          rate=analysis.motion.rate, cutoff=None)
         return take(motion, 0)
     if choice.rest:
-        return rest_state(source.body, source.dynamics.contact_model, source.motion.root_position[0], source.motion.dt)
+        return rest_state(analysis.body, analysis.dynamics.contact_model, analysis.motion.root_position[0],
+                          analysis.motion.dt)
     if choice.action is None:
-        return take(source.motion, state_index(source, choice.frame, what))
-    other = analyse_action(obj, choice.action, preset, options)
-    return take(other.motion, state_index(other, choice.frame, what))
+        return take(analysis.motion, state_index(analysis, choice.frame, what))
+    other = analyse_action(source_obj, choice.action, preset, options)
+    return take(rig.carry(other), state_index(other, choice.frame, what))
 
 
 def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "adapt", write=STAGES,
@@ -117,9 +126,11 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
     if stop_after not in STAGES:
         raise ValueError(f"unknown stage '{stop_after}'")
     standard = request.standard or request.characters.get("standard") or standard_preset()
-    analysis = analyse_action(obj, source_action, standard, request.options)
-    start = _state(obj, request.start, analysis, standard, request.options, "the start frame")
-    pose = (_state(obj, request.goal_pose, analysis, standard, request.options, "the goal frame")
+    rig = character_rig(obj, analyse_action(obj, source_action, standard, request.options), request.target,
+                        override=request.target_map)
+    analysis = rig.analysis
+    start = _state(obj, rig, request.start, standard, request.options, "the start frame")
+    pose = (_state(obj, rig, request.goal_pose, standard, request.options, "the goal frame")
             if request.goal_pose is not None else None)
     body = analysis.body
     goal = goal_from_offset(body, start, request.goal_offset, pose)
@@ -127,9 +138,9 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
               for name, preset in request.characters.items()}
     generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, bodies,
                           source_frames=analysis.info.source_frames, budget=request.budget, stop_after=stop_after,
-                          progress=progress)
-    actions = write_results(obj, source_action, analysis, generation, [s for s in write if s in
-                                                                        STAGES[:STAGES.index(stop_after) + 1]])
+                          progress=progress, reach=rig.goal_reach())
+    actions = write_results(rig, source_action, generation,
+                            [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]], bodies)
     report = generation.report
     report["source"] = {"action": source_action.name, "frames": len(analysis.info.source_frames),
                         "rate_hz": analysis.info.source_rate, "states": analysis.motion.state_count,
@@ -137,15 +148,33 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
     report["mapping"] = analysis.binding.bone_map.to_json()  # a map file's document
     report["characters"] = {name: preset.to_json() for name, preset in request.characters.items()}
     report["actions"] = {label: action.name for label, action in actions.items()}
-    return StageRun(analysis, generation, actions, report)
+    if rig.retarget is not None:
+        report["retarget"] = retarget_report(rig, generation)
+    return StageRun(analysis, generation, actions, report, rig)
 
 
-def write_results(obj, source_action, analysis: ClipAnalysis, generation: Generation, stages) -> dict:
-    """New Actions for the results of ``stages``; the last one written stays assigned to ``obj``."""
-    scene = bpy.context.scene
+def retarget_report(rig: CharacterRig, generation: Generation) -> dict:
+    """The report's ``retarget`` section: the rig, its bone map, its legs' length and its stride over
+    the capture's (the reused states M_R, or the whole clip when it stopped before identify)."""
+    ident = generation.identification
+    reused = slice(ident.s_star, ident.s_star_star + 1)
+    planted = rig.source.dynamics.planted[reused]
+    strides = [mean_stride(body, Motion(motion.dt, motion.root_position[reused], motion.rotation[reused]), planted)
+               for body, motion in ((rig.analysis.body, rig.analysis.motion),
+                                    (rig.retarget.source, rig.source.motion))]
+    return {"target": rig.obj.name, "map": rig.analysis.binding.bone_map.classes(),
+            "found_by": rig.analysis.binding.bone_map.describe(), "baked_onto_controls": rig.baked,
+            "leg_length_ratio": rig.retarget.leg_ratio,
+            "stride_ratio": strides[0] / strides[1] if np.isfinite(strides).all() and strides[1] > 0 else None}
+
+
+def write_results(rig: CharacterRig, source_action, generation: Generation, stages, bodies: dict) -> dict:
+    """New Actions on ``rig.obj`` for the results of ``stages`` (each character's with its own cost
+    curve g on its body of ``bodies``); the last one written stays assigned."""
+    obj, scene = rig.obj, bpy.context.scene
     frame_start = float(scene.frame_start)
-    rate = analysis.motion.rate
-    stem = source_action.name
+    rate = rig.analysis.motion.rate
+    stem = source_action.name if rig.retarget is None else f"{source_action.name} on {obj.name}"
     actions = {}
     ident = generation.identification
     composition = generation.composition
@@ -153,17 +182,17 @@ def write_results(obj, source_action, analysis: ClipAnalysis, generation: Genera
     if "identify" in stages:
         reused = take(generation.placed_source, np.arange(ident.s_star, ident.s_star_star + 1))
         actions["identify"] = stage_actions.write_motion(
-            obj, analysis, reused, f"{stem} | identify | M_R",
+            rig, reused, f"{stem} | identify | M_R",
             frame_start=stage_actions.state_frame(reused_at, rate, frame_start))
     if "complement" in stages and composition is not None:
         for label, (lo, hi) in (("M_C0", (0, composition.reused[0] + 1)),
                                 ("M_C1", (composition.reused[1] - 1, composition.motion.state_count))):
             piece = take(composition.motion, np.arange(lo, hi))
             actions[f"complement {label}"] = stage_actions.write_motion(
-                obj, analysis, piece, f"{stem} | complement | {label}",
+                rig, piece, f"{stem} | complement | {label}",
                 frame_start=stage_actions.state_frame(lo, rate, frame_start))
     if "compose" in stages and composition is not None:
-        action = stage_actions.write_motion(obj, analysis, composition.motion, f"{stem} | compose | M_T",
+        action = stage_actions.write_motion(rig, composition.motion, f"{stem} | compose | M_T",
                                             frame_start=frame_start)
         write_cost_curve(obj, action, generation.state_cost, rate, frame_start)
         actions["compose"] = action
@@ -172,8 +201,10 @@ def write_results(obj, source_action, analysis: ClipAnalysis, generation: Genera
             if motion is composition.motion and "compose" in actions:  # the standard character: M_T itself
                 actions[f"adapt {name}"] = actions["compose"]
                 continue
-            actions[f"adapt {name}"] = stage_actions.write_motion(obj, analysis, motion, f"{stem} | adapt | {name}",
-                                                                  frame_start=frame_start)
+            action = stage_actions.write_motion(rig, motion, f"{stem} | adapt | {name}", frame_start=frame_start)
+            cost = Evaluator(bodies[name], generation.contact).costs(hold_ends(motion)).g[0]
+            write_cost_curve(obj, action, np.concatenate(([0.0], cost[1:-1])), rate, frame_start)
+            actions[f"adapt {name}"] = action
     if composition is not None:
         last = stage_actions.state_frame(composition.motion.state_count - 1, rate, frame_start)
         scene.frame_end = max(scene.frame_end, last)

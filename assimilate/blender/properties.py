@@ -79,6 +79,9 @@ class AssimilateSettings(bpy.types.PropertyGroup):
 
     source_action: PointerProperty(type=bpy.types.Action, name="Source",
                                    description="The captured motion to reuse (never modified)")
+    target: PointerProperty(type=bpy.types.Object, name="Character Rig", poll=lambda self, obj: obj.type == "ARMATURE",
+                            description="The armature the results go on, with its own proportions and rest pose "
+                            "(empty = this capture's armature)")
     start_mode: EnumProperty(name="Start", items=(
         ("ACTION", "Action Frame", "Start at a frame of an action (the source unless another is picked)"),
         ("POSE", "Current Pose", "Start at the armature's pose as it is now")), default="ACTION")

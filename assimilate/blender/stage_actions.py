@@ -11,7 +11,9 @@ import bpy
 
 from ..engine.motion import Motion
 from ..engine.playback import pose_channels
+from ..engine.skeleton import SkeletonAnimation, world_matrices
 from ..engine.stages.compose import resample_for_output
+from . import rigify
 from .armature_data import skeleton_from_armature, write_action
 
 
@@ -19,13 +21,22 @@ def scene_fps(scene) -> float:
     return scene.render.fps / scene.render.fps_base
 
 
-def write_motion(obj, analysis, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
-    """Write ``motion`` (states at the working rate) as a new Action at the scene's frame rate."""
-    skeleton = skeleton_from_armature(obj)
-    frames = resample_for_output(motion, scene_fps(bpy.context.scene))
+def write_motion(rig, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
+    """Write ``motion`` (states at the working rate, on ``rig``'s body: a :class:`targets.CharacterRig`)
+    as a new Action on ``rig.obj`` at the scene's frame rate: pose channels of its bones, or on a
+    generated Rigify rig its FK controls baked once per state (:mod:`.rigify`)."""
+    analysis, fps = rig.analysis, scene_fps(bpy.context.scene)
+    if rig.baked:
+        location, rotation, _ = pose_channels(analysis.body, analysis.binding, rig.skeleton, motion)
+        world = world_matrices(rig.skeleton, SkeletonAnimation(motion.rate, frame_start, fps / motion.rate,
+                                                               location, rotation))
+        return rigify.bake(rig.obj, rigify.control_worlds(rig.obj, rig.skeleton, world), name,
+                           frame_start=frame_start, frame_step=fps / motion.rate)
+    skeleton = skeleton_from_armature(rig.obj)
+    frames = resample_for_output(motion, fps)
     location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, frames)
-    bones = [skeleton.names[k] for k in np.flatnonzero(driven)]
-    return write_action(obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+    bones = rig.keyed_bones() or [skeleton.names[k] for k in np.flatnonzero(driven)]
+    return write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
 
 
 def state_frame(state_index: int, motion_rate: float, frame_start: float) -> int:

@@ -7,11 +7,22 @@ a .blend (``run --target FILE.blend:OBJECT``) or the rest skeleton of another ca
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import bpy
+
+from ..engine.body import body_from_skeleton
+from ..engine.clip import ClipAnalysis
+from ..engine.mapping import map_bones
+from ..engine.motion import Motion
+from ..engine.skeleton import Skeleton
+from ..engine.stages.experiment import GOAL_REACH
+from ..engine.stages.retarget import Retarget, carry, goal_reach, retarget_clip
+from . import rigify
+from .armature_data import skeleton_from_armature
 
 
 def parse_blend_target(text: str) -> tuple:
@@ -70,3 +81,68 @@ def target_problem(obj, driven_bones=()) -> str | None:
             if fcurve.data_path.startswith(f'pose.bones["{bpy.utils.escape_identifier(name)}"].'):
                 return f"bone '{name}' of '{obj.name}' has a driver on {fcurve.data_path.rsplit('.', 1)[-1]}"
     return None
+
+
+@dataclass
+class CharacterRig:
+    """The armature the results go on and the source clip on its body.
+
+    Attributes:
+        obj: the armature Object (the capture's own, or the character rig).
+        skeleton: its bones at rest as the body reads them (a generated Rigify rig's ORG bones).
+        source: the source clip on the capture's armature.
+        analysis: the source clip on this rig's body (``source`` itself, or carried onto the rig:
+            :func:`engine.stages.retarget.retarget_clip`).
+        retarget: how the capture goes onto the rig (None on the capture's own armature).
+        baked: True for a generated Rigify rig: its keys are baked onto its FK controls
+            (:mod:`.rigify`); otherwise pose channels are keyed on the mapped bones.
+    """
+
+    obj: object
+    skeleton: Skeleton
+    source: ClipAnalysis
+    analysis: ClipAnalysis
+    retarget: Retarget | None = None
+    baked: bool = False
+
+    def carry(self, other: ClipAnalysis) -> Motion:
+        """Another clip of the capture's armature (a start or goal pose) as this rig's states."""
+        if self.retarget is None:
+            return other.motion
+        return carry(self.retarget, other.motion, other.dynamics.contact_model, other.dynamics.planted)
+
+    def goal_reach(self) -> float:
+        """m: how far from the source's path (carried onto this rig) G may lie (:func:`goal_reach`)."""
+        if self.retarget is None:
+            return GOAL_REACH
+        return goal_reach(self.retarget, self.source.motion, GOAL_REACH)
+
+    def keyed_bones(self) -> list | None:
+        """The bones results are keyed on: every segment's bone on the capture's own armature (None),
+        the mapped bones on a character rig (its unmapped links keep their pose)."""
+        return None if self.retarget is None else list(self.analysis.binding.bone_map.bone_class)
+
+
+def character_rig(source_obj, analysis: ClipAnalysis, target=None, *, override: dict | None = None,
+                  scheme: str | None = None) -> CharacterRig:
+    """The rig the results of ``analysis`` (the source clip on ``source_obj``) go on: ``target``, or the
+    capture's own armature when ``target`` is None or is it. A target is refused (ValueError, one
+    line) when :func:`target_problem` says why, or when its bones do not map (``override`` and
+    ``scheme`` as :func:`engine.mapping.map_bones`)."""
+    if target is None or target == source_obj:
+        return CharacterRig(source_obj, skeleton_from_armature(source_obj), analysis, analysis)
+    problem = target_problem(target)
+    if problem:
+        raise ValueError(problem)
+    baked = rigify.is_generated_rig(target) and not override and scheme is None
+    if baked:
+        skeleton, bone_map = rigify.body_skeleton(target)
+    else:
+        skeleton = skeleton_from_armature(target)
+        bone_map = map_bones(skeleton, scheme=scheme, override=override)
+        problem = target_problem(target, list(bone_map.bone_class))
+        if problem:
+            raise ValueError(problem)
+    body, binding = body_from_skeleton(skeleton, bone_map, analysis.body.preset)
+    carried, retarget = retarget_clip(analysis, body, binding)
+    return CharacterRig(target, skeleton, analysis, carried, retarget, baked)

@@ -27,6 +27,8 @@ import numpy as np
 
 from .body import Body
 
+MAX_CLEARANCE = 0.12  # m: the highest a sole point stands when planted (a planted height above this is not one)
+
 
 @dataclass(frozen=True)
 class ContactModel:
@@ -63,6 +65,13 @@ def sole_positions(body: Body, position: np.ndarray, rotation: np.ndarray) -> np
     return position[..., seg, :] + np.einsum("...ij,...j->...i", rotation[..., seg, :, :], body.sole_point)
 
 
+def rest_clearance(body: Body) -> np.ndarray:
+    """``(2, 3)`` m: each sole point's height at rest above its foot's lowest (how high it stands
+    when the foot stands as at rest), at most :data:`MAX_CLEARANCE`."""
+    z = body.rest_sole_points()[..., 2]
+    return np.clip(z - z.min(axis=-1, keepdims=True), 0.0, MAX_CLEARANCE)
+
+
 def calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> ContactModel:
     """A contact model fitted to a captured clip's sole points ``soles (..., T, 2, 3, 3)`` (the first
     motion of a batch): its floor plane and each sole point's planted height. ``speed``: the
@@ -82,7 +91,7 @@ def calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> 
     z = points[..., 2]
     if slow.sum() < 12 or _distinct_rows(np.round(points[slow][:, :2], 2), 6) < 6:
         floor = float(np.percentile(z.min(axis=(1, 2)), 2))
-        return ContactModel(floor=floor, clearance=np.clip(np.percentile(z, 5, axis=0) - floor, 0.0, 0.12))
+        return ContactModel(floor=floor, clearance=np.clip(np.percentile(z, 5, axis=0) - floor, 0.0, MAX_CLEARANCE))
     # Only the slow samples enter the fit: (N,) and (N, 2) arrays of them, t-major like z[slow].
     xy, z_slow = points[..., :2][slow], z[slow]
     _, side, point = np.nonzero(slow)
@@ -99,8 +108,8 @@ def calibrate(soles: np.ndarray, dt: float, speed: np.ndarray | None = None) -> 
         target = z_slow - clearance[side, point]
         coef, *_ = np.linalg.lstsq(design, target, rcond=None)
         level = float(np.percentile(target - design @ coef, 10))  # the plane under the planted points
-        model = ContactModel(floor=float(coef[0] + level), slope=coef[1:], clearance=np.clip(clearance, 0.0, 0.12))
-    return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance_of(model), 0.0, 0.12))
+        model = ContactModel(floor=float(coef[0] + level), slope=coef[1:], clearance=np.clip(clearance, 0.0, MAX_CLEARANCE))
+    return ContactModel(floor=model.floor, slope=model.slope, clearance=np.clip(clearance_of(model), 0.0, MAX_CLEARANCE))
 
 
 def _percentile_by_group(values: np.ndarray, group: np.ndarray, groups: int, q: float) -> np.ndarray:

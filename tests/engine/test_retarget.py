@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from assimilate.engine.body import body_from_skeleton
-from assimilate.engine.contact import ContactModel, sole_positions
+from assimilate.engine.contact import ContactModel, rest_clearance, sole_positions
 from assimilate.engine.kinematics import forward_kinematics
 from assimilate.engine.mapping import map_bones
 from assimilate.engine.motion import Motion
@@ -177,7 +177,7 @@ def test_a_planted_foot_is_held_where_it_stands_and_on_the_floor_whatever_the_hi
     soles = sole_positions(body, position, frames)
     left = soles[:, 0]
     assert np.ptp(left[..., :2], axis=0).max() < 1e-3  # without the IK it slides 12 cm
-    height = left[..., 2] - retarget.rest_clearance(body)[0]
+    height = left[..., 2] - rest_clearance(body)[0]
     assert np.abs(height.min(axis=-1)).max() < 2e-3  # the lowest sole point stands on the floor
     _, frames, position = forward_kinematics(body, motion)
     before = sole_positions(body, position, frames)

@@ -62,11 +62,11 @@ class Generation:
 
 def generate(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
              characters: dict, *, source_frames: np.ndarray | None = None, budget: int = DEFAULT_BUDGET,
-             stop_after: str = "adapt", progress=None) -> Generation:
+             stop_after: str = "adapt", progress=None, reach: float = GOAL_REACH) -> Generation:
     """Run the stages up to ``stop_after`` (one of :data:`STAGES`).
 
     ``characters`` maps names to bodies (same geometry, other presets); ``progress(fraction,
-    label)`` is called between stages.
+    label)`` is called between stages; ``reach`` (m) is how far from the source's path G may lie.
     """
     if stop_after not in STAGES:
         raise ValueError(f"unknown stage '{stop_after}' (stages: {', '.join(STAGES)})")
@@ -81,9 +81,9 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     placed, bent_by = bend_toward(standard, placed, goal)
     path = np.linalg.norm(placed.root_position[:, :2] - start.root_position[0, :2], axis=-1)
     nearest = float(path_distance(placed.root_position[:, :2], goal.root_position[0, :2]))
-    if nearest > GOAL_REACH:
+    if nearest > reach:
         raise StageError(f"the goal is {nearest:.1f} m from anywhere the source goes (it reaches "
-                         f"{path.max():.1f} m from the start); choose a goal within {GOAL_REACH:g} m of its path")
+                         f"{path.max():.1f} m from the start); choose a goal within {reach:.2g} m of its path")
     notes = airborne_notes(standard, contact, start, goal)
     evaluator = Evaluator(standard, contact)
     source_dynamics = evaluator.dynamics(placed)  # once: the threshold, the pace and the jumps come from it

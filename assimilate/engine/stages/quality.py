@@ -15,11 +15,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..body import Body
+from ..contact import ContactModel, rest_clearance
 from ..dynamics import Dynamics
 from ..motion import Motion
 from ..parts import PART_NAMES
 from ..rotations import quat_conjugate, quat_mean, quat_multiply, quat_to_rotvec
 from .transitions import velocity_jumps
+
+STANDING_SPEED = 0.3  # m/s: a planted sole point slower than this stands (as contact.calibrate's slow samples)
 
 
 def range_of_motion(body: Body, motion: Motion) -> dict:
@@ -41,8 +44,6 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
     at_junctions = {int(j): float(jumps[j]) / scale for j in junctions}
     soles = dyn.soles[inner]
     planted = dyn.planted[inner]
-    both = planted[1:] & planted[:-1]
-    slide = np.linalg.norm(np.diff(soles[..., :2], axis=0), axis=-1)
     model = dyn.contact_model
     depth = model.depth(soles)
     residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
@@ -51,8 +52,33 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
         "goal_joint_error_deg": float(joint_error),
         "junction_jump_ratio": max(at_junctions.values()),
         "junction_jump_ratios": {str(j): ratio for j, ratio in at_junctions.items()},  # state of M_T -> ratio
-        "foot_skate_cm_per_frame": float(100 * slide[both].mean()) if both.any() else 0.0,
+        "foot_skate_cm_per_frame": foot_skate(soles, planted),
         "penetration_cm": float(100 * max(depth.max(), 0.0)),
+        "planted_sole_height_cm": planted_sole_height(body, model, soles, planted, motion.dt),
         "residual_force_peak_N": float(residual.max()),
         "residual_force_rms_N": float(np.sqrt(np.mean(residual ** 2))),
     }
+
+
+def foot_skate(soles: np.ndarray, planted: np.ndarray) -> float:
+    """cm per state: the mean horizontal slide of sole points ``soles (T, 2, 3, 3)`` planted in two
+    states running (``planted (T, 2, 3)``); 0 when none is."""
+    both = planted[1:] & planted[:-1]
+    slide = np.linalg.norm(np.diff(soles[..., :2], axis=0), axis=-1)
+    return float(100 * slide[both].mean()) if both.any() else 0.0
+
+
+def planted_sole_height(body: Body, contact: ContactModel, soles: np.ndarray, planted: np.ndarray, dt: float) -> dict:
+    """``{"median", "min", "max"}`` cm over the states where a foot stands (a planted sole point of it
+    slower than :data:`STANDING_SPEED`, up and down too: not a foot coming down or lifting off, which
+    the contacts' hysteresis still counts): how high the foot's lowest sole point stands above the
+    floor, less that point's height when the foot stands as at rest (:func:`contact.rest_clearance`);
+    < 0 below the floor, 0 standing as at rest. None values when no foot ever stands."""
+    height = soles[..., 2] - contact.floor_height(soles[..., :2]) - rest_clearance(body)  # (T, 2, 3)
+    speed = np.linalg.norm(np.gradient(soles, dt, axis=0), axis=-1) if len(soles) > 1 else np.zeros(planted.shape)
+    standing = (planted & (speed < STANDING_SPEED)).any(axis=-1)  # (T, 2)
+    lowest = height.min(axis=-1)[standing]
+    if not lowest.size:
+        return {"median": None, "min": None, "max": None}
+    return {"median": float(100 * np.median(lowest)), "min": float(100 * lowest.min()),
+            "max": float(100 * lowest.max())}

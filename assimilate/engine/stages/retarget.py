@@ -26,8 +26,9 @@ body:
    amount so that the planted feet stand on the floor as the target's feet stand at rest (their
    median).
 4. **Feet.** Where the capture's feet are planted, each planted sole point of the target is held
-   where it stands on average over its contact and at its rest height above the floor, by the
-   leg IK (:func:`legs.solve_legs`; the foot keeps its rotation): a foot does not slide for the new
+   where it stands on average over its contact, and the foot's lowest sole point at its rest
+   height above the floor (a toe tip that dips at push-off lifts the foot), by the leg IK
+   (:func:`legs.solve_legs`; the foot keeps its rotation): a foot does not slide for the new
    stride. Between contacts the correction passes from one foothold's to the next with minimum
    jerk, so that the swing stays smooth.
 
@@ -35,13 +36,13 @@ Shapes follow the engine's: ``(T, B, 4)`` quaternions w-x-y-z, ``(T, B, 3)`` m, 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..body import ArmatureBinding, Body
 from ..clip import ClipAnalysis
-from ..contact import ContactModel, sole_positions
+from ..contact import ContactModel, rest_clearance, sole_positions
 from ..costs import transition_costs
 from ..dynamics import inverse_dynamics
 from ..kinematics import forward_kinematics
@@ -62,7 +63,6 @@ FLAT_CLASSES = {f"{c}_{s}" for c in ("foot", "toe") for s in SIDES}  # aligned a
 MIN_AXIS = 1e-3  # m: a segment shorter than this has no direction of its own (its chain's is used)
 REACH_SHARE = 0.995  # of a leg's length: the farthest a planted ankle is put from its hip (knee a little bent)
 DROP_SECONDS = 0.1  # s: how far either side a lowering of the root for the legs' reach is spread
-MAX_CLEARANCE = 0.12  # m: as the contact model's (contact.calibrate): higher is not a sole point at rest
 
 
 @dataclass(frozen=True)
@@ -90,9 +90,19 @@ def retarget_clip(source: ClipAnalysis, target: Body, binding: ArmatureBinding) 
     """``(ClipAnalysis, Retarget)``: the source clip's states carried onto ``target`` (bound to its rig
     by ``binding``), with the target's own dynamics and costs: what the stages start from."""
     retarget = plan(source.body, target)
-    motion = carry(retarget, source.motion, source.dynamics.contact_model, source.dynamics.planted)
-    dynamics = inverse_dynamics(target, motion)
+    floor = source.dynamics.contact_model
+    motion = carry(retarget, source.motion, floor, source.dynamics.planted)
+    # the floor the feet were put on, the target's soles standing on it as at rest
+    dynamics = inverse_dynamics(target, motion, replace(floor, clearance=rest_clearance(target)))
     return ClipAnalysis(target, binding, motion, source.info, dynamics, transition_costs(dynamics)), retarget
+
+
+def goal_reach(retarget: Retarget, source: Motion, reach: float) -> float:
+    """m: how far from the carried source's path G may lie, for the same goals as ``reach`` from the
+    capture's: a shorter character's walk covers less ground, and the complement steps the rest
+    (3 m ahead stays 3 m for every rig)."""
+    travel = np.linalg.norm(np.diff(source.root_position[:, :2], axis=0), axis=-1).sum()
+    return reach + max(0.0, 1.0 - retarget.leg_ratio) * float(travel)
 
 
 def leg_length(body: Body) -> float:
@@ -236,13 +246,6 @@ def hip_centre(body: Body, position: np.ndarray) -> np.ndarray:
     return 0.5 * (position[..., chain(body, "thigh_l")[0], :] + position[..., chain(body, "thigh_r")[0], :])
 
 
-def rest_clearance(body: Body) -> np.ndarray:
-    """``(2, 3)`` m: each sole point's height at rest above its foot's lowest (how high it stands when
-    the foot stands as at rest), at most :data:`MAX_CLEARANCE`."""
-    z = body.rest_sole_points()[..., 2]
-    return np.clip(z - z.min(axis=-1, keepdims=True), 0.0, MAX_CLEARANCE)
-
-
 def carry(retarget: Retarget, motion: Motion, contact: ContactModel, planted: np.ndarray) -> Motion:
     """``motion`` (the source's states) as the target's states: rotations, root and planted feet
     (module docstring). ``contact`` is the source's floor, ``planted (T, 2, 3)`` its contacts."""
@@ -272,8 +275,7 @@ def plant_feet(body: Body, motion: Motion, contact: ContactModel, planted: np.nd
     down = planted.any(axis=-1)
     if not down.any():
         return motion
-    lowest = np.where(planted, height, np.inf).min(axis=-1)  # (T, 2)
-    lift = float(np.median(lowest[down]))
+    lift = float(np.median(height.min(axis=-1)[down]))
     motion = Motion(motion.dt, motion.root_position - [0.0, 0.0, lift], motion.rotation)
     soles[..., 2] -= lift
     position = position - [0.0, 0.0, lift]
@@ -314,8 +316,8 @@ def _reaching_drop(body: Body, legs: list, position: np.ndarray, aims: dict, dow
 
 def _ankle_corrections(soles: np.ndarray, height: np.ndarray, planted: np.ndarray) -> np.ndarray:
     """``(T, 2, 3)`` m: how far to move each ankle so that its planted sole points stay at their mean
-    place over each contact and the lowest stands at its rest height (``height (T, 2, 3)`` above it
-    now); between contacts, passing from one's to the next's with minimum jerk."""
+    place over each contact and its lowest sole point stands at its rest height (``height (T, 2, 3)``
+    above it now); between contacts, passing from one's to the next's with minimum jerk."""
     T = len(soles)
     out = np.zeros((T, 2, 3))
     for side in range(2):
@@ -328,8 +330,7 @@ def _ankle_corrections(soles: np.ndarray, height: np.ndarray, planted: np.ndarra
                 count[start:stop] += 1
         down = count > 0
         shift[down, :2] /= count[down, None]
-        lowest = np.where(planted[:, side], height[:, side], np.inf).min(axis=-1)
-        shift[down, 2] = -lowest[down]
+        shift[down, 2] = -height[down, side].min(axis=-1)
         out[:, side] = _bridged(shift, down)
     return out
 
