@@ -126,3 +126,110 @@ def test_a_stronger_shorter_character_still_steps_into_g_3_m_ahead(scene):
         assert quality["goal_root_error_cm"] < 1.0, name
     assert set(run.report["adaptation"]) == {"strong-muscles"}
     assert run.report["retarget"]["leg_length_ratio"] < 0.7
+
+
+def _segment_axes(obj, analysis, names, frames):
+    """``(F, N, 3)``: where bones ``names`` of ``obj`` point, played by Blender at ``frames``: each
+    segment's long axis (its joint towards the next joint, the body's ``axis`` in the bone's frame)."""
+    body = analysis.body
+    axis = {body.segment_names[b]: body.axis[b] for b in range(body.segment_count)}
+    out = []
+    for frame in frames:
+        bpy.context.scene.frame_set(frame)
+        world = np.array(obj.matrix_world)
+        out.append([(world @ np.array(obj.pose.bones[n].matrix))[:3, :3] @ axis[n] for n in names])
+    axes = np.array(out)
+    return axes / np.linalg.norm(axes, axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("rig", ("a_pose_rolled", "legs_short", "metarig", "rigify"))
+def test_every_mapped_bone_points_where_the_capture_s_bone_points(scene, runs, rig):
+    """Played by Blender, each mapped bone of the rig that has one capture bone to follow points
+    where that bone points, at every state, whatever the two rest poses (T or A, bone rolls): the
+    trunk, neck, head and arms; the legs are the leg IK's (they plant the feet), the feet turn about
+    the vertical only. Rigify's FK spine cannot bend its lower spine apart from its pelvis, so there
+    the limbs and the head are checked."""
+    from assimilate.blender import stage_actions
+    from assimilate.blender.targets import character_rig
+
+    clips, _ = scene
+    source = clips["131_01"]
+    run = runs["131_01", rig][0]
+    capture = character_rig(source, run.rig.source)  # the capture on its own armature
+    frames = [1 + 4 * t for t in range(0, run.rig.analysis.motion.state_count, 12)]
+    ours = stage_actions.write_motion(run.rig, run.rig.analysis.motion, "carried", frame_start=1.0)
+    theirs = stage_actions.write_motion(capture, run.rig.source.motion, "captured", frame_start=1.0)
+    skipped = LEG_CLASSES | {"pelvis"} | ({"lumbar", "thoracic", "neck"} if rig == "rigify" else set())
+    theirs_of = capture.analysis.binding.bone_map.classes()
+    checked = {cls: (bones[0], theirs_of[cls][0]) for cls, bones in run.rig.analysis.binding.bone_map.classes().items()
+               if cls not in skipped and len(bones) == 1 and len(theirs_of.get(cls, ())) == 1}
+    assert {"head", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r", "clavicle_l"} <= set(checked), checked
+    pairs = list(checked.values())
+    mine = _segment_axes(run.rig.obj, run.rig.analysis, [a for a, _ in pairs], frames)
+    captured = _segment_axes(source, capture.analysis, [b for _, b in pairs], frames)
+    assert _degrees(mine, captured).max() < 2.0
+    for action in (ours, theirs):
+        bpy.data.actions.remove(action)
+
+
+def _degrees(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    cos = np.sum(a * b, axis=-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def test_the_capture_s_own_armature_as_the_rig_gives_the_same_results_as_no_rig(scene):
+    clips, _ = scene
+    source = clips["12_01"]
+    action = source.animation_data.action
+    reports, keys = [], []
+    for target in (None, source):
+        request = pipeline.StageRequest(goal_offset=(0.0, 2.0, 0.0), target=target,
+                                        characters={"standard": load_preset("standard")})
+        run = pipeline.run_stages(source, action, request)
+        report = {k: v for k, v in run.report.items() if k not in ("seconds", "actions")}
+        reports.append(report)
+        keys.append({label: _keys(a, source) for label, a in run.actions.items()})
+    assert "retarget" not in reports[0]
+    assert reports[1] == reports[0]
+    assert keys[1] == keys[0]
+
+
+def _refused(source, target, words):
+    before = sorted(a.name for a in bpy.data.actions)
+    request = pipeline.StageRequest(goal_offset=(0.0, 2.0, 0.0), target=target,
+                                    characters={"standard": load_preset("standard")})
+    with pytest.raises(ValueError, match=words) as error:
+        pipeline.run_stages(source, source.animation_data.action, request)
+    assert "\n" not in str(error.value)
+    assert sorted(a.name for a in bpy.data.actions) == before  # nothing written
+
+
+def test_a_rig_that_cannot_take_the_results_is_refused_in_one_line_and_nothing_is_written(scene, tmp_path):
+    clips, _ = scene
+    source = clips["12_01"]
+    mesh = bpy.data.objects.new("Plane", bpy.data.meshes.new("Plane"))
+    _refused(source, mesh, "'Plane' is not an armature")
+    squashed = new_armature("squashed", humanoid("mixamo"))
+    squashed.scale = (1.0, 1.0, 0.5)
+    bpy.context.view_layer.update()
+    _refused(source, squashed, "non-uniform scale")
+    tied = new_armature("tied", humanoid("mixamo"))
+    tied.pose.bones["mixamorig:LeftForeArm"].constraints.new("COPY_ROTATION")
+    _refused(source, tied, "mixamorig:LeftForeArm.*constraint")
+    driven = new_armature("driven", humanoid("mixamo"))
+    driven.pose.bones["mixamorig:Head"].driver_add("rotation_quaternion", 1)
+    _refused(source, driven, "mixamorig:Head.*driver")
+    legless = new_armature("legless", [b for b in humanoid("mixamo") if "Leg" not in b[0] and "Foot" not in b[0]
+                                       and "Toe" not in b[0]])
+    _refused(source, legless, "(?i)leg")
+    library = tmp_path / "hero.blend"
+    hero = new_armature("LinkedHero", humanoid("unreal"))
+    bpy.data.libraries.write(str(library), {hero})
+    bpy.data.objects.remove(hero)
+    with bpy.data.libraries.load(str(library), link=True) as (data_from, data_to):
+        data_to.objects = ["LinkedHero"]
+    linked = data_to.objects[0]
+    _refused(source, linked, "linked from .*make a library override")
+    for obj in (mesh, squashed, tied, driven, legless, linked):
+        bpy.data.objects.remove(obj)
