@@ -7,12 +7,16 @@ The bundled CMU walk (131_01) is imported with the extension's Import BVH operat
 gets the standard character and "Also Adapt To: strong-muscles, weak-segments" (the paper's three
 characters), goal 3 m ahead. Each run times ``bpy.ops.assimilate.generate()`` (the engine's
 stages plus every Action, marker and the cost curve written), after one warm-up run, and the
-Actions of a run are removed before the next. Prints one line per run and the median against
-the 2 s target; exits 1 when the median is over the target and --strict is given.
+Actions of a run are removed before the next: once on the capture's own armature
+(``generate_s``), once with Blender's human metarig as the Character Rig (``retarget_generate_s``:
+the capture carried onto the rig's body, the stages on it, the Actions on the rig). Prints one
+line per run, the medians against the 2 s target and a JSON line of the medians; exits 1 when a
+median is over the target and --strict is given.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -48,9 +52,35 @@ def main() -> int:
     settings = obj.assimilate
     settings.also_adapt = "strong-muscles, weak-segments"
     settings.goal_offset = (0.0, 3.0, 0.0)
+    medians = {"generate_s": time_generate(obj, args.repeats, "generate")}
+    with contextlib.redirect_stdout(io.StringIO()):
+        bpy.ops.object.armature_human_metarig_add()
+    settings.target = bpy.context.active_object
+    bpy.context.view_layer.objects.active = obj
+    medians["retarget_generate_s"] = time_generate(obj, args.repeats, "generate onto the metarig")
+    for key, median in medians.items():
+        verdict = "ok" if median <= TARGET_S else "OVER TARGET"
+        print(f"blender {bpy.app.version_string}: {key} (assimilate.generate on 131_01, standard + strong-muscles + "
+              f"weak-segments, button to Actions written): median {median:.3f} s of {args.repeats} "
+              f"(target {TARGET_S:g} s: {verdict})")
+    print(json.dumps({key: round(median, 4) for key, median in medians.items()}))
+    addon.unregister()
+    return 1 if args.strict and max(medians.values()) > TARGET_S else 0
+
+
+def time_generate(obj, repeats: int, label: str) -> float:
+    """The median seconds of ``repeats`` presses of Generate on ``obj`` (after a warm-up), each run's
+    Actions removed before the next."""
+    import contextlib
+    import io
+
+    import bpy
+
+    settings = obj.assimilate
     source = settings.source_action
+    rig = settings.target or obj
     times = []
-    for run in range(args.repeats + 1):
+    for run in range(repeats + 1):
         keep = {a.as_pointer() for a in bpy.data.actions}
         with contextlib.redirect_stdout(io.StringIO()):
             clock = time.perf_counter()
@@ -60,19 +90,14 @@ def main() -> int:
         written = [a for a in bpy.data.actions if a.as_pointer() not in keep]
         if run:
             times.append(seconds)
-            print(f"generate run {run}: {seconds:.3f} s ({len(written)} actions written)")
+            print(f"{label} run {run}: {seconds:.3f} s ({len(written)} actions written)")
         else:
-            print(f"generate warm-up: {seconds:.3f} s")
-        obj.animation_data.action = source
+            print(f"{label} warm-up: {seconds:.3f} s")
+        if rig is obj:
+            obj.animation_data.action = source
         for action in written:
             bpy.data.actions.remove(action)
-    median = statistics.median(times)
-    verdict = "ok" if median <= TARGET_S else "OVER TARGET"
-    print(f"blender {bpy.app.version_string}: assimilate.generate on 131_01 (standard + strong-muscles + "
-          f"weak-segments), button to Actions written: median {median:.3f} s of {len(times)} (target {TARGET_S:g} s: "
-          f"{verdict})")
-    addon.unregister()
-    return 1 if args.strict and median > TARGET_S else 0
+    return statistics.median(times)
 
 
 if __name__ == "__main__":

@@ -16,8 +16,9 @@ import bpy
 from ..engine.clip import ClipAnalysis
 from ..engine.motion import Motion, motion_from_animation
 from ..engine.parts import Preset, standard_preset
+from ..engine.placement import goal_from_offset, rest_state
 from ..engine.skeleton import SkeletonAnimation
-from ..engine.stages.experiment import STAGES, Generation, generate, goal_from_offset, rest_state
+from ..engine.stages.experiment import STAGES, Generation, generate
 from ..engine.stages.retarget import mean_stride
 from ..engine.stages.states import take
 from ..engine.stages.transitions import Evaluator, hold_ends

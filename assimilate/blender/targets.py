@@ -19,7 +19,7 @@ from ..engine.clip import ClipAnalysis
 from ..engine.mapping import map_bones
 from ..engine.motion import Motion
 from ..engine.skeleton import Skeleton
-from ..engine.stages.experiment import GOAL_REACH
+from ..engine.placement import GOAL_REACH
 from ..engine.stages.retarget import Retarget, carry, goal_reach, retarget_clip
 from . import rigify
 from .armature_data import skeleton_from_armature
