@@ -53,7 +53,10 @@ def main() -> int:
     settings.also_adapt = "strong-muscles, weak-segments"
     settings.goal_offset = (0.0, 3.0, 0.0)
     medians = {"generate_s": time_generate(obj, args.repeats, "generate")}
+    import addon_utils
+
     with contextlib.redirect_stdout(io.StringIO()):
+        addon_utils.enable("rigify", default_set=True)  # Blender's human metarig comes with Rigify
         bpy.ops.object.armature_human_metarig_add()
     settings.target = bpy.context.active_object
     bpy.context.view_layer.objects.active = obj
