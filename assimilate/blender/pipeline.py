@@ -100,7 +100,7 @@ def current_pose_animation(obj, count: int = 5) -> SkeletonAnimation:
                              rotation=np.repeat(rotation[None], count, axis=0))
 
 
-def _state(source_obj, rig: CharacterRig, choice: StateChoice, preset: Preset, options, what: str):
+def chosen_state(source_obj, rig: CharacterRig, choice: StateChoice, preset: Preset, options, what: str):
     """The state ``choice`` names, on the rig's body: the rig's current pose, the rest pose, or a
     frame of an action of the capture's armature ``source_obj`` (carried onto the rig)."""
     analysis = rig.analysis
@@ -130,8 +130,8 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
     rig = character_rig(obj, analyse_action(obj, source_action, standard, request.options), request.target,
                         override=request.target_map)
     analysis = rig.analysis
-    start = _state(obj, rig, request.start, standard, request.options, "the start frame")
-    pose = (_state(obj, rig, request.goal_pose, standard, request.options, "the goal frame")
+    start = chosen_state(obj, rig, request.start, standard, request.options, "the start frame")
+    pose = (chosen_state(obj, rig, request.goal_pose, standard, request.options, "the goal frame")
             if request.goal_pose is not None else None)
     body = analysis.body
     goal = goal_from_offset(body, start, request.goal_offset, pose)

@@ -19,6 +19,7 @@ from conftest import REPO, require_clip  # noqa: E402
 
 from assimilate.blender import addon, operators, pipeline, properties, user_presets  # noqa: E402
 from assimilate.blender.armature_data import action_fcurves, is_slotted, object_slot  # noqa: E402
+from assimilate.blender.targets import character_rig  # noqa: E402
 from assimilate.engine.parts import PART_NAMES, load_preset  # noqa: E402
 
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
@@ -205,9 +206,9 @@ def test_current_pose_start_is_the_pose_at_that_frame(walk):
     source = s.source_action
     pipeline.assign(obj, source)
     bpy.context.scene.frame_set(121)
-    analysis = pipeline.analyse_action(obj, source, load_preset("standard"))
-    pose = pipeline._state(obj, pipeline.StateChoice(pose=True), analysis, None, None, "start")
-    frame = pipeline._state(obj, pipeline.StateChoice(frame=121), analysis, None, None, "start")
+    rig = character_rig(obj, pipeline.analyse_action(obj, source, load_preset("standard")))
+    pose = pipeline.chosen_state(obj, rig, pipeline.StateChoice(pose=True), None, None, "start")
+    frame = pipeline.chosen_state(obj, rig, pipeline.StateChoice(frame=121), None, None, "start")
     assert np.linalg.norm(pose.root_position - frame.root_position) < 0.03  # the source states are filtered
     dots = np.abs(np.sum(pose.rotation * frame.rotation, axis=-1))
     assert np.degrees(2 * np.arccos(np.clip(dots, 0, 1))).max() < 10

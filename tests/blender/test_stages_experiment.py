@@ -90,7 +90,8 @@ def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_sourc
         per_junction = quality["junction_jump_ratios"]
         assert [int(j) for j in per_junction] == junctions  # every junction, by its state in M_T
         assert max(per_junction.values()) == quality["junction_jump_ratio"]
-        assert np.isfinite([v for k, v in quality.items() if k != "junction_jump_ratios"]).all()
+        figures = [v for v in quality.values() if not isinstance(v, dict)] + list(quality["planted_sole_height_cm"].values())
+        assert np.isfinite(figures).all()
 
 
 def test_adapted_characters_keep_the_feet_where_the_standard_character_plants_them():
