@@ -11,10 +11,13 @@ from pathlib import Path
 
 import bpy
 
+from ..engine.messages import quote
+from ..engine.outputs import json_text, write_atomic
 from ..engine.parts import PRESET_DIR, Preset, PresetError, list_presets, load_preset
 
 PACKAGE = [None]  # the extension's package (bl_ext.<repo>.assimilate), set by addon.register()
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
+_DEVICE = re.compile(r"(con|prn|aux|nul|com[1-9]|lpt[1-9])(\..*)?", re.IGNORECASE)  # Windows opens a device
 
 
 def user_dir(create: bool = False) -> Path:
@@ -43,6 +46,8 @@ def available() -> list:
 
 
 def path_of(name: str) -> Path:
+    """The file of preset ``name`` (the user's first when it is not a shipped name)."""
+    name = check_name(name)
     candidate = user_dir() / f"{name}.json"
     if name not in shipped() and candidate.is_file():
         return candidate
@@ -50,7 +55,7 @@ def path_of(name: str) -> Path:
     if shipped_path.is_file():
         return shipped_path
     known = ", ".join(n for n, _ in available()) or "none"
-    raise PresetError(f"unknown preset '{name}' (known: {known})")
+    raise PresetError(f"unknown preset {quote(name)} (known: {known})")
 
 
 def load(name: str) -> Preset:
@@ -59,12 +64,12 @@ def load(name: str) -> Preset:
 
 
 def check_name(name: str) -> str:
+    """``name`` (stripped) if it names a preset: never a path (a separator, ``..``, a drive) nor a
+    Windows device name (``con``, ``nul``, ``com1``, ...), whatever its case; PresetError if not."""
     name = name.strip()
-    if not _NAME.match(name) or name.endswith(".json"):
-        raise PresetError(f"'{name}' is not a usable preset name (letters, digits, space, '-', '_', '.'; "
-                          "at most 63 characters)")
-    if name in shipped():
-        raise PresetError(f"'{name}' is a shipped preset; save yours under another name")
+    if not _NAME.match(name) or ".." in name or name.endswith((".json", ".")) or _DEVICE.fullmatch(name):
+        raise PresetError(f"{quote(name)} is not a preset name (letters, digits, space, '-', '_', '.'; at most "
+                          "63 characters; not a path, nor a device name such as 'con' or 'nul')")
     return name
 
 
@@ -75,18 +80,20 @@ def save(name: str, preset: Preset) -> Path:
     from ..engine.parts import preset_from_json
 
     name = check_name(name)
+    if name in shipped():
+        raise PresetError(f"'{name}' is a shipped preset; save yours under another name")
     data = replace(preset, name=name).to_json()
-    preset_from_json(json.loads(json.dumps(data)), origin=f"{name}.json")  # what is written must load back
+    preset_from_json(json.loads(json_text(data)), origin=f"{name}.json")  # what is written must load back
     folder = user_dir(create=True)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.json"
-    part = path.with_name(path.name + ".part")
-    part.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    os.replace(part, path)
+    text = json_text(data, indent=2) + "\n"
+    write_atomic(path, lambda file: file.write(text.encode("utf-8")))
     return path
 
 
 def delete(name: str) -> Path:
+    name = check_name(name)
     if name in shipped():
         raise PresetError(f"'{name}' is a shipped preset and cannot be deleted")
     path = user_dir() / f"{name}.json"

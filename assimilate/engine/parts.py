@@ -11,11 +11,15 @@ Presets are JSON (``presets/NAME.json``); they are parsed and validated, never e
 """
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import re
 import statistics
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+from .messages import one_line, quote
 
 AXIAL_PARTS = ("head", "thoracic", "lumbar", "pelvis")
 LIMB_PARTS = ("upperarm", "forearm", "hand", "thigh", "calf", "foot")
@@ -31,6 +35,19 @@ _STANDARD_TABLE = {  # part: (mass kg, length m)
 }
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
+
+# What a preset may hold: a person's mass and height, strengths within a factor of 100 of the
+# standard's (beyond these the dynamics overflow: a mass of 1e308 kg gives NaN forces).
+MASS_KG = (1.0, 1000.0)
+HEIGHT_M = (0.3, 3.0)
+STRENGTH = (0.01, 100.0)  # C_m and C_b
+MASS_SHARE = (1e-4, 1.0)
+LENGTH_M = (1e-3, 3.0)
+MAX_PRESET_BYTES = 1 << 20
+MAX_PRESET_DEPTH = 8  # nested objects and lists (a preset has 3 levels)
+MAX_NAME = 63  # characters of a preset's name (Blender's name length)
+MAX_DESCRIPTION = 1000
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
 
 
 class PresetError(ValueError):
@@ -67,7 +84,7 @@ class Preset:
         for key, values in (("C_m", C_m or {}), ("C_b", C_b or {})):
             for part, value in values.items():
                 _check_part(part)
-                parts[part] = replace(parts[part], **{key: _positive(value, f"{key} of {part}")})
+                parts[part] = replace(parts[part], **{key: bounded(value, STRENGTH, f"{key} of {part}")})
         return replace(self, parts=parts)
 
     def to_json(self, *, exact: bool = False) -> dict:
@@ -97,21 +114,24 @@ def preset_from_json(data: dict, *, origin: str = "preset") -> Preset:
     """Validate a preset document and build a :class:`Preset`.
 
     Every field is optional except ``name``; missing parts and fields take the standard
-    character's values. Unknown parts or keys, non-numbers, values <= 0 or not finite are
-    refused with a :class:`PresetError` naming the problem.
+    character's values. Unknown parts or keys, non-numbers, and numbers outside a person's bounds
+    (:data:`MASS_KG`, :data:`HEIGHT_M`, :data:`STRENGTH`, :data:`MASS_SHARE`, :data:`LENGTH_M`)
+    are refused with a :class:`PresetError` naming the problem (quoting at most
+    :data:`messages.QUOTE_LIMIT` characters of what was found).
     """
     if not isinstance(data, dict):
         raise PresetError(f"{origin}: a preset must be a JSON object")
     unknown = set(data) - {"name", "description", "mass_kg", "height_m", "parts"}
     if unknown:
-        raise PresetError(f"{origin}: unknown key(s) {', '.join(sorted(unknown))}")
+        raise PresetError(f"{origin}: unknown key(s) {quote(', '.join(sorted(map(str, unknown))))}")
     base = standard_preset()
     name = data.get("name", Path(origin).stem)
-    if not isinstance(name, str) or not name:
-        raise PresetError(f"{origin}: 'name' must be a non-empty string")
-    mass = _positive(data.get("mass_kg", base.mass), f"{origin}: mass_kg")
+    if not isinstance(name, str) or not name or len(name) > MAX_NAME:
+        raise PresetError(f"{origin}: 'name' must be a non-empty string of at most {MAX_NAME} characters, "
+                          f"got {quote(name)}")
+    mass = bounded(data.get("mass_kg", base.mass), MASS_KG, f"{origin}: mass_kg")
     height = data.get("height_m", base.height)
-    height = None if height is None else _positive(height, f"{origin}: height_m")
+    height = None if height is None else bounded(height, HEIGHT_M, f"{origin}: height_m")
     parts_data = data.get("parts", {})
     if not isinstance(parts_data, dict):
         raise PresetError(f"{origin}: 'parts' must be an object keyed by part name")
@@ -122,20 +142,20 @@ def preset_from_json(data: dict, *, origin: str = "preset") -> Preset:
             raise PresetError(f"{origin}: part {part} must be an object")
         bad = set(values) - {"mass_share", "length_m", "C_m", "C_b"}
         if bad:
-            raise PresetError(f"{origin}: part {part} has unknown key(s) {', '.join(sorted(bad))}")
+            raise PresetError(f"{origin}: part {part} has unknown key(s) {quote(', '.join(sorted(map(str, bad))))}")
         current = parts[part]
         parts[part] = PartParameters(
-            _positive(values.get("mass_share", current.mass_share), f"{origin}: {part}.mass_share"),
-            _positive(values.get("length_m", current.length), f"{origin}: {part}.length_m"),
-            _positive(values.get("C_m", current.C_m), f"{origin}: {part}.C_m"),
-            _positive(values.get("C_b", current.C_b), f"{origin}: {part}.C_b"),
+            bounded(values.get("mass_share", current.mass_share), MASS_SHARE, f"{origin}: {part}.mass_share"),
+            bounded(values.get("length_m", current.length), LENGTH_M, f"{origin}: {part}.length_m"),
+            bounded(values.get("C_m", current.C_m), STRENGTH, f"{origin}: {part}.C_m"),
+            bounded(values.get("C_b", current.C_b), STRENGTH, f"{origin}: {part}.C_b"),
         )
     total = sum(p.mass_share for p in parts.values())
     if abs(total - 1.0) > 1e-3:
         raise PresetError(f"{origin}: mass shares add up to {total:.4f}, not 1")
     description = data.get("description", "")
-    if not isinstance(description, str):
-        raise PresetError(f"{origin}: 'description' must be a string")
+    if not isinstance(description, str) or len(description) > MAX_DESCRIPTION:
+        raise PresetError(f"{origin}: 'description' must be a string of at most {MAX_DESCRIPTION} characters")
     return Preset(name, mass, height, parts, description)
 
 
@@ -160,22 +180,45 @@ def proportions_note(preset: Preset) -> str | None:
             "strengths are")
 
 
-def load_preset(name_or_path: str | Path, preset_dir: Path = PRESET_DIR) -> Preset:
-    """A preset by name (``presets/NAME.json``) or by path to a JSON file."""
+def preset_file(name_or_path: str | Path, preset_dir: Path = PRESET_DIR) -> Path:
+    """The file of a preset given by name (``presets/NAME.json``) or by path to a JSON file."""
     text = str(name_or_path)
     path = Path(text)
-    if not (text.endswith(".json") or path.is_file()):
-        path = preset_dir / f"{text}.json"
-        if not path.is_file():
-            known = ", ".join(list_presets(preset_dir)) or "none"
-            raise PresetError(f"unknown preset '{text}' (known: {known})")
+    if text.endswith(".json") or path.is_file():
+        return path
+    path = preset_dir / f"{text}.json"
+    if not path.is_file():
+        known = ", ".join(list_presets(preset_dir)) or "none"
+        raise PresetError(f"unknown preset {quote(text)} (known: {known})")
+    return path
+
+
+def load_preset(name_or_path: str | Path, preset_dir: Path = PRESET_DIR) -> Preset:
+    """A preset by name (``presets/NAME.json``) or by path to a JSON file, refused (PresetError)
+    when it is larger than :data:`MAX_PRESET_BYTES`, nested deeper than :data:`MAX_PRESET_DEPTH`,
+    not JSON, or not a valid preset (:func:`preset_from_json`)."""
+    path = preset_file(name_or_path, preset_dir)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        if path.stat().st_size > MAX_PRESET_BYTES:
+            raise PresetError(f"{path.name}: larger than {MAX_PRESET_BYTES >> 20} MB, more than a preset holds")
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise PresetError(f"preset file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+    except (OSError, UnicodeDecodeError) as error:
         raise PresetError(f"{path.name}: not a valid JSON preset ({error})") from None
+    if _depth(text) > MAX_PRESET_DEPTH:
+        raise PresetError(f"{path.name}: nested more than {MAX_PRESET_DEPTH} levels deep (a preset has 3)")
+    try:
+        data = json.loads(text)
+    except ValueError as error:  # JSONDecodeError, or an integer of more digits than Python converts
+        raise PresetError(f"{path.name}: not a valid JSON preset ({one_line(error)[:120]})") from None
     return preset_from_json(data, origin=path.name)
+
+
+def _depth(text: str) -> int:
+    """How deep JSON ``text``'s objects and lists nest (brackets inside strings do not count)."""
+    steps = (1 if c in "[{" else -1 for c in re.findall(r"[\[\]{}]", _STRING.sub('""', text)))
+    return max(itertools.accumulate(steps, initial=0))
 
 
 def list_presets(preset_dir: Path = PRESET_DIR) -> list:
@@ -183,15 +226,21 @@ def list_presets(preset_dir: Path = PRESET_DIR) -> list:
     return sorted(p.stem for p in preset_dir.glob("*.json")) if preset_dir.is_dir() else []
 
 
-def _check_part(part: str, origin: str = "") -> None:
+def _check_part(part, origin: str = "") -> None:
     if part not in PART_NAMES:
         prefix = f"{origin}: " if origin else ""
-        raise PresetError(f"{prefix}unknown part '{part}' (parts: {', '.join(PART_NAMES)})")
+        raise PresetError(f"{prefix}unknown part {quote(part)} (parts: {', '.join(PART_NAMES)})")
 
 
-def _positive(value, what: str) -> float:
+def bounded(value, bounds: tuple, what: str) -> float:
+    """``value`` as a float, refused (PresetError) unless it is a number within ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PresetError(f"{what} must be a number, got {value!r}")
-    if not math.isfinite(value) or value <= 0.0:
-        raise PresetError(f"{what} must be a finite number > 0, got {value!r}")
-    return float(value)
+        raise PresetError(f"{what} must be a number, got {quote(value)}")
+    low, high = bounds
+    try:
+        number = float(value)
+    except OverflowError:  # an integer too large for a float
+        number = math.inf
+    if not low <= number <= high:  # NaN fails too
+        raise PresetError(f"{what} must be a number from {low:g} to {high:g}, got {quote(value)}")
+    return number

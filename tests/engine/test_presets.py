@@ -118,16 +118,16 @@ def test_a_json_that_is_not_an_object_is_refused(tmp_path, text):
 @pytest.mark.parametrize("doc, message", [
     ({"name": "x", "parts": {"tail": {"C_m": 1.0}}}, "unknown part 'tail'"),
     ({"name": "x", "parts": {"upperarm": {"C_m": 1.0}}}, "unknown part 'upperarm'"),  # needs a side
-    ({"name": "x", "weight": 60}, "unknown key(s) weight"),
-    ({"name": "x", "parts": {"head": {"C_m": 1.0, "strength": 2}}}, "part head has unknown key(s) strength"),
-    ({"name": "x", "parts": {"head": {"C_m": 0.0}}}, "head.C_m must be a finite number > 0, got 0.0"),
-    ({"name": "x", "parts": {"head": {"C_b": -1}}}, "head.C_b must be a finite number > 0, got -1"),
+    ({"name": "x", "weight": 60}, "unknown key(s) 'weight'"),
+    ({"name": "x", "parts": {"head": {"C_m": 1.0, "strength": 2}}}, "part head has unknown key(s) 'strength'"),
+    ({"name": "x", "parts": {"head": {"C_m": 0.0}}}, "head.C_m must be a number from 0.01 to 100, got 0.0"),
+    ({"name": "x", "parts": {"head": {"C_b": -1}}}, "head.C_b must be a number from 0.01 to 100, got -1"),
     ({"name": "x", "parts": {"head": {"C_m": "2"}}}, "head.C_m must be a number, got '2'"),
     ({"name": "x", "parts": {"head": {"C_m": True}}}, "head.C_m must be a number, got True"),
     ({"name": "x", "parts": {"head": {"C_m": None}}}, "head.C_m must be a number, got None"),
     ({"name": "x", "mass_kg": "60"}, "mass_kg must be a number"),
-    ({"name": "x", "mass_kg": 0}, "mass_kg must be a finite number > 0"),
-    ({"name": "x", "height_m": -1.8}, "height_m must be a finite number > 0"),
+    ({"name": "x", "mass_kg": 0}, "mass_kg must be a number from 1 to 1000"),
+    ({"name": "x", "height_m": -1.8}, "height_m must be a number from 0.3 to 3"),
     ({"name": "x", "parts": []}, "'parts' must be an object"),
     ({"name": "x", "parts": {"head": 1.0}}, "part head must be an object"),
     ({"name": "", "mass_kg": 60}, "'name' must be a non-empty string"),
@@ -157,7 +157,7 @@ def test_nan_and_infinity_are_refused(tmp_path, literal, where):
     doc = {"name": "x", "parts": {"head": part}} if where != "mass" else {"name": "x", "mass_kg": f"@{literal}@"}
     text = json.dumps(doc).replace(f'"@{literal}@"', literal)
     assert not isinstance(json.loads(text), str)  # the literal really parses
-    with pytest.raises(PresetError, match="must be a finite number > 0"):
+    with pytest.raises(PresetError, match="must be a number from"):
         load_preset(write(tmp_path, text))
 
 
@@ -215,3 +215,35 @@ def test_only_a_preset_of_other_proportions_gets_a_note_naming_its_odd_parts():
     parts["upperarm_l"] = PartParameters(parts["upperarm_l"].mass_share, parts["upperarm_l"].length * 1.1)
     note = proportions_note(dataclasses.replace(standard, name="long arm", parts=parts))
     assert note.startswith("long arm: its proportions (upperarm 1.10 x")
+
+
+@pytest.mark.parametrize("text, message", [
+    ('{"name": "x", "mass_kg": 1e308}', "mass_kg must be a number from 1 to 1000, got 1e+308"),
+    ('{"name": "x", "mass_kg": 0.5}', "mass_kg must be a number from 1 to 1000"),
+    ('{"name": "x", "height_m": 4}', "height_m must be a number from 0.3 to 3"),
+    ('{"name": "x", "parts": {"head": {"C_m": 1e308}}}', "head.C_m must be a number from 0.01 to 100"),
+    ('{"name": "x", "parts": {"head": {"C_b": 1e-308}}}', "head.C_b must be a number from 0.01 to 100"),
+    ('{"name": "x", "parts": {"head": {"length_m": 30}}}', "head.length_m must be a number from 0.001 to 3"),
+    ('{"name": "x", "mass_kg": ' + "9" * 400 + "}", "mass_kg must be a number from 1 to 1000"),  # no float holds it
+    ('{"name": "x", "mass_kg": ' + "9" * 5000 + "}", "not a valid JSON preset (Exceeds the limit"),
+    ('{"name": "x", "parts": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested more than 8 levels deep"),
+    ('{"name": "' + "n" * 64 + '"}', "'name' must be a non-empty string of at most 63 characters"),
+])
+def test_a_preset_outside_a_persons_bounds_is_refused(tmp_path, text, message):
+    with pytest.raises(PresetError) as error:
+        load_preset(write(tmp_path, text))
+    assert message in str(error.value) and len(str(error.value)) < 250
+
+
+def test_a_preset_larger_than_1_mb_is_refused_unread_and_a_message_quotes_little(tmp_path):
+    big = write(tmp_path, '{"name": "x", "description": "' + "d" * (1 << 20) + '"}')
+    with pytest.raises(PresetError, match="larger than 1 MB"):
+        load_preset(big)
+    huge = [1.5] * 2_000_000
+    with pytest.raises(PresetError) as error:
+        preset_from_json({"name": "x", "mass_kg": huge}, origin="list.json")
+    assert str(error.value).startswith("list.json: mass_kg must be a number, got [1.5, 1.5")
+    assert len(str(error.value)) < 120  # the 2-million-element list made a 16.9 MB line
+    with pytest.raises(PresetError) as error:
+        preset_from_json({"name": "x", **{f"key{n}": 1 for n in range(100_000)}}, origin="keys.json")
+    assert len(str(error.value)) < 120
