@@ -1,13 +1,21 @@
 """BVH import and export through Blender's own add-on (``io_anim_bvh``), headless-safe."""
 from __future__ import annotations
 
+import io
 import os
-
-import numpy as np
+import tempfile
 
 import bpy
+from bpy_extras.io_utils import axis_conversion
+
+from ..engine.bvh_text import BvhFile, read_bvh
+from ..engine.motion import DEFAULT_RATE
 
 BVH_ADDON = "io_anim_bvh"
+# Blender's axes (Z up, -Y forward) into a BVH file's (Y up, Z forward): the inverse of the matrix
+# Blender's importer turns a file into Blender's axes with (``axis_conversion(from_forward='-Z',
+# from_up='Y')``, its defaults).
+TO_FILE = axis_conversion(from_forward="Y", from_up="Z", to_forward="-Z", to_up="Y").to_4x4()
 
 
 def new_empty_scene() -> None:
@@ -24,69 +32,6 @@ def _ensure_bvh_addon() -> None:
     addon_utils.enable(BVH_ADDON, default_set=True)
     if not hasattr(bpy.types, "IMPORT_ANIM_OT_bvh"):
         raise RuntimeError(f"the Blender add-on {BVH_ADDON!r} could not be enabled")
-
-
-def _first_line(path: str) -> str:
-    with open(path, "r", encoding="utf-8", errors="replace") as file:
-        for line in file:
-            line = line.strip().lstrip("\ufeff")
-            if line:
-                return line
-    return ""
-
-
-def _frame_count(path: str):
-    """The ``Frames:`` count after ``MOTION``, or None when there is no such line."""
-    with open(path, "r", encoding="utf-8", errors="replace") as file:
-        for line in file:
-            key, _, value = line.partition(":")
-            if key.strip().lower() == "frames":
-                try:
-                    return int(value.strip())
-                except ValueError:
-                    return None
-    return None
-
-
-def _check_motion_values(path: str) -> None:
-    """Refuse a MOTION section with NaN/inf values or rows of the wrong length.
-
-    Blender's importer silently turns such values into rest rotations, so they are checked on
-    the text first (parsed by numpy; a file that fails is read again row by row for the message).
-    Raises ``ValueError`` naming the frame and the channel.
-    """
-    channels, rows, in_motion = [], [], False
-    joint = None
-    with open(path, "r", encoding="utf-8", errors="replace") as file:
-        for line in file:
-            words = line.split()
-            if not words:
-                continue
-            if in_motion:
-                if not words[0].lower().startswith("frame"):  # the "Frames:" and "Frame Time:" lines
-                    rows.append(line)
-            elif words[0] in ("ROOT", "JOINT"):
-                joint = words[1] if len(words) > 1 else "?"
-            elif words[0] == "CHANNELS":
-                channels += [f"{joint} {name}" for name in words[2:]]
-            elif words[0] == "MOTION":
-                in_motion = True
-    try:
-        values = np.loadtxt(rows, ndmin=2, comments=None) if rows else None
-        if values is not None and values.shape[1] == len(channels) and np.isfinite(values).all():
-            return
-    except ValueError:
-        pass
-    for frame, row in enumerate(rows, start=1):
-        try:
-            values = [float(word) for word in row.split()]
-        except ValueError:
-            raise ValueError(f"BVH frame {frame} has a value that is not a number: {path}") from None
-        if len(values) != len(channels):
-            raise ValueError(f"BVH frame {frame} has {len(values)} values for {len(channels)} channels: {path}")
-        bad = [i for i, v in enumerate(values) if v != v or v in (float("inf"), float("-inf"))]
-        if bad:
-            raise ValueError(f"BVH frame {frame} has a NaN or infinite value ({channels[bad[0]]}): {path}")
 
 
 def _pointers(collection) -> set:
@@ -111,68 +56,94 @@ def _has_keys(obj) -> bool:
 
 
 def import_bvh(path, *, rotate_mode: str = "QUATERNION", global_scale: float = 1.0,
-               update_scene_fps: bool = False) -> bpy.types.Object:
+               update_scene_fps: bool = False, frames: tuple | None = None,
+               rate: float | None = DEFAULT_RATE) -> bpy.types.Object:
     """Import a BVH file with Blender's importer and return the new armature Object.
 
     The scene's frame rate and range are left alone unless ``update_scene_fps`` (note that
     ``animation_from_action`` takes its frame rate from the scene, so a 120 Hz clip read with
     the default scene rate reports that rate, e.g. 24 Hz). Keys start at scene frame 1, one
-    key per BVH frame (``use_fps_scale=False``). ``rotate_mode`` is the importer's:
+    key per BVH frame (``use_fps_scale=False``); with ``frames=(first, last)`` only those frames
+    are read, keyed at their own frame numbers. ``rotate_mode`` is the importer's:
     ``"QUATERNION"``, ``"NATIVE"`` (the file's Euler order) or an Euler order like ``"XYZ"``.
 
-    Raises ``ValueError`` (and leaves no new data-blocks behind) on a missing file, a file
-    that is not BVH, an importer failure, or a clip without frames.
+    The file is checked first (:func:`engine.bvh_text.read_bvh`: a clip of more states at
+    ``rate`` than the engine reads is refused before Blender reads it). Raises ``ValueError``
+    (and leaves no new data-blocks behind) on a missing file, a file that is not BVH or not one
+    Blender's importer reads as written, an importer failure, or a clip without frames.
     """
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ValueError(f"BVH file not found: {path}")
-    first = _first_line(path)
-    if first.upper() != "HIERARCHY":
-        raise ValueError(f"not a BVH file (first line is {first[:40]!r}, expected HIERARCHY): {path}")
-    if not _frame_count(path):
-        raise ValueError(f"BVH file has no frames (missing or zero 'Frames:'): {path}")
-    _check_motion_values(path)
+    checked = read_bvh(path, frames=frames, rate=rate)
     _ensure_bvh_addon()
+    text = checked.import_text()
+    if text is None:
+        return _import_checked(checked.path, checked, rotate_mode, global_scale, update_scene_fps)
+    with tempfile.TemporaryDirectory(prefix="assimilate-bvh-") as folder:
+        copy = os.path.join(folder, os.path.basename(checked.path))  # the armature is named after the file
+        with open(copy, "w", encoding=io.text_encoding(None)) as file:  # as the importer reads it
+            file.write(text)
+        return _import_checked(copy, checked, rotate_mode, global_scale, update_scene_fps)
+
+
+def _import_checked(path: str, checked: BvhFile, rotate_mode: str, global_scale: float,
+                    update_scene_fps: bool) -> bpy.types.Object:
+    """Blender's importer on ``path`` (the text of ``checked``); see :func:`import_bvh`."""
     before = {name: _pointers(getattr(bpy.data, name)) for name in ("objects", "armatures", "actions")}
     try:
         result = bpy.ops.import_anim.bvh(
-            filepath=path, rotate_mode=rotate_mode, global_scale=global_scale,
+            filepath=path, rotate_mode=rotate_mode, global_scale=global_scale, frame_start=checked.frames[0],
             use_fps_scale=False, update_scene_fps=update_scene_fps, update_scene_duration=False)
     except RuntimeError as error:
         _remove_new(before)
         last = [line for line in str(error).splitlines() if line.strip()]
         detail = next((line.strip() for line in reversed(last) if "Error" in line and "Location" not in line),
                       last[-1].strip() if last else "unknown error")
-        raise ValueError(f"Blender's BVH importer failed on {path}: {detail}") from None
+        raise ValueError(f"Blender's BVH importer failed on {checked.path}: {detail}") from None
     new = [o for o in bpy.data.objects if o.as_pointer() not in before["objects"] and o.type == "ARMATURE"]
     if "FINISHED" not in result or len(new) != 1:
         _remove_new(before)
-        raise ValueError(f"Blender's BVH importer did not create one armature from {path}")
+        raise ValueError(f"Blender's BVH importer did not create one armature from {checked.path}")
     obj = new[0]
     if not _has_keys(obj):
         _remove_new(before)
-        raise ValueError(f"BVH file has no frames: {path}")
+        raise ValueError(f"BVH file has no frames: {checked.path}")
     return obj
 
 
 def export_bvh(obj, path, frame_start: int, frame_end: int, *, rotate_mode: str = "NATIVE",
                global_scale: float = 1.0) -> None:
-    """Write the armature ``obj``'s evaluated animation over ``frame_start..frame_end`` to a BVH.
+    """Write the armature ``obj``'s evaluated animation over ``frame_start..frame_end`` to a BVH file
+    in the BVH convention, Y up (as Blender's importer reads it back: where it was).
 
-    Uses ``bpy.ops.export_anim.bvh``; ``obj`` is made the selected, active object (the export
-    operator reads ``context.object``), also without a UI, through a context override.
+    Blender's exporter (``bpy.ops.export_anim.bvh``) writes armature space as it is, Z up; so it is
+    run on a copy of ``obj`` whose armature is turned from Blender's axes into the file's
+    (:data:`TO_FILE`, the inverse of the importer's conversion) and playing the same action. The
+    copy is made the selected, active object (the exporter reads ``context.object``), also without
+    a UI, through a context override, and removed again.
     """
     if obj is None or obj.type != "ARMATURE":
         raise ValueError("export_bvh needs an armature object")
     _ensure_bvh_addon()
-    view_layer = bpy.context.view_layer
-    for other in view_layer.objects:
-        other.select_set(other == obj)
-    view_layer.objects.active = obj
-    with bpy.context.temp_override(object=obj, active_object=obj, selected_objects=[obj],
-                                   selected_editable_objects=[obj]):
-        result = bpy.ops.export_anim.bvh(
-            filepath=os.fspath(path), frame_start=int(frame_start), frame_end=int(frame_end),
-            rotate_mode=rotate_mode, global_scale=global_scale)
+    copy = obj.copy()
+    copy.data = obj.data.copy()
+    bpy.context.scene.collection.objects.link(copy)
+    try:
+        copy.matrix_world = TO_FILE @ obj.matrix_world
+        view_layer = bpy.context.view_layer
+        for other in view_layer.objects:
+            other.select_set(other == copy)
+        view_layer.objects.active = copy
+        with bpy.context.temp_override(object=copy, active_object=copy, selected_objects=[copy],
+                                       selected_editable_objects=[copy]):
+            bpy.ops.object.transform_apply(location=False, rotation=True, scale=False)
+            result = bpy.ops.export_anim.bvh(
+                filepath=os.fspath(path), frame_start=int(frame_start), frame_end=int(frame_end),
+                rotate_mode=rotate_mode, global_scale=global_scale)
+    finally:
+        data = copy.data
+        bpy.data.objects.remove(copy)
+        bpy.data.armatures.remove(data)
+        view_layer = bpy.context.view_layer
+        obj.select_set(True)
+        view_layer.objects.active = obj
     if "FINISHED" not in result:
         raise ValueError(f"Blender's BVH exporter failed on {path}")

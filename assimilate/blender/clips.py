@@ -19,7 +19,8 @@ from .bvh import import_bvh
 
 @dataclass(frozen=True)
 class AnalysisOptions:
-    """How to read a clip: state rate (Hz), filter cut-off (Hz, None = off), units, bone map."""
+    """How to read a clip: state rate (Hz), filter cut-off (Hz, None = off), units, bone map, and
+    which frames of a BVH file (``(first, last)``, 1-based; None = all)."""
 
     rate: float = 30.0
     cutoff: float | None = 6.0
@@ -27,6 +28,7 @@ class AnalysisOptions:
     scheme: str | None = None
     bone_override: dict | None = None
     height: float | None = None
+    frames: tuple | None = None
 
 
 def unit_scale(units: str) -> float | None:
@@ -38,13 +40,15 @@ def unit_scale(units: str) -> float | None:
     return UNITS[units]
 
 
-def import_clip(path) -> bpy.types.Object:
-    """Import a BVH file with Blender's importer; the scene takes the file's frame rate.
+def import_clip(path, options: AnalysisOptions = AnalysisOptions(), *, all_frames: bool = False) -> bpy.types.Object:
+    """Import a BVH file with Blender's importer (the frames of ``options``, unless ``all_frames``: a
+    clip lending I or G); the scene takes the file's frame rate.
 
     The importer's progress chatter on stdout is kept out of the command's own output.
     """
     with contextlib.redirect_stdout(io.StringIO()):
-        return import_bvh(path, update_scene_fps=True)
+        return import_bvh(path, update_scene_fps=True, rate=options.rate,
+                          frames=None if all_frames else options.frames)
 
 
 def analyse_action(obj, action, preset: Preset, options: AnalysisOptions = AnalysisOptions()) -> ClipAnalysis:
@@ -62,5 +66,5 @@ def analyse_action(obj, action, preset: Preset, options: AnalysisOptions = Analy
 
 def analyse_bvh(path, preset: Preset, options: AnalysisOptions = AnalysisOptions()) -> tuple:
     """Import a BVH file and analyse it: ``(armature Object, ClipAnalysis)``."""
-    obj = import_clip(path)
+    obj = import_clip(path, options)
     return obj, analyse_action(obj, obj.animation_data.action, preset, options)

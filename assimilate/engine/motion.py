@@ -33,6 +33,11 @@ DEFAULT_RATE = 30.0  # states per second
 DEFAULT_CUTOFF = 6.0  # Hz
 
 
+MAX_STATES = 20_000  # a longer clip is refused (cut it with --frames): its reading alone passes 3 GB
+MAX_REACH_M = 1000.0  # m from where the root starts: no capture volume is larger
+MAX_JUMP_M = 50.0  # m a joint may move between two frames (faster than anything a body does at any rate)
+
+
 class MotionError(ValueError):
     """A motion that cannot be used; the message is one line meant for the user."""
 
@@ -72,15 +77,63 @@ class MotionInfo:
     dropped_leading_frames: int
     cutoff_hz: float
     source_rate: float
+    frame_range: tuple  # (first, last) scene frame of the action read, dropped frames included
+
+    def state_index(self, frame: float | None, what: str = "frame") -> int:
+        """The state nearest a scene frame (None: the first); a frame outside the clip is refused."""
+        return nearest_state(self.source_frames, self.frame_range, frame, what)
 
 
-def segment_world_rotations(body: Body, binding: ArmatureBinding, skeleton: Skeleton,
-                            animation: SkeletonAnimation) -> tuple:
-    """``(root position (F, 3) m, segment world rotations (F, B, 4))`` at every sampled frame."""
+def nearest_state(source_frames: np.ndarray, frame_range: tuple, frame: float | None, what: str = "frame") -> int:
+    """The index of the state nearest scene frame ``frame`` (None: 0). A frame outside ``frame_range``
+    (the clip's first and last frame: the states' frames end up to a working step before its last)
+    is refused with a MotionError."""
+    if frame is None:
+        return 0
+    first, last = frame_range
+    if not (np.isfinite(frame) and first - 1e-6 <= frame <= last + 1e-6):
+        raise MotionError(f"{what} {frame:g} is outside the clip (frames {first:g} to {last:g})")
+    return int(np.argmin(np.abs(np.asarray(source_frames) - frame)))
+
+
+def segment_world_poses(binding: ArmatureBinding, skeleton: Skeleton, animation: SkeletonAnimation) -> tuple:
+    """``(joint positions (F, B, 3) m, segment world rotations (F, B, 4))`` at every sampled frame."""
     world = world_matrices(skeleton, animation)[:, binding.bone_index]
     rot = world[..., :3, :3]
     rot = rot / np.linalg.norm(rot, axis=-2, keepdims=True)
-    return world[:, 0, :3, 3] * binding.unit_scale, matrix_to_quat(rot)
+    return world[..., :3, 3] * binding.unit_scale, matrix_to_quat(rot)
+
+
+def state_count(frame_count: int, source_rate: float, rate: float) -> int:
+    """How many states at ``rate`` a clip of ``frame_count`` frames at ``source_rate`` gives."""
+    return int(np.floor((frame_count - 1) * rate / source_rate + 1e-9)) + 1
+
+
+def check_state_count(frame_count: int, source_rate: float, rate: float, first_frame: float = 1.0) -> None:
+    """Refuse (MotionError) a clip of more than :data:`MAX_STATES` states, saying how to cut it."""
+    states = state_count(frame_count, source_rate, rate)
+    if states > MAX_STATES:
+        last = int(first_frame + np.floor((MAX_STATES - 1) * source_rate / rate))
+        raise MotionError(f"the clip gives {states} states at {rate:g} per second ({frame_count} frames at "
+                          f"{source_rate:.4g} Hz), more than {MAX_STATES}: use a part of it, e.g. --frames "
+                          f"{int(first_frame)}-{last} (in Blender: the action's Manual Frame Range)")
+
+
+def check_possible(position: np.ndarray, frames: np.ndarray, names) -> None:
+    """Refuse (MotionError) joint positions ``(F, B, 3)`` m no capture can give: a joint farther than
+    :data:`MAX_REACH_M` from where the root starts, or one that moves more than :data:`MAX_JUMP_M`
+    between two frames (``frames (F,)``: their scene frame numbers, for the message)."""
+    reach = np.linalg.norm(position - position[0, 0], axis=-1)
+    if reach.max() > MAX_REACH_M:
+        f, b = np.unravel_index(np.argmax(reach), reach.shape)
+        raise MotionError(f"the clip is not a possible motion: in frame {frames[f]:g} joint {names[b]} is "
+                          f"{reach[f, b]:.3g} m from where the root starts (a capture stays within "
+                          f"{MAX_REACH_M:g} m)")
+    jump = np.linalg.norm(np.diff(position, axis=0), axis=-1)
+    if jump.size and jump.max() > MAX_JUMP_M:
+        f, b = np.unravel_index(np.argmax(jump), jump.shape)
+        raise MotionError(f"the clip is not a possible motion: joint {names[b]} jumps {jump[f, b]:.3g} m from "
+                          f"frame {frames[f]:g} to frame {frames[f + 1]:g} (more than {MAX_JUMP_M:g} m)")
 
 
 def local_rotations(body: Body, world_rotation: np.ndarray) -> np.ndarray:
@@ -98,16 +151,20 @@ def motion_from_animation(body: Body, binding: ArmatureBinding, skeleton: Skelet
         raise MotionError(f"the clip has {animation.frame_count} frame(s); at least 2 are needed")
     if not (np.isfinite(animation.location).all() and np.isfinite(animation.rotation).all()):
         raise MotionError("the clip has NaN or infinite channel values")
-    root, world = segment_world_rotations(body, binding, skeleton, animation)
+    check_state_count(animation.frame_count, animation.frame_rate, rate, animation.start_frame)
+    position, world = segment_world_poses(binding, skeleton, animation)
+    check_possible(position, animation.scene_frames(), body.segment_names)
+    root = position[:, 0]
     local = quat_make_continuous(local_rotations(body, world), axis=0)
     dropped = _leading_outliers(local)
     root, local = root[dropped:], local[dropped:]
     source_rate = animation.frame_rate
     if cutoff is not None and cutoff < 0.5 * source_rate and len(root) > 3:
         root, local = lowpass(root, source_rate, cutoff), quat_normalize(lowpass(local, source_rate, cutoff))
-    frames = animation.scene_frames()[dropped:]
+    frames = animation.scene_frames()
     motion, where = resample(root, local, source_rate, rate)
-    info = MotionInfo(np.interp(where, np.arange(len(frames)), frames), dropped, cutoff or 0.0, source_rate)
+    info = MotionInfo(np.interp(where, np.arange(len(frames) - dropped), frames[dropped:]), dropped, cutoff or 0.0,
+                      source_rate, (float(frames[0]), float(frames[-1])))
     if motion.state_count < 3:
         raise MotionError(f"the clip gives {motion.state_count} state(s) at {rate:g} per second; at least 3 are needed")
     return motion, info
@@ -129,7 +186,7 @@ def resample(root: np.ndarray, local: np.ndarray, source_rate: float, rate: floa
 
     Returns ``(Motion, where)`` where ``where (T,)`` is each state's fractional source index.
     """
-    count = int(np.floor((len(root) - 1) * rate / source_rate + 1e-9)) + 1
+    count = state_count(len(root), source_rate, rate)
     where = np.arange(count) * source_rate / rate
     lo = np.minimum(np.floor(where).astype(int), len(root) - 2) if len(root) > 1 else np.zeros(count, int)
     w = (where - lo)

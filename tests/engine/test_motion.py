@@ -9,7 +9,7 @@ import pytest
 from assimilate.engine.body import body_from_skeleton
 from assimilate.engine.kinematics import forward_kinematics
 from assimilate.engine.mapping import map_bones
-from assimilate.engine.motion import Motion, MotionError, local_rotations, motion_from_animation
+from assimilate.engine.motion import MAX_STATES, Motion, MotionError, local_rotations, motion_from_animation
 from assimilate.engine.parts import standard_preset
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from assimilate.engine.skeleton import SkeletonAnimation, world_matrices
@@ -200,6 +200,42 @@ def test_a_clip_too_short_for_three_states_is_refused():
         motion_from_animation(body, binding, skeleton, animation(skeleton, 6))  # 5 steps at 120 Hz
     motion, _ = motion_from_animation(body, binding, skeleton, animation(skeleton, 9))  # 8 steps: 3 states
     assert motion.state_count == 3
+
+
+@pytest.mark.parametrize("offset, message", [
+    ((1e30, 0.0, 0.0), "frame 31 joint Hips is 1e\\+30 m from where the root starts \\(a capture stays within "
+                       "1000 m\\)"),
+    ((1200.0, 0.0, 0.0), "frame 31 joint \\w+ is 1.2e\\+03 m from where the root starts"),
+    ((0.0, 60.0, 0.0), "joint Hips jumps 60 m from frame 30 to frame 31 \\(more than 50 m\\)"),
+])
+def test_joint_positions_no_capture_can_give_are_refused(offset, message):
+    skeleton, body, binding = rig()
+    frames = 100
+    root = np.zeros((frames, 3))
+    root[30:] = offset  # from frame 31 (scene frames start at 1) the root is elsewhere
+    with pytest.raises(MotionError, match=message):
+        motion_from_animation(body, binding, skeleton, animation(skeleton, frames, root_offset=root))
+    root[30:] = np.asarray(offset) * 40.0 / np.linalg.norm(offset)  # 40 m away: a long walk, possible
+    motion_from_animation(body, binding, skeleton, animation(skeleton, frames, root_offset=root))
+
+
+def test_a_clip_of_more_states_than_the_limit_is_refused_with_the_cut_to_make():
+    skeleton, body, binding = rig()
+    frames = 4 * MAX_STATES + 1  # 120 Hz: one state more than the limit at 30 per second
+    with pytest.raises(MotionError, match=f"gives {MAX_STATES + 1} states at 30 per second .*more than {MAX_STATES}: "
+                                          f"use a part of it, e.g. --frames 5-{5 + 4 * (MAX_STATES - 1)}"):
+        motion_from_animation(body, binding, skeleton, animation(skeleton, frames, start=5.0))
+
+
+def test_the_last_frame_of_the_clip_is_inside_it():
+    skeleton, body, binding = rig()
+    motion, info = motion_from_animation(body, binding, skeleton, animation(skeleton, 995))  # 995 frames at 120 Hz
+    assert info.frame_range == (1.0, 995.0) and info.source_frames[-1] == pytest.approx(993.0)
+    assert info.state_index(995) == motion.state_count - 1 and info.state_index(1) == 0
+    assert info.state_index(None) == 0
+    for frame in (995.5, 0.5, float("nan")):
+        with pytest.raises(MotionError, match=r"is outside the clip \(frames 1 to 995\)"):
+            info.state_index(frame, "the start frame")
 
 
 def test_local_rotations_invert_forward_kinematics():
