@@ -17,15 +17,21 @@ fails is reported, its outputs from an earlier batch are removed, and the batch 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import io
 import json
 import os
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import asdict
 from pathlib import Path
 
-from .engine.files import write_atomic
+from .engine.messages import one_line, quote
+from .engine.outputs import OutputPlan, json_text, temporaries_of, write_atomic
 
 REPORT_VERSION = 1
 SCHEDULER_TIMEOUT = 10.0  # s to reach a Dask scheduler
@@ -117,9 +123,10 @@ class ReadingProgress:
         self.stream.flush()
 
 
-def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
+def rank_library(args, out=sys.stdout, err=sys.stderr, stop: Stop | None = None) -> tuple:
     """Rank the library (read through its cache, one clip at a time) for the reference:
-    ``(candidates, tally, skipped, reference, start)``."""
+    ``(candidates, tally, skipped, reference, start)``; ``stop``: a batch's, whose signals stop the
+    worker processes that analyse the clips not cached yet."""
     from .blender import library as blender_library
     from .blender.bvh import new_empty_scene
     from .cli import UsageError, _options, _parse_goal_offset, _preset, _require_bpy
@@ -136,7 +143,7 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
         if len(stale) > 1:
             processes = min(workers, len(stale))
             print(f"analysing  {len(stale)} clips not cached yet, in {processes} processes", file=err, flush=True)
-            cache_in_parallel(stale, preset, options, processes)
+            cache_in_parallel(stale, preset, options, processes, stop)
             analysed = len(set(stale) - set(blender_library.stale_files(args.library, preset, options)))
     candidates, tally, other, reference, start = blender_library.rank_folder(args.library, reference_path, frame,
                                                                              offset, preset, options,
@@ -153,16 +160,29 @@ def rank_library(args, out=sys.stdout, err=sys.stderr) -> tuple:
     return candidates, tally, skipped, reference, start
 
 
-def command_rank(args) -> int:
-    from .cli import UsageError
+def library_plan(args, presets) -> OutputPlan:
+    """An output plan whose inputs are the library's clips, the --start clip and the ``presets``."""
+    from .blender.library import library_files
+    from .cli import preset_files
 
+    plan = OutputPlan()
+    plan.read(*library_files(args.library), *preset_files(presets))
+    if args.start is not None:
+        plan.read(parse_start(args.start, args.library)[0])
+    return plan
+
+
+def command_rank(args) -> int:
+    from .cli import UsageError, _output_path, _parse_goal_offset
+
+    _parse_goal_offset(args.goal_offset)  # checked before anything is read
     if args.top < 0:
         raise UsageError(f"--top must be 0 or more, got {args.top}")
     if args.workers < 1:
         raise UsageError(f"--workers must be 1 or more, got {args.workers}")
-    json_path = Path(args.json) if args.json else None
-    if json_path is not None and json_path.suffix.lower() != ".json":
-        raise UsageError(f"--json must name a .json file, got {json_path}")
+    plan = library_plan(args, [args.preset])
+    json_path = plan.write(_output_path(args.json, ".json", "--json"), "--json") if args.json else None
+    plan.check()
     clock = time.perf_counter()
     candidates, tally, skipped, reference, _ = rank_library(args)
     seconds = time.perf_counter() - clock
@@ -174,10 +194,12 @@ def command_rank(args) -> int:
         print(f"{c.rank:>4}  {c.name:30s} {c.score:10.4g}  {c.explain()}")
     print(f"seconds    {seconds:.3f} (reading {tally.hits + tally.misses} clips, {tally.misses} analysed, and ranking)")
     if json_path is not None:
-        _write_atomic(json_path, json.dumps({"version": REPORT_VERSION, "reference": reference.name,
-                                             "start": args.start, "goal_offset": args.goal_offset,
-                                             "candidates": [c.to_json() for c in candidates],
-                                             "skipped": [{"clip": n, "reason": r} for n, r in skipped]}, indent=1))
+        document = {"version": REPORT_VERSION, "reference": reference.name, "start": args.start,
+                    "goal_offset": args.goal_offset, "candidates": [c.to_json() for c in candidates],
+                    "skipped": [{"clip": n, "reason": r} for n, r in skipped]}
+        text = json_text(document)
+        with plan.writing() as writing:
+            writing.text(json_path, text)
         print(f"wrote      {json_path}")
     return 0
 
@@ -190,13 +212,19 @@ def _clip_stem(name: str) -> str:
     return Path(name).stem
 
 
-def clip_outputs(out_dir, clip: str, characters, bvh: bool) -> list:
-    """The files one clip's task writes."""
+def clip_outputs(out_dir, clip: str, characters, bvh: bool) -> tuple:
+    """The files one clip's task writes: ``(.blend, report .json, {character: .bvh})``."""
+    from .cli import bvh_outputs
+
     out_dir, stem = Path(out_dir), _clip_stem(clip)
-    files = [out_dir / f"{stem}.blend", out_dir / f"{stem}.json"]
-    if bvh:
-        files += [out_dir / f"{stem}.bvh"] if len(characters) == 1 else [out_dir / f"{stem}-{c}.bvh" for c in characters]
-    return files
+    return (out_dir / f"{stem}.blend", out_dir / f"{stem}.json",
+            bvh_outputs(out_dir / f"{stem}.bvh", characters) if bvh else {})
+
+
+def _files(outputs: tuple) -> list:
+    """The paths of :func:`clip_outputs`."""
+    blend, report, bvh_paths = outputs
+    return [blend, report, *bvh_paths.values()]
 
 
 def run_task_here(task: dict) -> dict:
@@ -206,26 +234,30 @@ def run_task_here(task: dict) -> dict:
     from .blender import pipeline
     from .blender.bvh import new_empty_scene
     from .blender.clips import AnalysisOptions, import_clip
-    from .cli import _save_outputs
+    from .cli import plan_run_outputs, save_outputs
     from .engine.parts import preset_from_json
 
     clock = time.perf_counter()
-    out_dir, clip = Path(task["out"]), Path(task["clip"])
-    stem = _clip_stem(clip.name)
+    clip = Path(task["clip"])
+    characters = {name: preset_from_json(data) for name, data in task["characters"].items()}
+    out, report_path, bvh_paths = clip_outputs(task["out"], clip.name, characters, task["bvh"])
+    plan = OutputPlan()
+    plan.read(clip, task.get("start_clip"))
+    plan_run_outputs(plan, out, report_path, bvh_paths)
+    plan.check()
+    options = AnalysisOptions(**task["options"])
     new_empty_scene()
-    obj = import_clip(clip)
+    obj = import_clip(clip, options)
     source_action = obj.animation_data.action
     helper = None
     if task.get("start_clip"):
-        helper = import_clip(task["start_clip"])
+        helper = import_clip(task["start_clip"], options, all_frames=True)
         if [b.name for b in helper.data.bones] != [b.name for b in obj.data.bones]:
             raise ValueError(f"{task['start_clip']} has another skeleton than {clip.name}")
         start = pipeline.StateChoice(helper.animation_data.action, task.get("start_frame"))
     else:
         start = pipeline.StateChoice(None, task.get("start_frame"))
-    characters = {name: preset_from_json(data) for name, data in task["characters"].items()}
-    request = pipeline.StageRequest(start, tuple(task["goal_offset"]), None, characters, task["budget"],
-                                    AnalysisOptions(**task["options"]))
+    request = pipeline.StageRequest(start, tuple(task["goal_offset"]), None, characters, task["budget"], options)
     pipeline.assign(obj, source_action)
     run = pipeline.run_stages(obj, source_action, request)
     if helper is not None:
@@ -234,13 +266,11 @@ def run_task_here(task: dict) -> dict:
         bpy.data.armatures.remove(data)
         bpy.data.actions.remove(action)
     written = {label.split(" ", 1)[1]: action for label, action in run.actions.items() if label.startswith("adapt")}
-    pipeline.assign(obj, written.get("standard") or next(iter(written.values())))
     report = run.report
     seconds = report.pop("seconds", {})
     report["source"]["clip"] = clip.name
-    bvh_path = out_dir / f"{stem}.bvh" if task["bvh"] else None
-    _save_outputs(out_dir / f"{stem}.blend", out_dir / f"{stem}.json", report, bvh_path, obj, written,
-                  bpy.context.scene, pipeline.last_frame(run))
+    save_outputs(plan, out, report_path, report, bvh_paths, obj, written, bpy.context.scene,
+                 pipeline.last_frame(run))
     return {"clip": clip.name, "status": "ok", "report": report,
             "seconds": {"stages": seconds, "task": time.perf_counter() - clock}}
 
@@ -255,9 +285,60 @@ def _task_command() -> list:
     return [sys.executable, "-m", "assimilate.batch"]
 
 
-def _spawn(task: dict) -> tuple:
+class Stopped(KeyboardInterrupt):
+    """Raised in the main thread by :class:`Stop` when a signal stops the batch."""
+
+
+class Stop:
+    """SIGINT and SIGTERM during a batch (:meth:`installed`): no new clip starts, the processes of
+    the clips running are terminated (:meth:`run` starts them), and :class:`Stopped` is raised in
+    the main thread, once; the batch then reports what finished."""
+
+    def __init__(self):
+        self.signal: str | None = None  # the name of the signal that stopped the batch
+        self._running: set = set()
+
+    @contextlib.contextmanager
+    def installed(self):
+        previous = {number: signal.signal(number, self._handle) for number in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield self
+        finally:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+    def _handle(self, number, frame) -> None:
+        if self.signal is not None:  # stopping already: let the report be written
+            return
+        self.signal = signal.Signals(number).name
+        for process in list(self._running):
+            process.terminate()
+        raise Stopped(self.signal)
+
+    def run(self, command: list, env: dict, timeout: float):
+        """``command`` in a new process: ``(return code, stderr)``, or None when the batch stopped
+        before or while it ran (the process is terminated). ``TimeoutExpired`` after ``timeout`` s."""
+        if self.signal is not None:
+            return None
+        process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        self._running.add(process)
+        try:
+            if self.signal is not None:  # the signal came while it started
+                process.terminate()
+            _, stderr = process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.communicate()
+            raise
+        finally:
+            self._running.discard(process)
+        return None if self.signal is not None else (process.returncode, stderr)
+
+
+def _spawn(task: dict, stop: Stop | None = None) -> tuple:
     """Run ``task`` in a fresh process (:func:`_task_main`): ``(its result, None)``, or ``(None, why)``
-    when the process left no result (its last line of stderr) or timed out."""
+    when the process left no result (its last line of stderr, None when ``stop`` stopped it) or
+    timed out."""
     repo = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [repo, os.environ.get("PYTHONPATH")])))
     env.setdefault("ASSIMILATE_WORKERS", "1")  # the processes share the cores among them, not within one
@@ -265,28 +346,33 @@ def _spawn(task: dict) -> tuple:
         result_path = Path(scratch) / "result.json"
         env[TASK_ENV] = json.dumps({**task, "result": str(result_path)})
         try:
-            done = subprocess.run(_task_command(), env=env, capture_output=True, text=True,
-                                  timeout=task.get("timeout", 3600))
+            done = (stop or Stop()).run(_task_command(), env, task.get("timeout", 3600))
         except subprocess.TimeoutExpired:
             return None, "the task timed out"
         if result_path.exists():
             return json.loads(result_path.read_text()), None
-        lines = (done.stderr or "").strip().splitlines()
-        return None, lines[-1] if lines else f"the task process exited with code {done.returncode}"
+        if done is None:
+            return None, None
+        code, stderr = done
+        lines = (stderr or "").strip().splitlines()
+        return None, lines[-1] if lines else f"the task process exited with code {code}"
 
 
-def run_task(task: dict) -> dict:
+def run_task(task: dict, stop: Stop | None = None) -> dict:
     """One clip in a fresh process (the unit of work locally and on a Dask worker); never raises:
-    a failure comes back as ``{"status": "failed", "error": ...}``."""
+    a failure comes back as ``{"status": "failed", "error": ...}``, a clip ``stop`` ended as
+    ``{"status": "stopped"}``. A clip that does not finish leaves no temporary file; one that
+    fails, none of its outputs either (nothing of it may look complete)."""
     clock = time.perf_counter()
-    result, why = _spawn(task)
+    result, why = _spawn(task, stop)
     if result is None:
-        result = {"clip": Path(task["clip"]).name, "status": "failed", "error": why}
-    if result["status"] != "ok":  # nothing of a failed clip may look complete
-        for path in clip_outputs(task["out"], task["clip"], task["characters"], task["bvh"]):
-            for stale in (path, path.with_name(path.name + ".part"), path.with_name(path.stem + ".part.blend")):
-                if stale.exists():
-                    stale.unlink()
+        stopped = why is None
+        result = {"clip": Path(task["clip"]).name, "status": "stopped" if stopped else "failed",
+                  "error": f"stopped by {stop.signal}" if stopped else why}
+    if result["status"] != "ok":
+        for path in _files(clip_outputs(task["out"], task["clip"], task["characters"], task["bvh"])):
+            for leftover in temporaries_of(path) + ([path] if result["status"] == "failed" and path.exists() else []):
+                leftover.unlink(missing_ok=True)
     result.setdefault("seconds", {})["wall"] = time.perf_counter() - clock
     return result
 
@@ -303,32 +389,26 @@ def cache_task_here(task: dict) -> dict:
     return {"status": "ok"}  # what was cached is read from the cache afterwards, not from here
 
 
-def cache_in_parallel(paths, preset, options, workers: int) -> None:
+def cache_in_parallel(paths, preset, options, workers: int, stop: Stop | None = None) -> None:
     """Analyse and cache library files in ``workers`` fresh processes at once (a library's first
     read is mostly Blender's BVH importer, about a second a clip, one core each). A file a process
     could not analyse or cache is left as it was (the reading that follows analyses it again, and
     reports why it fails)."""
-    from dataclasses import asdict
-
     tasks = [{"kind": "cache", "files": [str(p) for p in paths[n::workers]], "preset": preset.to_json(exact=True),
               "options": asdict(options)} for n in range(workers) if paths[n::workers]]
     with concurrent.futures.ThreadPoolExecutor(max_workers=len(tasks)) as pool:  # each thread waits on one process
-        list(pool.map(_spawn, tasks))
+        list(pool.map(lambda task: _spawn(task, stop), tasks))
 
 
 def _task_main() -> int:
     """Entry point of a task process: the task in $ASSIMILATE_TASK, the result written to its file."""
     task = json.loads(os.environ[TASK_ENV])
     try:
-        import contextlib
-        import io
-
         with contextlib.redirect_stdout(io.StringIO()):
             result = cache_task_here(task) if task.get("kind") == "cache" else run_task_here(task)
     except Exception as error:  # reported, never hidden: the batch goes on
-        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        result = {"clip": Path(task.get("clip", "")).name, "status": "failed", "error": message}
-    _write_atomic(Path(task["result"]), json.dumps(result, default=float))
+        result = {"clip": Path(task.get("clip", "")).name, "status": "failed", "error": one_line(error)}
+    write_atomic(Path(task["result"]), lambda file: file.write(json_text(result, None).encode()))
     return 0
 
 
@@ -358,53 +438,79 @@ class Progress:
         self.stream.flush()
 
 
-def execute(tasks: list, workers: int = 1, scheduler: str | None = None, progress=None) -> list:
-    """Run the tasks (locally or on a Dask cluster); results in the tasks' order."""
+def execute(tasks: list, workers: int = 1, scheduler: str | None = None, progress=None,
+            stop: Stop | None = None) -> list:
+    """Run the tasks (locally or on a Dask cluster); results in the tasks' order. When ``stop``
+    stops the batch, a task that did not finish has None (or a ``"stopped"`` result): clips
+    running on a cluster's workers are let finish there, only the ones not started are cancelled."""
     results = [None] * len(tasks)
-    if scheduler is not None:
-        client = connect(scheduler)
-        try:
-            futures = {client.submit(run_task, task, key=f"assimilate-{n}-{Path(task['clip']).name}", pure=False): n
-                       for n, task in enumerate(tasks)}
-            from distributed import as_completed
 
-            for future in as_completed(list(futures)):
-                n = futures[future]
+    def record(n: int, result: dict) -> None:
+        results[n] = result
+        if progress and result["status"] != "stopped":
+            progress(result)
+
+    if scheduler is not None:
+        _run_on_cluster(tasks, scheduler, record)
+    elif workers == 0:
+        try:
+            for n, task in enumerate(tasks):
                 try:
-                    results[n] = future.result()
-                except Exception as error:  # a lost worker
-                    results[n] = {"clip": Path(tasks[n]["clip"]).name, "status": "failed", "error": str(error)}
-                if progress:
-                    progress(results[n])
-        finally:
-            client.close()
-        return results
-    if workers == 0:
-        for n, task in enumerate(tasks):
-            try:
-                results[n] = run_task_here(task)
-            except Exception as error:
-                results[n] = {"clip": Path(task["clip"]).name, "status": "failed",
-                              "error": str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__}
-            if progress:
-                progress(results[n])
-        return results
-    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:  # each thread waits on one process
-        futures = {pool.submit(run_task, task): n for n, task in enumerate(tasks)}
-        for future in concurrent.futures.as_completed(futures):
-            n = futures[future]
-            results[n] = future.result()
-            if progress:
-                progress(results[n])
+                    result = run_task_here(task)
+                except Exception as error:
+                    result = {"clip": Path(task["clip"]).name, "status": "failed", "error": one_line(error)}
+                record(n, result)
+        except Stopped:
+            pass
+    else:
+        _run_locally(tasks, workers, record, stop or Stop())
     return results
 
 
+def _run_locally(tasks: list, workers: int, record, stop: Stop) -> None:
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers)  # each thread waits on one process
+    futures = {}
+    try:
+        for n, task in enumerate(tasks):
+            futures[pool.submit(run_task, task, stop)] = n
+        for future in concurrent.futures.as_completed(futures):
+            record(futures.pop(future), future.result())
+    except Stopped:
+        pool.shutdown(wait=True, cancel_futures=True)  # the running clips end with their processes
+        for future, n in futures.items():
+            if not future.cancelled():
+                record(n, future.result())
+    finally:
+        pool.shutdown(wait=True)
+
+
+def _run_on_cluster(tasks: list, scheduler: str, record) -> None:
+    from distributed import as_completed
+
+    client = connect(scheduler)
+    futures = {}
+    try:
+        for n, task in enumerate(tasks):
+            futures[client.submit(run_task, task, key=f"assimilate-{n}-{Path(task['clip']).name}", pure=False)] = n
+        for future in as_completed(list(futures)):
+            n = futures[future]
+            try:
+                result = future.result()
+            except Exception as error:  # a lost worker
+                result = {"clip": Path(tasks[n]["clip"]).name, "status": "failed", "error": one_line(error)}
+            record(n, result)
+    except Stopped:
+        client.cancel([future for future in futures if not future.done()])
+    finally:
+        client.close()
+
+
 def connect(address: str):
-    """A Dask client for ``tcp://HOST:PORT``, or a one-line error within :data:`SCHEDULER_TIMEOUT`."""
+    """A Dask client for ``tcp://HOST:PORT``, or a one-line error within :data:`SCHEDULER_TIMEOUT`
+    whatever the peer does (:func:`check_scheduler` first)."""
     from .cli import UsageError
 
-    if not address.startswith("tcp://"):
-        raise UsageError(f"--scheduler takes tcp://HOST:PORT, got '{address}'")
+    check_scheduler(address, SCHEDULER_TIMEOUT)
     try:
         from distributed import Client
     except ImportError:
@@ -417,6 +523,61 @@ def connect(address: str):
     except (OSError, TimeoutError) as error:
         raise UsageError(f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
                          f"({type(error).__name__})") from None
+
+
+def check_scheduler(address: str, timeout: float) -> None:
+    """Refuse (UsageError) an address that does not answer as a Dask scheduler within ``timeout`` s.
+
+    A Dask scheduler sends its handshake as soon as it accepts a connection: one message framed as
+    ``distributed``'s TCP comm frames it (its length, the number of frames and their lengths, then
+    a msgpack map), some tens of bytes. A peer that is silent (a stalled process, an HTTP server
+    waiting for a request), sends something else, or closes is refused here, where ``distributed``
+    itself would wait for ever or allocate what a garbage length asks for.
+    """
+    from .cli import UsageError
+
+    host, sep, port = address.removeprefix("tcp://").rpartition(":")
+    if not address.startswith("tcp://") or not sep or not host or not port.isdigit():
+        raise UsageError(f"--scheduler takes tcp://HOST:PORT, got {quote(address)}")
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout) as peer:
+            length = int.from_bytes(_receive(peer, 8, deadline), "little")
+            message = _receive(peer, length, deadline) if 16 <= length <= 1 << 16 else b""
+    except TimeoutError:
+        raise UsageError(f"the scheduler at {address} did not answer within {timeout:g} s: it is not a Dask "
+                         "scheduler, or a stalled one") from None
+    except (OSError, ValueError) as error:  # refused, unreachable, closed, a bad host name
+        raise UsageError(f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
+                         f"({type(error).__name__})") from None
+    if not _is_dask_handshake(message):
+        raise UsageError(f"{address} is not a Dask scheduler (its first bytes are not a Dask handshake)")
+
+
+def _is_dask_handshake(message: bytes) -> bool:
+    """Whether ``message`` (after its 8-byte length) is a few frames whose first is a msgpack map."""
+    frames = int.from_bytes(message[:8], "little")
+    if not 1 <= frames <= 16 or len(message) < 8 + 8 * frames:
+        return False
+    sizes = [int.from_bytes(message[8 * k:8 * k + 8], "little") for k in range(1, frames + 1)]
+    first = message[8 + 8 * frames:9 + 8 * frames]
+    return 8 + 8 * frames + sum(sizes) == len(message) and bool(first) and (
+        first[0] >> 4 == 0x8 or first[0] in (0xDE, 0xDF))  # fixmap, map 16, map 32
+
+
+def _receive(peer: socket.socket, count: int, deadline: float) -> bytes:
+    """``count`` bytes from ``peer`` by ``deadline`` (``TimeoutError``; ``ConnectionError`` if it closes)."""
+    data = b""
+    while len(data) < count:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        peer.settimeout(left)
+        block = peer.recv(count - len(data))
+        if not block:
+            raise ConnectionError("the peer closed the connection")
+        data += block
+    return data
 
 
 def summary_rows(results: list) -> list:
@@ -441,8 +602,8 @@ def summary_rows(results: list) -> list:
 
 
 def command_batch(args) -> int:
-    from .cli import UsageError, _characters, _options, _parse_goal_offset, _require_bpy
-    from .blender.library import library_files
+    from .blender.library import library_files, scans
+    from .cli import STOPPED, UsageError, _characters, _options, _parse_goal_offset, _require_bpy
 
     offset = _parse_goal_offset(args.goal_offset)
     if args.workers < 0:
@@ -453,53 +614,82 @@ def command_batch(args) -> int:
     _require_bpy()
     options = _options(args)
     files = library_files(args.library)
-    start_clip, start_frame = (None, args.start_frame)
-    ranking = None
-    client_check = connect(args.scheduler) if args.scheduler else None  # unreachable: fail before any output
-    if client_check is not None:
-        client_check.close()
-    if args.start is not None:
-        start_clip, start_frame = parse_start(args.start, args.library)
-    if args.rank_top is not None:
-        candidates, *_ = rank_library(args)
-        ranking = [c.to_json() for c in candidates[:args.rank_top]]
-        files = [Path(args.library) / c["name"] for c in ranking]
     out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    from dataclasses import asdict
-
-    tasks = [{"clip": str(path), "out": str(out_dir), "start_clip": str(start_clip) if start_clip else None,
-              "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
-              "characters": {name: p.to_json() for name, p in characters.items()}, "budget": args.search_budget,
-              "options": asdict(options), "bvh": bool(args.bvh)} for path in sorted(files, key=lambda p: p.name)]
-    clock = time.perf_counter()
-    progress = Progress(len(tasks))
-    results = execute(tasks, args.workers, args.scheduler, progress.update)
-    wall = time.perf_counter() - clock
-    failed = [r for r in results if r["status"] != "ok"]
-    report = {"version": REPORT_VERSION, "library": str(args.library), "clips": len(results), "failed": len(failed),
-              "settings": {"start": args.start, "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
-                           "characters": sorted(characters), "options": asdict(options), "bvh": bool(args.bvh),
-                           "rank_top": args.rank_top},
-              "ranking": ranking,
-              "results": [{k: r.get(k) for k in ("clip", "status", "error", "report") if r.get(k) is not None}
-                          for r in results],
-              "timing": {"wall_s": wall, "workers": args.workers, "scheduler": args.scheduler,
-                         "clips_per_min": 60.0 * len(results) / max(wall, 1e-9),
-                         "per_clip_s": {r["clip"]: r.get("seconds", {}) for r in results}}}
-    rows = summary_rows(results)
-    _write_atomic(out_dir / "summary.tsv", "\n".join("\t".join(row) for row in rows) + "\n")
-    _write_atomic(out_dir / "report.json", json.dumps(report, indent=1, default=float))
+    if scans(args.library, out_dir):
+        raise UsageError(f"--out is the library folder itself ({out_dir}): its clips would be overwritten and its "
+                         "outputs read as clips; give another folder, or a subfolder (a library's subfolders are "
+                         "not read)")
+    plan, summary_path, report_path = _batch_plan(args, files, characters, out_dir)
+    start_clip, start_frame = parse_start(args.start, args.library) if args.start is not None else (None,
+                                                                                                   args.start_frame)
+    if args.scheduler:
+        connect(args.scheduler).close()  # unreachable: fail before any output
+    stop = Stop()
+    with stop.installed():
+        ranking = None
+        try:
+            if args.rank_top is not None:
+                candidates, *_ = rank_library(args, stop=stop)
+                ranking = [c.to_json() for c in candidates[:args.rank_top]]
+                files = [Path(args.library) / c["name"] for c in ranking]
+        except Stopped:
+            print(f"batch      stopped by {stop.signal} while ranking: no clip ran, nothing written", file=sys.stderr)
+            return STOPPED
+        tasks = [{"clip": str(path), "out": str(out_dir), "start_clip": str(start_clip) if start_clip else None,
+                  "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
+                  "characters": {name: p.to_json() for name, p in characters.items()}, "budget": args.search_budget,
+                  "options": asdict(options), "bvh": bool(args.bvh)} for path in sorted(files, key=lambda p: p.name)]
+        clock = time.perf_counter()
+        results = execute(tasks, args.workers, args.scheduler, Progress(len(tasks)).update, stop)
+        wall = time.perf_counter() - clock
+        finished = [r for r in results if r is not None and r["status"] != "stopped"]
+        settings = {"start": args.start, "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
+                    "characters": sorted(characters), "options": asdict(options), "bvh": bool(args.bvh),
+                    "rank_top": args.rank_top}
+        report = _batch_report(args, settings, tasks, results, finished, stop.signal, wall, ranking)
+        text = json_text(report)
+        with plan.writing() as writing:
+            writing.text(summary_path, "\n".join("\t".join(row) for row in summary_rows(finished)) + "\n")
+            writing.text(report_path, text)
+    failed = [r for r in finished if r["status"] != "ok"]
     for r in failed:
         print(f"failed     {r['clip']}: {r.get('error', '')}", file=sys.stderr)
-    print(f"batch      {len(results) - len(failed)} of {len(results)} clips done, {len(failed)} failed, "
-          f"{wall:.1f} s ({report['timing']['clips_per_min']:.2f} clips/min)")
-    print(f"wrote      {out_dir / 'summary.tsv'} and {out_dir / 'report.json'}")
-    return 1 if failed else 0
+    stopped = f"stopped by {stop.signal}: " if stop.signal else ""
+    print(f"batch      {stopped}{len(finished) - len(failed)} of {len(tasks)} clips done, {len(failed)} failed"
+          + (f", {len(tasks) - len(finished)} not finished" if stop.signal else "")
+          + f", {wall:.1f} s ({report['timing']['clips_per_min']:.2f} clips/min)")
+    print(f"wrote      {summary_path} and {report_path}")
+    return STOPPED if stop.signal else 1 if failed else 0
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    write_atomic(path, lambda file: file.write(text.encode()))
+def _batch_plan(args, files, characters, out_dir: Path) -> tuple:
+    """``(plan, summary path, report path)``: every clip's outputs and the batch's own, checked
+    against the library's clips, the --start clip and the presets before anything runs."""
+    from .cli import PAPER_PRESETS, plan_run_outputs
+
+    plan = library_plan(args, args.preset_list or PAPER_PRESETS)
+    for path in files:
+        plan_run_outputs(plan, *clip_outputs(out_dir, path.name, characters, args.bvh))
+    summary_path = plan.write(out_dir / "summary.tsv", "the summary")
+    report_path = plan.write(out_dir / "report.json", "the batch report")
+    plan.check()
+    return plan, summary_path, report_path
+
+
+def _batch_report(args, settings: dict, tasks: list, results: list, finished: list, stopped_by, wall: float,
+                  ranking) -> dict:
+    """The batch's report.json: the settings, the finished clips' results (timings apart), and what
+    a signal left unfinished."""
+    return {"version": REPORT_VERSION, "library": str(args.library), "clips": len(finished),
+            "failed": sum(r["status"] != "ok" for r in finished), "stopped_by": stopped_by,
+            "not_finished": [Path(task["clip"]).name for task, r in zip(tasks, results)
+                             if r is None or r["status"] == "stopped"],
+            "settings": settings, "ranking": ranking,
+            "results": [{k: r.get(k) for k in ("clip", "status", "error", "report") if r.get(k) is not None}
+                        for r in finished],
+            "timing": {"wall_s": wall, "workers": args.workers, "scheduler": args.scheduler,
+                       "clips_per_min": 60.0 * len(finished) / max(wall, 1e-9),
+                       "per_clip_s": {r["clip"]: r.get("seconds", {}) for r in finished}}}
 
 
 if __name__ == "__main__":

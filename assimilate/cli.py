@@ -13,18 +13,19 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .engine.files import save_npz_atomic
 from .engine.mapping import parse_map_arguments
-from .engine.parts import list_presets, load_preset
+from .engine.messages import one_line, quote
+from .engine.outputs import OutputPlan, json_text
+from .engine.parts import HEIGHT_M, MASS_KG, list_presets, load_preset, preset_file
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_CLIP = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
+STOPPED = 130  # the exit code of a command stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it)
 
 
 class UsageError(Exception):
@@ -56,19 +57,38 @@ def _add_clip_options(parser: argparse.ArgumentParser, many: bool = False) -> No
                         help="map a bone onto a part, overriding the detected scheme (repeatable)")
     parser.add_argument("--height", type=float, default=None, help="scale the figure to this height in m")
     parser.add_argument("--mass", type=float, default=None, help="total body mass in kg (default: the preset's)")
+    parser.add_argument("--frames", default=None, metavar="A-B",
+                        help="use only frames A to B of each clip read (1-based, inclusive; default: all)")
 
 
 def _options(args):
     from .blender.clips import AnalysisOptions
 
-    for name in ("rate", "height", "mass"):
+    if not (np.isfinite(args.rate) and args.rate > 0):
+        raise UsageError(f"--rate must be a positive number, got {args.rate}")
+    for name, bounds in (("height", HEIGHT_M), ("mass", MASS_KG)):
         value = getattr(args, name)
-        if value is not None and not (np.isfinite(value) and value > 0):
-            raise UsageError(f"--{name} must be a positive number, got {value}")
+        if value is not None and not bounds[0] <= value <= bounds[1]:
+            raise UsageError(f"--{name} must be a number from {bounds[0]:g} to {bounds[1]:g}, got {value}")
     if not np.isfinite(args.cutoff) or args.cutoff < 0:
         raise UsageError(f"--cutoff must be 0 or a positive number, got {args.cutoff}")
     return AnalysisOptions(rate=args.rate, cutoff=args.cutoff or None, units=args.units, scheme=args.scheme,
-                           bone_override=parse_map_arguments(args.map) or None, height=args.height)
+                           bone_override=parse_map_arguments(args.map) or None, height=args.height,
+                           frames=_parse_frames(args.frames))
+
+
+def _parse_frames(text: str | None) -> tuple | None:
+    """``--frames A-B`` as ``(A, B)``: whole numbers, 1 <= A < B (checked against each clip as it is read)."""
+    if text is None:
+        return None
+    first, sep, last = text.partition("-")
+    try:
+        frames = int(first), int(last)
+    except ValueError:
+        frames = None
+    if not sep or frames is None or not 1 <= frames[0] < frames[1]:
+        raise UsageError(f"--frames takes A-B, two frame numbers 1 <= A < B, got {quote(text)}")
+    return frames
 
 
 def _preset(args):
@@ -76,6 +96,11 @@ def _preset(args):
 
     preset = load_preset(args.preset)
     return replace(preset, mass=args.mass) if args.mass is not None else preset
+
+
+def preset_files(names) -> list:
+    """The files of the presets ``names`` (names or paths): inputs a command must never overwrite."""
+    return [preset_file(name) for name in names]
 
 
 def _analyse(path, args):
@@ -106,21 +131,21 @@ def print_summary(name: str, analysis, out=sys.stdout) -> None:
           f"h > g in {100 * s['share_h_above_g']:.1f}% of transitions (the paper found about 0.5)", file=out)
 
 
-def _write_npz(path: Path, arrays: dict) -> None:
-    """Write atomically: a temporary file in the same folder, renamed at the end."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise UsageError(f"output folder does not exist: {path.parent}")
-    save_npz_atomic(path, arrays, compressed=True)
-
-
 def command_dynamics(args) -> int:
-    if not args.out.endswith(".npz"):
-        raise UsageError(f"--out must name a .npz file, got {args.out}")
+    plan = OutputPlan()
+    plan.read(args.clip, *preset_files([args.preset]))
+    out = plan.write(_output_path(args.out, ".npz", "--out"), "--out")
+    plan.check()
     analysis = _analyse(args.clip, args)
-    _write_npz(Path(args.out), analysis.arrays())
+    arrays = analysis.arrays()
+    for name, values in arrays.items():  # what we write holds numbers only (as JSON would)
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            raise UsageError(f"the dynamics of {Path(args.clip).name} have NaN or infinite values in {name}: "
+                             "nothing written")
+    with plan.writing() as writing, open(writing.temporary(out), "wb") as file:
+        np.savez_compressed(file, **arrays)
     print_summary(Path(args.clip).name, analysis)
-    print(f"wrote      {args.out}")
+    print(f"wrote      {out}")
     return 0
 
 
@@ -146,22 +171,20 @@ def _parse_goal_offset(text: str) -> np.ndarray:
 
 
 def _parse_strengths(items, what: str) -> dict:
-    from .engine.parts import PART_NAMES
+    from .engine.parts import PART_NAMES, STRENGTH, bounded
 
     values = {}
     for item in items or []:
         part, sep, value = item.partition("=")
         if not sep:
-            raise UsageError(f"{what} takes PART=VALUE, got '{item}'")
+            raise UsageError(f"{what} takes PART=VALUE, got {quote(item)}")
         if part not in PART_NAMES:
-            raise UsageError(f"unknown part '{part}' in {what} (parts: {', '.join(PART_NAMES)})")
+            raise UsageError(f"unknown part {quote(part)} in {what} (parts: {', '.join(PART_NAMES)})")
         try:
             number = float(value)
         except ValueError:
-            raise UsageError(f"{what} {part} must be a number, got '{value}'") from None
-        if not np.isfinite(number) or number <= 0:
-            raise UsageError(f"{what} {part} must be a finite number > 0, got '{value}'")
-        values[part] = number
+            raise UsageError(f"{what} {part} must be a number, got {quote(value)}") from None
+        values[part] = bounded(number, STRENGTH, f"{what} {part}")
     return values
 
 
@@ -187,9 +210,23 @@ def _output_path(path: str, suffix: str, what: str) -> Path:
     path = Path(path)
     if path.suffix.lower() != suffix:
         raise UsageError(f"{what} must name a {suffix} file, got {path}")
-    if not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def bvh_outputs(bvh_path: Path, characters) -> dict:
+    """``{character: .bvh path}``: ``bvh_path`` for one character, ``STEM-NAME.bvh`` for several."""
+    names = list(characters)
+    if len(names) == 1:
+        return {names[0]: bvh_path}
+    return {name: bvh_path.with_name(f"{bvh_path.stem}-{name}.bvh") for name in names}
+
+
+def plan_run_outputs(plan: OutputPlan, out: Path, report: Path, bvh_paths: dict) -> None:
+    """Add a run's outputs to ``plan``: the .blend, the report and each character's BVH."""
+    plan.write(out, "--out")
+    plan.write(report, "the report")
+    for name, path in bvh_paths.items():
+        plan.write(path, f"the BVH of {name}")
 
 
 def command_run(args) -> int:
@@ -200,9 +237,14 @@ def command_run(args) -> int:
         raise UsageError(f"--start takes 'rest', got '{args.start}'")
     if (args.goal_clip is None) != (args.goal_frame is None):
         raise UsageError("--goal-clip and --goal-frame go together")
+    options = _options(args)
+    plan = OutputPlan()
+    plan.read(args.source, args.start_clip, args.goal_clip, *preset_files(args.preset_list or PAPER_PRESETS))
     out = _output_path(args.out, ".blend", "--out")
     report_path = _output_path(args.report or str(out.with_suffix(".json")), ".json", "--report")
-    bvh_path = _output_path(args.bvh, ".bvh", "--bvh") if args.bvh else None
+    bvh_paths = bvh_outputs(_output_path(args.bvh, ".bvh", "--bvh"), characters) if args.bvh else {}
+    plan_run_outputs(plan, out, report_path, bvh_paths)
+    plan.check()
     _require_bpy()
     import bpy
 
@@ -210,15 +252,14 @@ def command_run(args) -> int:
     from .blender.bvh import new_empty_scene
     from .blender.clips import import_clip
 
-    options = _options(args)
     new_empty_scene()
     source_path = Path(args.source)
-    obj = import_clip(source_path)
+    obj = import_clip(source_path, options)
     source_action = obj.animation_data.action
     helpers = []  # armatures imported only to lend an action to the start or goal
 
     def action_of(path):
-        other = import_clip(path)
+        other = import_clip(path, options, all_frames=True)
         if [b.name for b in other.data.bones] != [b.name for b in obj.data.bones]:
             raise UsageError(f"{path} has another skeleton than the source (the bone names differ)")
         helpers.append(other)
@@ -240,43 +281,30 @@ def command_run(args) -> int:
     final = written.get("standard") or next(iter(written.values()))
     pipeline.assign(obj, final)
     run.report["source"]["clip"] = source_path.name
-    _save_outputs(out, report_path, run.report, bvh_path, obj, written, bpy.context.scene, pipeline.last_frame(run))
+    save_outputs(plan, out, report_path, run.report, bvh_paths, obj, written, bpy.context.scene,
+                 pipeline.last_frame(run))
     _print_run(run.report, out, report_path)
     return 0
 
 
-def _save_outputs(out, report_path, report, bvh_path, obj, written, scene, last) -> None:
-    """Write the .blend, the report and the BVH files, each through a temporary name."""
-    import json
-
+def save_outputs(plan: OutputPlan, out: Path, report_path: Path, report: dict, bvh_paths: dict, obj, written,
+                 scene, last) -> None:
+    """Write the .blend, the report and each character's BVH (``bvh_paths``), all or nothing
+    (``plan``): the report is refused before anything is written if it holds a non-finite number."""
     import bpy
 
     from .blender import pipeline
     from .blender.bvh import export_bvh
 
-    temporary = []
-    try:
-        if bvh_path is not None:
-            for name, action in written.items():
-                path = bvh_path if len(written) == 1 else bvh_path.with_name(f"{bvh_path.stem}-{name}.bvh")
-                pipeline.assign(obj, action)
-                part = path.with_name(path.name + ".part")
-                export_bvh(obj, part, scene.frame_start, last)
-                temporary.append((part, path))
-        part = report_path.with_name(report_path.name + ".part")
-        part.write_text(json.dumps(report, indent=1, default=float))
-        temporary.append((part, report_path))
-        blend_part = out.with_name(out.stem + ".part.blend")
+    text = json_text(report)
+    with plan.writing() as writing:
+        for name, path in bvh_paths.items():
+            pipeline.assign(obj, written[name])
+            export_bvh(obj, writing.temporary(path), scene.frame_start, last)
+        pipeline.assign(obj, written.get("standard") or next(iter(written.values())))
+        writing.text(report_path, text)
         with contextlib.redirect_stdout(io.StringIO()):  # Blender's "Info: Saved copy as ..." line
-            bpy.ops.wm.save_as_mainfile(filepath=str(blend_part), copy=True)
-        temporary.append((blend_part, out))
-        for part, path in temporary:
-            os.replace(part, path)
-        temporary = []
-    finally:
-        for part, _ in temporary:
-            if part.exists():
-                part.unlink()
+            bpy.ops.wm.save_as_mainfile(filepath=str(writing.temporary(out)), copy=True)
 
 
 def _print_run(report: dict, out: Path, report_path: Path) -> None:
@@ -356,6 +384,8 @@ def main(argv=None) -> int:
     try:
         return args.handler(args)
     except (UsageError, ValueError, OSError) as error:
-        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        print(f"assimilate: error: {message}", file=sys.stderr)
+        print(f"assimilate: error: {one_line(error)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: whatever was being written has been removed
+        print("assimilate: stopped (nothing written)", file=sys.stderr)
+        return STOPPED

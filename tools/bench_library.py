@@ -3,8 +3,9 @@
 ``library`` section does). Prints readable lines, then one JSON line:
 
     rank_s_100_clips        median seconds to rank a library of 100 clips (about 50,000 states) after
-                            caching, as ``rank`` does: every clip's cached features read (their files'
-                            size and mtime checked) and ranked, one clip at a time; target <= 1 s.
+                            caching, as ``rank`` does: every clip's cached features read (each clip's
+                            bytes hashed, each entry's checksum checked) and ranked, one clip at a
+                            time; target <= 1 s.
     rank_cache_read_s       median seconds of reading the cached features alone.
     rank_peak_mib           peak memory traced through one rank (tracemalloc).
     first_read_s            {"1": .., "2": ..}: seconds of the first read (every clip analysed and cached)

@@ -6,6 +6,8 @@ the ``Object.assimilate`` property, so enable / disable / enable leaves nothing 
 """
 from __future__ import annotations
 
+import atexit
+
 import bpy
 
 from ..engine import workers
@@ -26,6 +28,10 @@ def _import_menu(self, context):
 
 
 def register() -> None:
+    """Register everything; it is unregistered again when Python exits unless :func:`unregister`
+    comes first: Blender 4.2 as a Python module (``bpy``) crashes at exit (segmentation fault)
+    with an operator, a menu entry or a CLI command still registered, and 4.5 hangs."""
+    atexit.register(unregister)
     user_presets.PACKAGE[0] = extension_package()
     workers.set_count(1)  # inside Blender the engine starts no process of its own
     for cls in CLASSES:
@@ -37,6 +43,7 @@ def register() -> None:
 
 
 def unregister() -> None:
+    atexit.unregister(unregister)
     bpy.types.TOPBAR_MT_file_import.remove(_import_menu)
     cli_command.unregister()
     library_ops.unregister()

@@ -5,7 +5,7 @@ whose cached features are missing, corrupt, of another format version or made fr
 settings is analysed again (Blender's BVH importer, then the engine) and its cache rewritten.
 Clips that cannot be read are reported (name and a one-line reason) and the rest go on. A folder
 is read and ranked one clip at a time (:func:`rank_folder`): the memory does not grow with the
-library.
+library. Every clip's bytes are hashed on every read.
 """
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ from pathlib import Path
 import bpy
 
 from ..engine import library as engine_library
+from ..engine.messages import one_line
+from ..engine.outputs import same_file
 from ..engine.parts import Preset, standard_preset
 from .clips import AnalysisOptions, analyse_action, import_clip
 
@@ -50,6 +52,12 @@ def library_files(folder) -> list:
     return files
 
 
+def scans(folder, path) -> bool:
+    """Whether reading the library ``folder`` reads the files in folder ``path`` (its own files
+    only: a subfolder is not read)."""
+    return same_file(folder, path)
+
+
 def _remove(obj) -> None:
     data = obj.data
     action = obj.animation_data.action if obj.animation_data else None
@@ -62,7 +70,7 @@ def _remove(obj) -> None:
 
 def bvh_features(path, preset: Preset, options: AnalysisOptions, key: str) -> engine_library.ClipFeatures:
     """Import and analyse one BVH file (its objects are removed again)."""
-    obj = import_clip(path)
+    obj = import_clip(path, options)
     try:
         analysis = analyse_action(obj, obj.animation_data.action, preset, options)
         return engine_library.features_from_analysis(analysis, Path(path).name, key, [b.name for b in obj.data.bones])
@@ -75,21 +83,26 @@ def _cache_file(path: Path, settings: dict) -> Path:
     return engine_library.cache_path(path.parent / engine_library.CACHE_DIR, path.name, settings)
 
 
+def _digest(path: Path):
+    """The SHA-256 of a file's bytes, or the OSError that reading it raised."""
+    try:
+        return engine_library.file_digest(path)
+    except OSError as error:
+        return error
+
+
 def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Library):
-    """One .bvh file's features, from the cache where it is valid, else analysed and cached; None
-    if the file cannot be read (the reason goes to ``tally.skipped``; hits and misses are counted)."""
+    """One .bvh file's features, from the cache where it is valid (the file's bytes hashed, the
+    entry's checksum checked), else analysed and cached; None if the file cannot be read (the
+    reason goes to ``tally.skipped``; hits and misses are counted)."""
     settings = analysis_settings(preset, options)
     where = _cache_file(path, settings)
-    try:
-        stamp = engine_library.file_stamp(path)
-        features = engine_library.load_features(where, stamp=stamp, settings=settings)  # unchanged since cached
-        key = None
-        if features is None:
-            key = engine_library.cache_key(engine_library.file_digest(path), settings)
-            features = engine_library.load_features(where, key)  # touched, same bytes
-    except OSError as error:
-        tally.skipped.append((path.name, f"cannot be read ({error.strerror or error})"))
+    digest = _digest(path)
+    if isinstance(digest, OSError):
+        tally.skipped.append((path.name, f"cannot be read ({digest.strerror or digest})"))
         return None
+    key = engine_library.cache_key(digest, settings)
+    features = engine_library.load_features(where, key)
     if features is not None:
         tally.hits += 1
         return features
@@ -98,13 +111,12 @@ def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Libr
         with contextlib.redirect_stdout(io.StringIO()):
             features = bvh_features(path, preset, options, key)
     except (ValueError, RuntimeError, OSError) as error:
-        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        tally.skipped.append((path.name, message))
+        tally.skipped.append((path.name, one_line(error)))
         return None
     try:
-        engine_library.save_features(where, features, stamp)
-    except OSError:
-        pass  # a read-only library still ranks, only slower next time
+        engine_library.save_features(where, features)
+    except (OSError, ValueError):
+        pass  # a read-only library (or features JSON cannot hold) still ranks, only slower next time
     return features
 
 
@@ -128,18 +140,15 @@ def folder_features(folder, preset: Preset | None = None, options: AnalysisOptio
 
 
 def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions = AnalysisOptions()) -> list:
-    """The .bvh files of ``folder`` whose cached features are missing or not made from the file as
-    it is now (its size and mtime) with these settings: the ones a read would analyse. From each
-    cache file's header alone (a damaged one that passes is still caught, and analysed, on reading)."""
+    """The .bvh files of ``folder`` whose cached features are missing or not made from the file's
+    bytes as they are now with these settings: the ones a read would analyse. From each cache
+    file's header alone (a damaged one that passes is still caught, and analysed, on reading)."""
     settings = analysis_settings(preset or standard_preset(), options)
     stale = []
     for path in library_files(folder):
-        try:
-            current = engine_library.cache_is_current(_cache_file(path, settings), engine_library.file_stamp(path),
-                                                      settings)
-        except OSError:
-            current = False
-        if not current:
+        digest = _digest(path)
+        if isinstance(digest, OSError) or not engine_library.cache_is_current(
+                _cache_file(path, settings), engine_library.cache_key(digest, settings)):
             stale.append(path)
     return stale
 
@@ -195,7 +204,7 @@ def action_features(obj, actions, preset: Preset | None = None, options: Analysi
         try:
             analysis = analyse_action(obj, action, preset, options)
         except (ValueError, RuntimeError) as error:
-            out.skipped.append((action.name, str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"))
+            out.skipped.append((action.name, one_line(error)))
             continue
         features = engine_library.features_from_analysis(analysis, action.name, key, bones)
         _MEMORY[(action.name, key)] = features

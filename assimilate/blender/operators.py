@@ -16,6 +16,7 @@ import bpy
 from bpy.props import StringProperty
 from bpy_extras.io_utils import ImportHelper
 
+from ..engine.messages import one_line
 from ..engine.parts import PresetError, load_preset, proportions_note
 from ..engine.stages.experiment import STAGES
 from . import pipeline, properties, user_presets
@@ -45,16 +46,17 @@ def stage_problem(context) -> str | None:
         return "Select an armature (there is no active object)"
     if obj.type != "ARMATURE":
         return f"'{obj.name}' is not an armature: select the character's armature"
-    if obj.library is not None or obj.data.library is not None:
-        lib = obj.library or obj.data.library
-        return f"'{obj.name}' is linked from {lib.filepath}: make it local (or a library override) first"
+    if obj.library is not None:  # a library override, and its linked armature data and actions, are fine: only read
+        return (f"'{obj.name}' is linked from {obj.library.filepath}: make a library override of it first "
+                "(Object > Library Override > Make)")
+    if obj.override_library is not None and obj.override_library.is_system_override:
+        return (f"'{obj.name}' is a library override that cannot be edited: make it editable first "
+                "(Object > Library Override > Make Editable)")
     if context.mode not in ("OBJECT", "POSE"):
         return "Leave Edit Mode first (the stages read the armature in Object or Pose Mode)"
     source = source_action(obj)
     if source is None:
         return f"'{obj.name}' has no animation: import a BVH or pick a source action"
-    if source.library is not None:
-        return f"The source action '{source.name}' is linked from a library: make it local first"
     settings = obj.assimilate
     if settings.start_mode == "ACTION":
         problem = _frame_problem(settings.start_action or source, settings.start_frame, "start frame")
@@ -123,7 +125,7 @@ def _restore(obj, scene, before: dict) -> None:
     for name, mode in before["rotation_modes"].items():
         obj.pose.bones[name].rotation_mode = mode
     for action in bpy.data.actions:
-        if action.as_pointer() in before["fake_users"]:
+        if action.as_pointer() in before["fake_users"] and action.library is None:  # a linked one is not ours
             action.use_fake_user = before["fake_users"][action.as_pointer()]
 
 
@@ -212,7 +214,7 @@ class _StageOperator:
                                       progress=lambda fraction, label: wm.progress_update(fraction))
         except ValueError as error:  # PresetError, MappingError, MotionError, StageError, bad frames
             _restore(obj, scene, before)
-            self.report({"ERROR"}, str(error).splitlines()[0] if str(error) else type(error).__name__)
+            self.report({"ERROR"}, one_line(error))
             return {"CANCELLED"}
         finally:
             wm.progress_end()

@@ -65,16 +65,6 @@ def animation_rate() -> float:
     return render.fps / render.fps_base
 
 
-def state_index(analysis: ClipAnalysis, frame: float | None, what: str = "frame") -> int:
-    """The state nearest a scene frame; a frame outside the clip is refused."""
-    frames = analysis.info.source_frames
-    if frame is None:
-        return 0
-    if not (frames[0] - 1e-6 <= frame <= frames[-1] + 1e-6):
-        raise ValueError(f"{what} {frame:g} is outside the clip (frames {frames[0]:g} to {frames[-1]:g})")
-    return int(np.argmin(np.abs(frames - frame)))
-
-
 def current_pose_animation(obj, count: int = 5) -> SkeletonAnimation:
     """The armature's current pose (pose-basis channels as they are now), held for ``count`` frames."""
     skeleton = skeleton_from_armature(obj)
@@ -103,9 +93,9 @@ def _state(obj, choice: StateChoice, source: ClipAnalysis, preset: Preset, optio
     if choice.rest:
         return rest_state(source.body, source.dynamics.contact_model, source.motion.root_position[0], source.motion.dt)
     if choice.action is None:
-        return take(source.motion, state_index(source, choice.frame, what))
+        return take(source.motion, source.info.state_index(choice.frame, what))
     other = analyse_action(obj, choice.action, preset, options)
-    return take(other.motion, state_index(other, choice.frame, what))
+    return take(other.motion, other.info.state_index(choice.frame, what))
 
 
 def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "adapt", write=STAGES,
@@ -178,7 +168,8 @@ def write_results(obj, source_action, analysis: ClipAnalysis, generation: Genera
         scene.frame_end = max(scene.frame_end, last)
         stage_actions.add_markers({"I": 0, "S*": composition.reused[0], "S**": composition.reused[1] - 1,
                                    "G": composition.motion.state_count - 1}, rate, frame_start)
-    source_action.use_fake_user = True
+    if source_action.library is None:  # a linked one (a library override's) is kept by its library
+        source_action.use_fake_user = True
     return actions
 
 

@@ -1,7 +1,8 @@
 """The stages' results into Blender: one new Action per stage result and character, markers.
 
 Never touches the source action: every result is written to a new Action (see
-``armature_data.write_action``), which keeps the previously assigned one with a fake user.
+``armature_data.write_action``, which keeps the previously assigned one with a fake user), and
+keeps a fake user itself.
 """
 from __future__ import annotations
 
@@ -19,12 +20,15 @@ def scene_fps(scene) -> float:
 
 
 def write_motion(obj, analysis, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
-    """Write ``motion`` (states at the working rate) as a new Action at the scene's frame rate."""
+    """Write ``motion`` (states at the working rate) as a new Action at the scene's frame rate; it
+    keeps a fake user, so that it is saved with the file whether or not anything plays it."""
     skeleton = skeleton_from_armature(obj)
     frames = resample_for_output(motion, scene_fps(bpy.context.scene))
     location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, frames)
     bones = [skeleton.names[k] for k in np.flatnonzero(driven)]
-    return write_action(obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+    action = write_action(obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+    action.use_fake_user = True
+    return action
 
 
 def state_frame(state_index: int, motion_rate: float, frame_start: float) -> int:

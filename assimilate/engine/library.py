@@ -26,20 +26,21 @@ states placed anew for each request. The distance from G to the clip's path, and
 ``run`` would refuse the clip, is that of the bent path (:func:`stages.experiment.nearest_bend`,
 which needs the root's path only), as ``run`` decides it.
 
-Cache files (:func:`files.save_arrays_atomic`: one read, no checksum) hold :data:`FORMAT_VERSION`,
-a key (the SHA-256 of the clip file's bytes plus the analysis settings: rate, cut-off, units, bone
-map, preset and its mass), the clip's states and world rotations, joint origins and COMs, and its
-whole :class:`body.Body`: the array fields packed in one integer and one float array (fixed order,
-shapes from the segment count), the names, classes and host parts in the JSON header, the preset
-as its exact ``Preset.to_json`` document (read back, and validated, by ``parts.preset_from_json``).
-Loading gives back a Body equal field by field to the analysis's. A file whose version, key,
-arrays, shapes or preset do not match is rebuilt, never trusted.
+Cache files (:func:`files.save_arrays_atomic`: one read, and a CRC-32 of the whole entry) hold
+:data:`FORMAT_VERSION`, a key (the SHA-256 of the clip file's bytes plus the analysis settings:
+rate, cut-off, units, bone map, frames, preset and its mass), the clip's states and world
+rotations, joint origins and COMs, and its whole :class:`body.Body`: the array fields packed in
+one integer and one float array (fixed order, shapes from the segment count), the names, classes
+and host parts in the JSON header, the preset as its exact ``Preset.to_json`` document (read back,
+and validated, by ``parts.preset_from_json``). Loading gives back a Body equal field by field to
+the analysis's. The clip's bytes are hashed on every read (a file edited in place, its size and
+time kept, is caught; 100 clips of 1.9 MB hash in 0.13 s); a file whose version, key,
+checksum, arrays, shapes or preset do not match is rebuilt, never trusted.
 """
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -49,11 +50,11 @@ import numpy as np
 from .body import Body
 from .estimate import WindowEnd, WorldStates, identify_estimates, sequence_planes, window_end, world_states
 from .files import load_arrays, read_header, save_arrays_atomic
-from .motion import Motion
+from .motion import Motion, nearest_state
 from .parts import preset_from_json
 from .rotations import quat_multiply
 
-FORMAT_VERSION = 3  # 3: an arrays file, not an .npz; 2: the whole Body (1 held only the fields ranking reads)
+FORMAT_VERSION = 4  # 4: a checksum, no file stamp; 3: an arrays file, not an .npz; 2: the whole Body
 CACHE_DIR = ".assimilate-cache"
 CACHE_SUFFIX = ".features"
 _OLD_SUFFIX = ".npz"  # versions 1 and 2: replaced by the new file when a clip is cached again
@@ -105,6 +106,7 @@ class ClipFeatures:
         key: the cache key (content hash + settings) these features were made with.
         skeleton: the armature's bone names (clips are ranked against a reference of the same skeleton).
         dt: seconds between states. source_frames: ``(T,)`` scene frame of every state.
+        frame_range: ``(first, last)`` scene frame of the clip (its states end up to a step before).
         root_position, rotation: the states (``Motion``): ``(T, 3)`` and ``(T, B, 4)`` local rotations.
         quaternion, position, com_position: ``(T, B, 4|3)`` world rotations, joint origins and
             COM positions of the *levelled* states (z minus the capture floor under the root).
@@ -124,6 +126,7 @@ class ClipFeatures:
     com_position: np.ndarray
     floor: float
     slope: np.ndarray
+    frame_range: tuple
     meta: dict = field(default_factory=dict)
 
     @property
@@ -153,12 +156,7 @@ class ClipFeatures:
 
     def state_index(self, frame: float | None) -> int:
         """The state nearest a scene frame (None: the first); a frame outside the clip is refused."""
-        frames = self.source_frames
-        if frame is None:
-            return 0
-        if not (frames[0] - 1e-6 <= frame <= frames[-1] + 1e-6):
-            raise ValueError(f"frame {frame:g} is outside {self.name} (frames {frames[0]:g} to {frames[-1]:g})")
-        return int(np.argmin(np.abs(frames - frame)))
+        return nearest_state(self.source_frames, self.frame_range, frame, f"frame of {self.name}")
 
 
 def features_from_analysis(analysis, name: str, key: str, skeleton) -> ClipFeatures:
@@ -171,7 +169,7 @@ def features_from_analysis(analysis, name: str, key: str, skeleton) -> ClipFeatu
     return ClipFeatures(name, key, tuple(skeleton), float(analysis.motion.dt), body,
                         np.asarray(analysis.info.source_frames, float), analysis.motion.root_position,
                         analysis.motion.rotation, kin.quaternion, position, com, float(contact.floor),
-                        np.asarray(contact.slope, float),
+                        np.asarray(contact.slope, float), tuple(float(f) for f in analysis.info.frame_range),
                         {"source_rate": float(analysis.info.source_rate), "scheme": analysis.binding.scheme})
 
 
@@ -181,11 +179,8 @@ def features_from_analysis(analysis, name: str, key: str, skeleton) -> ClipFeatu
 
 def file_digest(path) -> str:
     """SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
     with open(path, "rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        return hashlib.file_digest(file, "sha256").hexdigest()
 
 
 def settings_digest(settings: dict) -> str:
@@ -202,7 +197,7 @@ def cache_path(cache_dir, name: str, settings: dict) -> Path:
     return Path(cache_dir) / f"{name}.{settings_digest(settings)}{CACHE_SUFFIX}"
 
 
-def save_features(path, features: ClipFeatures, stamp=None) -> None:
+def save_features(path, features: ClipFeatures) -> None:
     """Write the features atomically (temporary file in the same folder, renamed), and remove the
     file an older version kept for the same clip and settings (``.npz``): it would never be read."""
     path = Path(path)
@@ -214,28 +209,22 @@ def save_features(path, features: ClipFeatures, stamp=None) -> None:
     header = {"version": FORMAT_VERSION, "key": features.key, "name": features.name, "dt": features.dt,
               "skeleton": list(features.skeleton), **{name: list(getattr(body, name)) for name in _BODY_NAMES},
               "preset": body.preset.to_json(exact=True), "floor": features.floor,
-              "slope": [float(s) for s in features.slope], "meta": features.meta,
-              "stamp": list(stamp) if stamp is not None else None}
+              "slope": [float(s) for s in features.slope], "frame_range": list(features.frame_range),
+              "meta": features.meta}
     save_arrays_atomic(path, header, arrays)
     path.with_suffix(_OLD_SUFFIX).unlink(missing_ok=True)
 
 
-def file_stamp(path) -> list:
-    """``[size, mtime_ns]`` of a file: while both are unchanged its content hash is not recomputed."""
-    stat = os.stat(path)
-    return [stat.st_size, stat.st_mtime_ns]
-
-
-def load_features(path, key: str | None = None, *, stamp=None, settings: dict | None = None) -> ClipFeatures | None:
-    """The cached features at ``path`` if they are complete, of this version and made with ``key``
-    (or, without a key, made with ``settings`` from a file whose size and mtime are ``stamp``);
-    None otherwise (missing, corrupt, older version, other content or settings)."""
+def load_features(path, key: str) -> ClipFeatures | None:
+    """The cached features at ``path`` if they are complete, of this version, their checksum holds
+    and they were made with ``key``; None otherwise (missing, damaged, older version, other content
+    or settings)."""
     try:
         header, data = load_arrays(path)
     except (OSError, ValueError):
         return None
     try:
-        if not _header_matches(header, key, stamp, settings):
+        if not isinstance(header, dict) or header.get("version") != FORMAT_VERSION or header.get("key") != key:
             return None
         arrays = {name: data[name] for name in _STATE_ARRAYS}
         planes = {name: data[f"planes_{name}"] for name in _PLANES}
@@ -243,11 +232,12 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
         body = _body_from_cache(header, body_arrays)
         if body is None:
             return None
+        first, last = (float(f) for f in header["frame_range"])
         features = ClipFeatures(header["name"], header["key"], tuple(header["skeleton"]), float(header["dt"]), body,
                                 floor=float(header["floor"]), slope=np.asarray(header["slope"], float),
-                                meta=dict(header.get("meta", {})), quaternion=np.moveaxis(planes["q"], 0, -1),
-                                position=np.moveaxis(planes["p"], 0, -1), com_position=np.moveaxis(planes["c"], 0, -1),
-                                **arrays)
+                                frame_range=(first, last), meta=dict(header.get("meta", {})),
+                                quaternion=np.moveaxis(planes["q"], 0, -1), position=np.moveaxis(planes["p"], 0, -1),
+                                com_position=np.moveaxis(planes["c"], 0, -1), **arrays)
     except (KeyError, TypeError, ValueError, AttributeError):  # PresetError is a ValueError
         return None
     T, B = features.state_count, body.segment_count
@@ -264,24 +254,14 @@ def load_features(path, key: str | None = None, *, stamp=None, settings: dict | 
     return features
 
 
-def _header_matches(header, key: str | None, stamp, settings: dict | None) -> bool:
-    """Whether a cache file's header is of this version and made with ``key`` (or, without one,
-    with ``settings`` from a file whose size and mtime are ``stamp``): :func:`load_features`'s rule."""
-    if not isinstance(header, dict) or header.get("version") != FORMAT_VERSION:
-        return False
-    if key is not None:
-        return header.get("key") == key
-    return stamp is not None and header.get("stamp") == list(stamp) and settings is not None \
-        and str(header.get("key", "")).endswith(":" + settings_digest(settings))
-
-
-def cache_is_current(path, stamp, settings: dict) -> bool:
-    """Whether the cache file at ``path`` was made with ``settings`` from a file whose size and mtime
-    are ``stamp``, from its header alone (cheap; :func:`load_features` still checks the arrays)."""
+def cache_is_current(path, key: str) -> bool:
+    """Whether the cache file at ``path`` was made with ``key``, from its header alone (cheap;
+    :func:`load_features` still checks the checksum and the arrays)."""
     try:
-        return _header_matches(read_header(path), None, stamp, settings)
+        header = read_header(path)
     except (OSError, ValueError):
         return False
+    return isinstance(header, dict) and header.get("version") == FORMAT_VERSION and header.get("key") == key
 
 
 def _body_from_cache(header: dict, packed: dict) -> Body | None:

@@ -9,6 +9,11 @@ that reports an ERROR raises RuntimeError carrying the message, after returning 
 from __future__ import annotations
 
 import json
+import os
+import re
+import stat
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -300,13 +305,7 @@ def test_buttons_are_greyed_out_with_a_reason(walk, tmp_path):
     assert "outside" in _problem(obj)
     obj.assimilate.start_frame = 1
 
-    # a linked (library) armature
-    lib_path = tmp_path / "lib.blend"
-    bpy.data.libraries.write(str(lib_path), {obj})
-    with bpy.data.libraries.load(str(lib_path), link=True) as (src, dst):
-        dst.objects = [obj.name]
-    linked = dst.objects[0]
-    bpy.context.scene.collection.objects.link(linked)
+    linked = _linked(obj, tmp_path)  # a linked (library) armature
     assert linked.library is not None and "linked from" in _problem(linked)
     for op in STAGE_OPS:
         assert not getattr(bpy.ops.assimilate, op).poll()
@@ -316,6 +315,16 @@ def test_buttons_are_greyed_out_with_a_reason(walk, tmp_path):
     bpy.data.objects.remove(empty)
     bpy.data.objects.remove(arm)
     armature(walk[0])
+
+
+def _linked(obj, folder):
+    """``obj`` written to a library file in ``folder`` and linked back into the scene."""
+    path = folder / "lib.blend"
+    bpy.data.libraries.write(str(path), {obj})
+    with bpy.data.libraries.load(str(path), link=True) as (_, linked):
+        linked.objects = [obj.name]
+    bpy.context.scene.collection.objects.link(linked.objects[0])
+    return linked.objects[0]
 
 
 def _cancelled(op, match):
@@ -473,3 +482,126 @@ def test_a_start_in_mid_air_is_told_in_the_panel(walk):
         assert all("has no foot on the floor" in note and "mid-air" in note for note in notes)
     finally:
         armature(walk[0])
+
+
+# --- what is kept, what is refused: issue 20 ----------------------------------------------------
+
+def test_every_result_action_is_in_the_file_saved_and_opened_again(walk, tmp_path):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+    s.also_adapt = "weak-segments"  # the last character: its Action is played by nothing
+    try:
+        assert bpy.ops.assimilate.generate() == {"FINISHED"}
+    finally:
+        s.also_adapt = ""
+    written = set(json.loads(s.last_report)["actions"].values())
+    assert len(written) == 5 and all(bpy.data.actions[name].use_fake_user for name in written)  # M_T is standard's
+    path = tmp_path / "saved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    code = "import bpy, json, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); " \
+           "print('ACTIONS' + json.dumps(sorted(a.name for a in bpy.data.actions)))"
+    opened = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
+    names = json.loads(next(line for line in opened.stdout.splitlines() if line.startswith("ACTIONS"))[7:])
+    assert set(written) <= set(names), set(written) - set(names)  # the last character's was lost
+
+
+@pytest.mark.parametrize("name", ["../outside", "/tmp/outside", "C:outside", "a/b", "a\\b", "..", "x..y", "con",
+                                  "NUL", "Com1", "lpt9.json", "aux.txt", "trailing."])
+def test_preset_names_are_names_never_paths_nor_devices(walk, tmp_path, name):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    user = walk[1]
+    outside = tmp_path / "outside.json"
+    outside.write_text(json.dumps({"name": "outside", "mass_kg": 90}))
+    before = sorted(user.iterdir())
+    for op in ("preset_load", "preset_save", "preset_delete"):
+        with pytest.raises(RuntimeError, match="is not a preset name"):
+            getattr(bpy.ops.assimilate, op)(name=str(outside.with_suffix("")) if name == "/tmp/outside" else name)
+    s.also_adapt = f"strong-muscles, {name}"
+    try:
+        _cancelled("adapt", "is not a preset name")
+    finally:
+        s.also_adapt = ""
+    assert outside.exists() and sorted(user.iterdir()) == before and s.mass == 60.0
+
+
+def test_a_saved_preset_has_the_users_umask_and_a_huge_or_deep_one_is_refused_in_one_line(walk):
+    obj = armature(walk[0])
+    user = walk[1]
+    mask = os.umask(0o022)
+    try:
+        assert bpy.ops.assimilate.preset_save(name="mine") == {"FINISHED"}
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE((user / "mine.json").stat().st_mode) == 0o644
+    assert bpy.ops.assimilate.preset_delete(name="mine") == {"FINISHED"}
+    (user / "deep.json").write_text('{"name": "deep", "parts": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    (user / "long.json").write_text('{"name": "long", "mass_kg": [' + ", ".join(["1.5"] * 200_000) + "]}")
+    (user / "giant.json").write_text('{"name": "giant", "mass_kg": 1e308}')
+    try:
+        for name, words in (("deep", "nested more than 8 levels deep"),
+                            ("long", "mass_kg must be a number, got [1.5"),
+                            ("giant", "mass_kg must be a number from 1 to 1000")):
+            with pytest.raises(RuntimeError, match=re.escape(words)) as error:
+                bpy.ops.assimilate.preset_load(name=name)
+            assert len(str(error.value)) < 300 and "Traceback" not in str(error.value)
+        assert obj.assimilate.mass == 60.0
+    finally:
+        for name in ("deep", "long", "giant"):
+            (user / f"{name}.json").unlink()
+
+
+def test_a_source_with_an_infinite_key_is_refused_naming_the_cause(walk):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    source = s.source_action
+    broken = source.copy()
+    broken.name = "infinite"
+    fc = next(fc for fc in curves(broken).values() if fc.data_path.endswith("location"))
+    fc.keyframe_points[3].co[1] = float("inf")  # Blender keeps it as the largest float32
+    s.source_action = broken
+    try:
+        _cancelled("identify", "not a possible motion: in frame 4 joint .* m from where the root starts")
+    finally:
+        s.source_action = source
+        bpy.data.actions.remove(broken)
+
+
+def test_the_last_frame_of_the_source_is_a_start_inside_it(walk):
+    obj = armature(walk[0])
+    s = obj.assimilate
+    last = s.source_action.frame_range[1]  # 995: the last state is at frame 993.04
+    s.start_frame = last
+    try:
+        assert bpy.ops.assimilate.identify() == {"FINISHED"}
+    finally:
+        s.start_frame = 1
+
+
+def test_a_library_override_runs_the_stages_and_a_linked_armature_is_told_to_make_one(walk, tmp_path):
+    rig = _linked(armature(walk[0]), tmp_path)
+    assert "make a library override of it first" in _problem(rig)
+    override = rig.override_hierarchy_create(bpy.context.scene, bpy.context.view_layer, do_fully_editable=True)
+    assert override.library is None and override.data.library is not None  # its armature data stays linked
+    before = {a.as_pointer() for a in bpy.data.actions}
+    try:
+        assert _problem(override) is None and bpy.ops.assimilate.identify() == {"FINISHED"}
+        (new,) = [a for a in bpy.data.actions if a.as_pointer() not in before]
+        assert new.library is None and new.use_fake_user and override.animation_data.action == new
+    finally:
+        for action in [a for a in bpy.data.actions if a.as_pointer() not in before]:
+            bpy.data.actions.remove(action)
+        library = rig.library
+        bpy.data.objects.remove(override)
+        bpy.data.libraries.remove(library)
+        armature(walk[0])
+
+
+def test_a_process_that_registers_the_add_on_exits_cleanly():
+    """Blender 4.2's bpy module crashes at exit with an operator, a menu entry or a CLI command still
+    registered (4.5 hangs): the add-on unregisters itself when Python exits."""
+    code = "import bpy; from assimilate.blender import addon; addon.register(); print('registered')"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert done.returncode == 0 and "registered" in done.stdout, (done.returncode, done.stderr[-500:])

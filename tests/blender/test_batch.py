@@ -5,9 +5,12 @@ Heavy (each clip is a fresh bpy process): runs in the blender-5.2 env only, whic
 import json
 import os
 import shutil
+import signal
 import socket
+import stat
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -15,6 +18,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import REPO  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 if bpy.app.version < (5, 2, 0):
     print("batch tests run in the blender-5.2 env only (each clip is a fresh bpy process; dask is pinned there)")
@@ -60,10 +64,14 @@ def action_keys(blend):
 
 
 @pytest.fixture(scope="module")
-def one_worker(library, tmp_path_factory):
-    out = tmp_path_factory.mktemp("out1")
-    result = run("batch", "--library", library, "--preset", "standard", "--out", out, "--workers", "1",
-                 "--goal-offset", "0,2,0", "--bvh")
+def one_worker(library):
+    out = library / "results"  # a subfolder of the library: the library's reading does not see it
+    mask = os.umask(0o022)
+    try:
+        result = run("batch", "--library", library, "--preset", "standard", "--out", out, "--workers", "1",
+                     "--goal-offset", "0,2,0", "--bvh")
+    finally:
+        os.umask(mask)
     return out, result
 
 
@@ -75,6 +83,8 @@ def test_batch_reports_the_failed_clip_goes_on_and_exits_1(one_worker):
     names = sorted(p.name for p in out.iterdir())
     assert names == ["12_01_walk.blend", "12_01_walk.bvh", "12_01_walk.json", "b_walk.blend", "b_walk.bvh",
                      "b_walk.json", "report.json", "summary.tsv"]  # nothing of the failed clip, no .part files
+    for name in names:  # the user's umask, not mkstemp's 0600
+        assert stat.S_IMODE((out / name).stat().st_mode) == 0o644, name
     rows = [line.split("\t") for line in (out / "summary.tsv").read_text().splitlines()]
     assert [r[0] for r in rows[1:]] == ["12_01_walk.bvh", "b_walk.bvh", "c_broken.bvh"]
     assert [r[1] for r in rows[1:]] == ["ok", "ok", "failed"]
@@ -165,3 +175,132 @@ def test_a_goal_offset_off_the_floor_is_refused_before_anything_is_read(tmp_path
     result = run(command, "--library", tmp_path / "lib", "--goal-offset", "0,0,3", *extra)
     assert result.returncode == 2 and "3 m above the floor" in result.stderr, result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "out").exists()
+
+
+def test_an_out_folder_that_is_the_library_is_refused_and_the_clips_kept(library):
+    before = {p.name: p.read_bytes() for p in library.glob("*.bvh")}
+    result = run("batch", "--library", library, "--out", library / ".", "--preset", "standard", "--bvh")
+    assert result.returncode == 2 and "--out is the library folder itself" in result.stderr, result.stderr
+    assert {p.name: p.read_bytes() for p in library.glob("*.bvh")} == before
+    (library / "report.bvh").write_bytes(before["12_01_walk.bvh"])  # its report would be the batch's report.json
+    try:
+        clash = run("batch", "--library", library, "--out", library / "elsewhere", "--preset", "standard")
+        assert clash.returncode == 2 and "would be one file" in clash.stderr, clash.stderr
+        assert not (library / "elsewhere").exists()
+    finally:
+        (library / "report.bvh").unlink()
+
+
+def _processes_mentioning(text: str) -> list:
+    """The processes whose environment holds ``text`` (a batch's task processes hold its --out)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and text.encode() in (entry / "environ").read_bytes():
+                found.append(int(entry.name))
+        except OSError:
+            pass
+    return found
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_the_batch_and_reports_what_finished(tmp_path, signal_number):
+    folder = tmp_path / "lib"
+    folder.mkdir()
+    text = (CMU / "12_01_walk.bvh").read_text()
+    for name in ("a_first.bvh", "b_second.bvh", "c_third.bvh"):
+        (folder / name).write_text(text)
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    batch = subprocess.Popen([sys.executable, "-m", "assimilate", "batch", "--library", folder, "--out", out,
+                              "--preset", "standard", "--workers", "1", "--goal-offset", "0,2,0", "--bvh"],
+                             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not (out / "a_first.json").exists() and batch.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(1.0)  # the second clip's process is running
+        assert _processes_mentioning(str(out)), "no clip was running"
+        clock = time.monotonic()
+        batch.send_signal(signal_number)
+        stdout, stderr = batch.communicate(timeout=60)
+    finally:
+        if batch.poll() is None:
+            batch.kill()
+            batch.communicate()
+    assert batch.returncode == 130, stderr
+    assert time.monotonic() - clock < 20 and not _processes_mentioning(str(out))  # its clip processes are gone
+    assert f"stopped by {signal.Signals(signal_number).name}: 1 of 3 clips done" in stdout, stdout
+    assert "Traceback" not in stderr
+    assert sorted(p.name for p in out.iterdir()) == ["a_first.blend", "a_first.bvh", "a_first.json", "report.json",
+                                                     "summary.tsv"]  # nothing of the stopped clip, no temporary
+    rows = [line.split("\t")[:2] for line in (out / "summary.tsv").read_text().splitlines()[1:]]
+    assert rows == [["a_first.bvh", "ok"]]
+    report = json.loads((out / "report.json").read_text())
+    assert report["stopped_by"] == signal.Signals(signal_number).name and report["clips"] == 1
+    assert report["not_finished"] == ["b_second.bvh", "c_third.bvh"]
+
+
+class _Peer:
+    """A local TCP server that accepts connections and ``answer(connection)``s each, in a thread."""
+
+    def __init__(self, answer):
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.address = f"tcp://127.0.0.1:{self.server.getsockname()[1]}"
+        self.connections = []
+        threading.Thread(target=self._serve, args=(answer,), daemon=True).start()
+
+    def _serve(self, answer):
+        while True:
+            try:
+                connection, _ = self.server.accept()
+            except OSError:
+                return
+            self.connections.append(connection)
+            answer(connection)
+
+    def close(self):
+        self.server.close()
+        for connection in self.connections:
+            connection.close()
+
+
+def test_a_scheduler_that_answers_garbage_is_refused_at_once(library, tmp_path):
+    peer = _Peer(lambda c: c.sendall(b"SSH-2.0-OpenSSH_9.6\r\n" + bytes(range(256)) * 8))
+    try:
+        clock = time.monotonic()
+        result = run("batch", "--library", library, "--out", tmp_path / "out", "--scheduler", peer.address)
+    finally:
+        peer.close()
+    assert result.returncode == 2 and "is not a Dask scheduler" in result.stderr, result.stderr
+    assert time.monotonic() - clock < 9 and "Traceback" not in result.stderr and "EiB" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_a_scheduler_that_never_answers_is_given_up_after_10_s(library, tmp_path):
+    peer = _Peer(lambda c: None)  # accepts, then says nothing
+    try:
+        clock = time.monotonic()
+        result = run("batch", "--library", library, "--out", tmp_path / "out", "--scheduler", peer.address,
+                     timeout=120)
+        seconds = time.monotonic() - clock
+    finally:
+        peer.close()
+    assert result.returncode == 2 and "did not answer within 10 s" in result.stderr, result.stderr
+    assert 9.5 < seconds < 25 and len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_an_http_server_is_not_taken_for_a_scheduler():
+    import http.server
+
+    from assimilate import batch
+    from assimilate.cli import UsageError
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        with pytest.raises(UsageError, match="did not answer within 1 s: it is not a Dask scheduler"):
+            batch.check_scheduler(f"tcp://127.0.0.1:{server.server_address[1]}", 1.0)  # it waits for a request
+    finally:
+        server.shutdown()
+        server.server_close()

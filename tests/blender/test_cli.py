@@ -1,5 +1,7 @@
 """The headless command line, run as a user would: ``python -m assimilate ...`` in a subprocess."""
+import json
 import os
+import stat
 import subprocess
 import sys
 
@@ -26,9 +28,14 @@ def run(*args, cwd=REPO):
                           text=True, timeout=300)
 
 
-def test_dynamics_writes_every_documented_array_with_its_shape(tmp_path):
-    out = tmp_path / "walk.npz"
-    result = run("dynamics", WALK, "--out", out)
+@pytest.fixture(scope="module")
+def walk_dynamics(tmp_path_factory):
+    out = tmp_path_factory.mktemp("walk") / "walk.npz"
+    return out, run("dynamics", WALK, "--out", out)
+
+
+def test_dynamics_writes_every_documented_array_with_its_shape(walk_dynamics):
+    out, result = walk_dynamics
     assert result.returncode == 0, result.stderr
     data = np.load(out)
     B, T = len(data["segment_names"]), len(data["root_position"])
@@ -54,13 +61,41 @@ def test_preset_and_rate_options_change_the_body_and_states(tmp_path):
     assert len(data["root_position"]) == 497 and data["dt"] == pytest.approx(1 / 60)
 
 
-def test_run_prints_the_dynamics_summary_of_the_bundled_walk_and_its_stages(tmp_path):
-    result = run("run", "--out", tmp_path / "demo.blend")
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """One run of the paper's experiment into a folder it makes."""
+    folder = tmp_path_factory.mktemp("demo")
+    mask = os.umask(0o022)
+    try:
+        result = run("run", "--out", folder / "new" / "demo.blend")
+    finally:
+        os.umask(mask)
+    return folder / "new", result
+
+
+def test_run_prints_the_dynamics_summary_of_the_bundled_walk_and_its_stages(demo):
+    out, result = demo
     assert result.returncode == 0, result.stderr
     assert "131_01_start_walk_stop_metres.bvh" in result.stdout and "x body weight" in result.stdout
     for stage in ("identify", "complement", "compose", "quality"):
         assert any(line.startswith(stage) for line in result.stdout.splitlines()), stage
-    assert (tmp_path / "demo.blend").is_file() and (tmp_path / "demo.json").is_file()
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["demo.blend", "demo.json"]  # and no temporary left
+    for name in names:  # the user's umask (022), not mkstemp's 0600
+        assert stat.S_IMODE((out / name).stat().st_mode) == 0o644, name
+    json.loads((out / "demo.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in the report"))
+
+
+def test_the_blend_keeps_every_result_action(demo):
+    out, _ = demo
+    bpy = pytest.importorskip("bpy")
+    bpy.ops.wm.open_mainfile(filepath=str(out / "demo.blend"))
+    stem = WALK.stem
+    names = {a.name for a in bpy.data.actions}
+    assert {f"{stem} | identify | M_R", f"{stem} | complement | M_C0", f"{stem} | complement | M_C1",
+            f"{stem} | compose | M_T", f"{stem} | adapt | strong-muscles", f"{stem} | adapt | weak-segments",
+            stem} <= names  # only standard's is played: the others are kept by their fake users
+    bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
 def _bvh(path, hierarchy, frames):
@@ -80,6 +115,23 @@ def _walk_with_frames(tmp_path, name, keep, edit=None):
     path = tmp_path / name
     path.write_text(head + f"MOTION\nFrames: {len(rows)}\nFrame Time: 0.008333\n" + "\n".join(rows) + "\n")
     return path
+
+
+def _walk_saying(tmp_path, name, frames, rows):
+    """The walk's first ``rows`` frames under a header that says ``Frames: frames``."""
+    path = _walk_with_frames(tmp_path, name, rows)
+    path.write_text(path.read_text().replace(f"Frames: {rows}\n", f"Frames: {frames}\n"))
+    return path
+
+
+def _moved_from(frame, by):
+    def move(rows):
+        for n in range(frame, len(rows)):
+            values = rows[n].split()
+            values[0] = f"{float(values[0]) + by:.6f}"
+            rows[n] = " ".join(values)
+        return rows
+    return move
 
 
 def _nan_row(rows):
@@ -111,6 +163,20 @@ BAD_INPUT = {
         "End Site", "{", "OFFSET 0 0.5 0", "}", "}", "}"], [[0, 1, 0, 0, 0, 0, i, 0, 0] for i in range(30)]),
         "no bone found for part(s)"),
     "missing": (lambda d: d / "nowhere.bvh", "not found"),
+    "frames_more_than_rows": (lambda d: _walk_saying(d, "cut.bvh", 200, 150),
+                              "says 'Frames: 200' but has 150 frame rows"),
+    "rows_more_than_frames": (lambda d: _walk_saying(d, "added.bvh", 150, 200),
+                              "says 'Frames: 150' but has 200 frame rows"),
+    "root_at_1e30": (lambda d: _walk_with_frames(d, "far.bvh", 200, _edit_row(lambda v: ["1e30"] + v[1:])),
+                     "frame 41: Hips Xposition is 1e+30, beyond any capture"),
+    "root_2_km_away": (lambda d: _walk_with_frames(d, "away.bvh", 200, _moved_from(100, 2000.0)),
+                       "is 2e+03 m from where the root starts (a capture stays within 1000 m)"),
+    "root_jumps_60_m": (lambda d: _walk_with_frames(d, "jump.bvh", 200, _moved_from(100, 60.0)),
+                        "jumps 60 m from frame 100 to frame 101"),
+    "one_rotation_channel": (lambda d: _bvh(d / "one.bvh", [
+        "ROOT Hips", "{", "OFFSET 0 0 0", "CHANNELS 4 Xposition Yposition Zposition Zrotation",
+        "End Site", "{", "OFFSET 0 1 0", "}", "}"], [[0, 1, 0, i] for i in range(30)]),
+        "1 rotation channel(s); Blender reads none or all three"),
 }
 
 
@@ -131,6 +197,8 @@ def test_bad_input_gets_one_line_exit_2_and_writes_nothing(tmp_path, case):
 @pytest.mark.parametrize("args,words", [
     (["--preset", "no-such-preset"], "unknown preset 'no-such-preset'"),
     (["--rate", "-5"], "--rate must be a positive number"),
+    (["--mass", "1e308"], "--mass must be a number from 1 to 1000"),
+    (["--height", "40"], "--height must be a number from 0.3 to 3"),
     (["--map", "wing_l=Hips"], "unknown part 'wing_l'"),
     (["--map", "hand_l=NoSuchBone"], "not in the armature"),
     (["--units", "furlongs"], "unknown units"),
@@ -140,6 +208,76 @@ def test_bad_options_get_one_line_exit_2(tmp_path, args, words):
     result = run("dynamics", WALK, "--out", out, *args)
     assert result.returncode == 2 and words in result.stderr, result.stderr
     assert not out.exists()
+
+
+def test_a_clip_with_a_byte_order_mark_is_read_as_the_same_clip(tmp_path, walk_dynamics):
+    marked = tmp_path / WALK.name
+    marked.write_bytes(b"\xef\xbb\xbf" + WALK.read_bytes())
+    result = run("dynamics", marked, "--out", tmp_path / "marked.npz")
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    np.testing.assert_array_equal(np.load(tmp_path / "marked.npz")["joint_force"],
+                                  np.load(walk_dynamics[0])["joint_force"])
+
+
+def test_a_clip_too_long_is_refused_fast_and_frames_a_to_b_read_a_part(tmp_path):
+    long = _walk_with_frames(tmp_path, "long.bvh", 995, lambda rows: (rows * 81)[:80010])  # 20,003 states
+    out = tmp_path / "out" / "long.npz"
+    refused = run("dynamics", long, "--out", out)
+    assert refused.returncode == 2 and not out.parent.exists(), refused.stderr
+    assert ("more than 20000: use a part of it, e.g. --frames 1-80000 (in Blender: the action's Manual Frame "
+            "Range)") in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    part = run("dynamics", long, "--out", out, "--frames", "101-500")
+    assert part.returncode == 0, part.stderr
+    data = np.load(out)
+    assert len(data["root_position"]) == 100 and data["source_frames"][0] == 101  # (500 - 101) / 4 + 1 states
+    for frames, words in (("500-101", "--frames takes A-B"), ("1-99999", "not within the clip's frames 1 to 80010")):
+        bad = run("dynamics", long, "--out", tmp_path / "x.npz", "--frames", frames)
+        assert bad.returncode == 2 and words in bad.stderr and "Traceback" not in bad.stderr, frames
+
+
+def test_an_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path):
+    source = tmp_path / "walk.bvh"
+    source.write_bytes(WALK.read_bytes())
+    (tmp_path / "walk.npz").symlink_to(source)
+    os.link(source, tmp_path / "hard.bvh")
+    cases = [("dynamics", source, "--out", tmp_path / "walk.npz"),  # through a link
+             ("run", "--source", source, "--bvh", source, "--preset", "standard", "--out", tmp_path / "x.blend"),
+             ("run", "--source", source, "--bvh", tmp_path / "hard.bvh", "--preset", "standard",  # a hard link
+              "--out", tmp_path / "x.blend")]
+    for args in cases:
+        result = run(*args)
+        assert result.returncode == 2 and "would overwrite an input" in result.stderr, result.stderr
+    assert source.read_bytes() == WALK.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hard.bvh", "walk.bvh", "walk.npz"]
+
+
+def test_a_run_that_cannot_write_one_output_writes_none_and_makes_no_folder(tmp_path):
+    (tmp_path / "x.json").write_text("earlier report")
+    (tmp_path / "y.bvh").write_text("earlier motion")
+    (tmp_path / "x.blend").mkdir()  # the .blend's name is taken by a folder
+    result = run("run", "--out", tmp_path / "x.blend", "--bvh", tmp_path / "y.bvh", "--preset", "standard")
+    assert result.returncode == 2 and "--out names a folder, not a file" in result.stderr, result.stderr
+    assert (tmp_path / "x.json").read_text() == "earlier report"
+    assert (tmp_path / "y.bvh").read_text() == "earlier motion"
+    bad = run("run", "--source", tmp_path / "y.bvh", "--out", tmp_path / "new" / "deeper" / "z.blend")
+    assert bad.returncode == 2 and "not a BVH file" in bad.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.blend", "x.json", "y.bvh"]  # no "new" folder
+
+
+@pytest.mark.parametrize("document, words", [
+    ('{"name": "big", "mass_kg": 1e308}', "mass_kg must be a number from 1 to 1000, got 1e+308"),
+    ('{"name": "big", "parts": {"head": {"C_m": 1e308}}}', "head.C_m must be a number from 0.01 to 100"),
+    ('{"name": "big", "parts": {"head": {"C_b": 1e-308}}}', "head.C_b must be a number from 0.01 to 100"),
+    ('{"name": "deep", "parts": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested more than 8 levels deep"),
+    ('{"name": "long", "mass_kg": [' + ", ".join(["1.5"] * 200_000) + "]}", "mass_kg must be a number, got [1.5,"),
+])
+def test_a_preset_out_of_bounds_is_refused_in_one_short_line(tmp_path, document, words):
+    preset = tmp_path / "odd.json"
+    preset.write_text(document)
+    result = run("dynamics", WALK, "--out", tmp_path / "r.npz", "--preset", preset)
+    assert result.returncode == 2 and words in result.stderr, result.stderr[:300]
+    assert len(result.stderr) < 300 and "Traceback" not in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.json"]
 
 
 def test_a_broken_preset_file_is_refused(tmp_path):

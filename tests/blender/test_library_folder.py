@@ -1,6 +1,8 @@
 """The motion library through Blender: rank a folder of .bvh files, its cache, bad input."""
 import json
+import os
 import shutil
+import stat
 import subprocess
 import sys
 
@@ -57,6 +59,28 @@ def test_the_clip_holding_i_and_g_ranks_first_and_the_cache_is_used_then_refresh
     assert "3 clips (1 from the cache, 2 analysed)" in third.stdout
     assert json.loads(out.read_text())["candidates"] == ranking["candidates"]
     assert load_arrays(walk_cache)[0]["name"] == WALK
+    # a clip edited in place with its size and time kept, and a cache file damaged but well formed
+    jumps = library / "01_01_jumps_trimmed.bvh"
+    stamp = jumps.stat()
+    text = jumps.read_text()
+    row = text.index("\n", text.index("Frame Time:")) + 1
+    jumps.write_text(text[:row] + text[row:].replace("0", "1", 1))
+    os.utime(jumps, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
+    assert jumps.stat().st_size == stamp.st_size and jumps.stat().st_mtime_ns == stamp.st_mtime_ns
+    twelve = next(p for p in cache if p.name.startswith("12_01"))
+    data = bytearray(twelve.read_bytes())
+    data[-100] ^= 0x01
+    twelve.write_bytes(bytes(data))
+    mask = os.umask(0o022)
+    try:
+        fourth = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--goal-offset", "0,2,0", "--json",
+                     out)
+    finally:
+        os.umask(mask)
+    assert "3 clips (1 from the cache, 2 analysed)" in fourth.stdout, fourth.stdout
+    assert json.loads(out.read_text())["candidates"][0] == ranking["candidates"][0]
+    for written in (out, twelve, next(p for p in cache if p.name.startswith("01_01"))):
+        assert stat.S_IMODE(written.stat().st_mode) == 0o644, written  # the umask, not mkstemp's 0600
 
 
 def test_worker_processes_analyse_a_new_library_and_rank_it_as_one_process_does(library, tmp_path):
@@ -96,5 +120,10 @@ def test_bad_library_folders_and_start_get_one_line_and_exit_2(tmp_path, library
     assert outside.returncode == 2 and "outside" in outside.stderr
     no_workers = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--workers", "0")
     assert no_workers.returncode == 2 and "--workers must be 1 or more" in no_workers.stderr
-    for r in (missing, empty, nostart, outside):
+    folder = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--json", tmp_path)
+    assert folder.returncode == 2 and "--json must name a .json file" in folder.stderr
+    (tmp_path / "taken.json").mkdir()
+    taken = run("rank", "--library", library, "--start", "12_01_walk.bvh", "--json", tmp_path / "taken.json")
+    assert taken.returncode == 2 and "--json names a folder, not a file" in taken.stderr
+    for r in (missing, empty, nostart, outside, folder, taken):
         assert len(r.stderr.strip().splitlines()) == 1

@@ -408,6 +408,15 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
         assert set(report["range_of_motion"][name]) >= set(ARMS + LEGS)
     for name in ("standard", "strong-muscles", "weak-segments"):
         assert (tmp_path / f"walk-{name}.bvh").stat().st_size > 10000
+    # each is a Y-up BVH file, read back upright by the project's own reader
+    first_row = (tmp_path / "walk-standard.bvh").read_text().split("Frame Time:", 1)[1].splitlines()[1].split()
+    assert 0.8 < float(first_row[1]) < 1.1  # the hips' Y position: their height above the floor, in m
+    back = subprocess.run([sys.executable, "-m", "assimilate", "dynamics", tmp_path / "walk-standard.bvh", "--out",
+                           tmp_path / "back.npz"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert back.returncode == 0, back.stderr
+    reaction = float(back.stdout.split("mean vertical reaction ")[1].split(" x")[0])
+    contact = float(back.stdout.split("a foot on the ground in ")[1].split("%")[0])
+    assert 0.9 < reaction < 1.1 and contact > 80, back.stdout  # lying on its side it was 0.038 and 5 %
     # the .blend: the source action untouched, one new action per stage result and character
     bpy.ops.wm.open_mainfile(filepath=str(out))
     names = {a.name for a in bpy.data.actions}
@@ -431,8 +440,11 @@ def test_the_run_command_writes_one_action_per_stage_and_character(tmp_path):
     (["--start-frame", "5000"], "outside the clip"),
     (["--preset", "no-such-preset"], "unknown preset"),
     (["--cm", "wing_l=2"], "unknown part 'wing_l'"),
-    (["--cb", "thigh_l=0"], "must be a finite number > 0"),
-    (["--cm", "thigh_l=nan"], "must be a finite number > 0"),
+    (["--cb", "thigh_l=0"], "--cb thigh_l must be a number from 0.01 to 100, got 0.0"),
+    (["--cm", "thigh_l=nan"], "--cm thigh_l must be a number from 0.01 to 100, got nan"),
+    (["--cm", "thigh_l=1e308"], "--cm thigh_l must be a number from 0.01 to 100, got 1e+308"),
+    (["--frames", "400-995", "--start-frame", "300"], "the start frame 300 is outside the clip (frames 400 to 995)"),
+    (["--start-frame", "995.5"], "the start frame 995.5 is outside the clip (frames 1 to 995)"),
     (["--goal-offset", "3"], "three"),
     (["--goal-offset", "0,0,3"], "3 m above the floor"),
 ])

@@ -31,9 +31,10 @@ def test_arrays_and_header_come_back_bit_for_bit_and_writable(tmp_path):
     lambda data: data[:12],                       # inside the length field
     lambda data: data + b"\0" * 64,              # longer than its table says
     lambda data: b"PK\x03\x04" + data[4:],        # not one (a zip's magic)
-    lambda data: data[:16] + b"x" + data[17:],   # its table is not JSON
+    lambda data: data[:24] + b"x" + data[25:],   # its table is not JSON
     lambda data: b"",
-], ids=["half", "length", "longer", "magic", "table", "empty"])
+    lambda data: data[:-70] + bytes([data[-70] ^ 1]) + data[-69:],  # one bit of an array: still well formed
+], ids=["half", "length", "longer", "magic", "table", "empty", "bit"])
 def test_a_damaged_file_is_refused_with_a_value_error(tmp_path, damage):
     path = tmp_path / "a.features"
     save_arrays_atomic(path, {"version": 3}, arrays())
@@ -51,12 +52,34 @@ def test_only_numeric_arrays_are_written_and_nothing_is_left_behind(tmp_path):
         load_arrays(tmp_path / "missing.features")
 
 
+def test_a_flipped_bit_is_caught_by_the_checksum_and_nothing_else(tmp_path):
+    path = tmp_path / "a.features"
+    save_arrays_atomic(path, {"version": 3}, arrays())
+    data = bytearray(path.read_bytes())
+    data[-70] ^= 1  # inside the last array: its size and table stay right
+    path.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="checksum"):
+        load_arrays(path)
+
+
+def test_a_written_file_has_the_users_umask_mode(tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        save_arrays_atomic(tmp_path / "a.features", {}, arrays())
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "a.features").stat().st_mode) == 0o644  # not mkstemp's 0600
+
+
 def test_the_header_alone_is_read_without_the_arrays(tmp_path):
     path = tmp_path / "a.features"
     save_arrays_atomic(path, {"version": 3, "stamp": [10, 20]}, arrays())
     assert read_header(path) == {"version": 3, "stamp": [10, 20]}
     data = path.read_bytes()
-    path.write_bytes(data[:16 + int(np.frombuffer(data[8:16], "<u8")[0])])  # the arrays cut off, the header kept
+    path.write_bytes(data[:24 + int(np.frombuffer(data[8:16], "<u8")[0])])  # the arrays cut off, the header kept
     assert read_header(path)["stamp"] == [10, 20]
     with pytest.raises(ValueError):
         load_arrays(path)

@@ -36,7 +36,7 @@ def features_of(b, motion, name, contact=SLOPED):
     kin = kinematics(b, motion)
     analysis = SimpleNamespace(body=b, motion=motion, dynamics=SimpleNamespace(kinematics=kin, contact_model=contact),
                                info=SimpleNamespace(source_frames=np.arange(motion.state_count) + 1.0,
-                                                    source_rate=30.0),
+                                                    source_rate=30.0, frame_range=(1.0, motion.state_count + 0.5)),
                                binding=SimpleNamespace(scheme="standard"))
     return library.features_from_analysis(analysis, name, f"key-{name}", b.segment_names)
 
@@ -239,20 +239,38 @@ def test_a_cache_with_a_bad_body_is_rebuilt(tmp_path, change):
     assert library.load_features(path, "key-c") is None
 
 
-def test_a_cache_is_current_only_for_its_files_stamp_and_settings(tmp_path):
+def test_a_cache_is_current_only_for_its_clips_content_and_settings(tmp_path):
     b = body()
-    settings, stamp = {"rate": 30}, [1234, 5678]
+    settings = {"rate": 30}
+    key = library.cache_key("digest", settings)
     path = library.cache_path(tmp_path, "c.bvh", settings)
-    features = features_of(b, walk(b, states=20, seed=12), "c")
-    features = dataclasses.replace(features, key=library.cache_key("digest", settings))
-    assert not library.cache_is_current(path, stamp, settings)  # none yet
-    library.save_features(path, features, stamp)
-    assert library.cache_is_current(path, stamp, settings)
-    assert library.load_features(path, stamp=stamp, settings=settings) is not None  # the same rule
-    assert not library.cache_is_current(path, [1234, 5679], settings)  # the file was touched
-    assert not library.cache_is_current(path, stamp, {"rate": 60})
+    features = dataclasses.replace(features_of(b, walk(b, states=20, seed=12), "c"), key=key)
+    assert not library.cache_is_current(path, key)  # none yet
+    library.save_features(path, features)
+    assert library.cache_is_current(path, key) and library.load_features(path, key) is not None  # the same rule
+    assert not library.cache_is_current(path, library.cache_key("other digest", settings))  # the clip changed
+    assert not library.cache_is_current(path, library.cache_key("digest", {"rate": 60}))
     rewrite(path, lambda header, arrays: header.update(version=library.FORMAT_VERSION - 1))
-    assert not library.cache_is_current(path, stamp, settings)
+    assert not library.cache_is_current(path, key)
+
+
+def test_a_damaged_cache_entry_is_rebuilt_though_well_formed(tmp_path):
+    b = body()
+    path = tmp_path / "c.features"
+    library.save_features(path, features_of(b, walk(b, states=20, seed=13), "c"))
+    data = bytearray(path.read_bytes())
+    data[-100] ^= 0x10  # a bit of the last array: the file's layout, header and shapes are untouched
+    path.write_bytes(bytes(data))
+    assert library.cache_is_current(path, "key-c")  # its header still says it is
+    assert library.load_features(path, "key-c") is None
+
+
+def test_the_last_frame_of_a_clip_is_inside_it():
+    b = body()
+    features = features_of(b, walk(b, states=20, seed=14), "c")  # states at frames 1..20, the clip to 20.5
+    assert features.state_index(20.5) == 19 and features.state_index(1) == 0
+    with pytest.raises(ValueError, match=r"outside the clip \(frames 1 to 20\.5\)"):
+        features.state_index(20.6)
 
 
 def test_cache_key_follows_content_and_settings(tmp_path):
