@@ -21,7 +21,8 @@ from .bvh import import_bvh
 
 @dataclass(frozen=True)
 class AnalysisOptions:
-    """How to read a clip: state rate (Hz), filter cut-off (Hz, None = off), units, bone map.
+    """How to read a clip: state rate (Hz), filter cut-off (Hz, None = off), units, bone map, and
+    which frames of a BVH file (``(first, last)``, 1-based; None = all).
 
     ``bone_override`` is the ``--map``; with ``map_where_present`` (a folder of clips) each clip
     takes only the entries whose bones it has. ``map_file`` is the clip's own map file's classes
@@ -36,6 +37,7 @@ class AnalysisOptions:
     height: float | None = None
     map_where_present: bool = False
     map_file: dict | None = None
+    frames: tuple | None = None
 
 
 def map_file_of(path) -> Path:
@@ -69,13 +71,15 @@ def unit_scale(units: str) -> float | None:
     return UNITS[units]
 
 
-def import_clip(path) -> bpy.types.Object:
-    """Import a BVH file with Blender's importer; the scene takes the file's frame rate.
+def import_clip(path, options: AnalysisOptions = AnalysisOptions(), *, all_frames: bool = False) -> bpy.types.Object:
+    """Import a BVH file with Blender's importer (the frames of ``options``, unless ``all_frames``: a
+    clip lending I or G); the scene takes the file's frame rate.
 
     The importer's progress chatter on stdout is kept out of the command's own output.
     """
     with contextlib.redirect_stdout(io.StringIO()):
-        return import_bvh(path, update_scene_fps=True)
+        return import_bvh(path, update_scene_fps=True, rate=options.rate,
+                          frames=None if all_frames else options.frames)
 
 
 def analyse_action(obj, action, preset: Preset, options: AnalysisOptions = AnalysisOptions()) -> ClipAnalysis:
@@ -94,5 +98,5 @@ def analyse_action(obj, action, preset: Preset, options: AnalysisOptions = Analy
 def analyse_bvh(path, preset: Preset, options: AnalysisOptions = AnalysisOptions()) -> tuple:
     """Import a BVH file and analyse it (with its map file, if any): ``(armature Object, ClipAnalysis)``."""
     options = clip_options(path, options)
-    obj = import_clip(path)
+    obj = import_clip(path, options)
     return obj, analyse_action(obj, obj.animation_data.action, preset, options)

@@ -1,7 +1,8 @@
 """The stages' results into Blender: one new Action per stage result and character, markers.
 
 Never touches the source action: every result is written to a new Action (see
-``armature_data.write_action``), which keeps the previously assigned one with a fake user.
+``armature_data.write_action``, which keeps the previously assigned one with a fake user), and
+keeps a fake user itself.
 """
 from __future__ import annotations
 
@@ -24,19 +25,24 @@ def scene_fps(scene) -> float:
 def write_motion(rig, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
     """Write ``motion`` (states at the working rate, on ``rig``'s body: a :class:`targets.CharacterRig`)
     as a new Action on ``rig.obj`` at the scene's frame rate: pose channels of its bones, or on a
-    generated Rigify rig its FK controls baked once per state (:mod:`.rigify`)."""
+    generated Rigify rig its FK controls baked once per state (:mod:`.rigify`). The Action keeps a
+    fake user, so that it is saved with the file whether or not anything plays it."""
     analysis, fps = rig.analysis, scene_fps(bpy.context.scene)
     if rig.baked:
         location, rotation, _ = pose_channels(analysis.body, analysis.binding, rig.skeleton, motion)
         world = world_matrices(rig.skeleton, SkeletonAnimation(motion.rate, frame_start, fps / motion.rate,
                                                                location, rotation))
-        return rigify.bake(rig.obj, rigify.control_worlds(rig.obj, rig.skeleton, world), name,
-                           frame_start=frame_start, frame_step=fps / motion.rate)
+        action = rigify.bake(rig.obj, rigify.control_worlds(rig.obj, rig.skeleton, world), name,
+                             frame_start=frame_start, frame_step=fps / motion.rate)
+        action.use_fake_user = True
+        return action
     skeleton = skeleton_from_armature(rig.obj)
     frames = resample_for_output(motion, fps)
     location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, frames)
     bones = rig.keyed_bones() or [skeleton.names[k] for k in np.flatnonzero(driven)]
-    return write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+    action = write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+    action.use_fake_user = True  # saved with the file whether or not anything plays it
+    return action
 
 
 def state_frame(state_index: int, motion_rate: float, frame_start: float) -> int:
