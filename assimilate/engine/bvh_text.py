@@ -150,7 +150,10 @@ class _Reader:
         return line.rstrip("\n")
 
     def read(self, frames, rate) -> BvhFile:
-        words = self.next_words("HIERARCHY")
+        try:
+            words = self.next_words("HIERARCHY")
+        except BvhError:  # an empty file, or bytes that are not text
+            raise BvhError(f"not a BVH file (it is empty or not text; expected HIERARCHY): {self.path}") from None
         if words[0].lower() != "hierarchy" or len(words) != 1:
             raise BvhError(f"not a BVH file (first line is {quote(' '.join(words), 40)}, expected HIERARCHY): "
                            f"{self.path}")

@@ -269,11 +269,11 @@ def test_not_a_bvh_file(tmp_path, text):
     assert data_counts() == counts
 
 
-def test_importer_failure_leaves_nothing(tmp_path):
+def test_a_file_the_importer_would_fail_on_is_refused_before_it_and_leaves_nothing(tmp_path):
     path = tmp_path / "broken.bvh"
     path.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET a b c\n}\nMOTION\nFrames: 2\nFrame Time: 0.01\n")
     counts = data_counts()
-    with pytest.raises(ValueError, match="importer failed") as info:
+    with pytest.raises(ValueError, match="BVH line 4: OFFSET has a value that is not a number") as info:
         bvh.import_bvh(path)
     assert "\n" not in str(info.value)
     assert data_counts() == counts
