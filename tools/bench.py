@@ -299,13 +299,13 @@ def section_stages(body, args) -> dict:
     for run in range(args.stage_repeats + 1):
         generation = generate(standard, source, inputs["contact"], inputs["start"], inputs["goal"],
                               inputs["characters"], source_frames=inputs["source_frames"])
-        seconds, lengths = generation.report["seconds"], generation.report["lengths"]
+        seconds, lengths = generation.report.seconds, generation.report.lengths
         if run == 0:
             continue  # warm-up
-        first.append(seconds["identify"] + seconds["complement"] + seconds["compose"])
-        adapt_times += [t for name, t in seconds["adapt"].items() if name != "standard"]
+        first.append(seconds.identify + seconds.complement + seconds.compose)
+        adapt_times += [t for name, t in seconds.adapt.items() if name != "standard"]
     stages_s, adapt_s = float(np.median(first)), float(np.median(adapt_times))
-    print(f"  M_R {lengths['M_R']}, M_C0 {lengths['M_C0']}, M_C1 {lengths['M_C1']}, M_T {lengths['M_T']} states")
+    print(f"  M_R {lengths.M_R}, M_C0 {lengths.M_C0}, M_C1 {lengths.M_C1}, M_T {lengths.M_T} states")
     print(f"  identify + complement + compose: median {stages_s:.3f} s (min {min(first):.3f}, max {max(first):.3f}); "
           f"paper ~{PAPER_STAGES_S:g} s on an 82-state walk; target <= {TARGET_STAGES_S:g} s "
           f"({'met' if stages_s <= TARGET_STAGES_S else 'NOT met'})")
@@ -324,9 +324,9 @@ def section_stages(body, args) -> dict:
         repeats = args.stage_repeats if states <= 1000 else max(1, args.repeats_long)
         rows = []
         for _ in range(repeats):
-            report = generate(standard, longer, inputs["contact"], inputs["start"], goal,
-                              {"standard": standard}).report["seconds"]
-            rows.append((report["identify"], report["complement"] + report["compose"]))
+            seconds = generate(standard, longer, inputs["contact"], inputs["start"], goal,
+                               {"standard": standard}).report.seconds
+            rows.append((seconds.identify, seconds.complement + seconds.compose))
         identify_s, rest_s = np.median(rows, axis=0)
         total = float(np.median([a + b for a, b in rows]))
         by_states[str(states)] = round(total, 4)

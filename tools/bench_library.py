@@ -58,7 +58,7 @@ def bench_rank(count: int, repeats: int) -> dict:
     from assimilate.batch import cache_in_parallel
     from assimilate.blender import library as blender_library
     from assimilate.blender.bvh import new_empty_scene
-    from assimilate.blender.clips import AnalysisOptions
+    from assimilate.engine.options import AnalysisOptions
     from assimilate.engine.parts import standard_preset
 
     folder = Path(tempfile.mkdtemp(prefix="assimilate-bench-lib-"))

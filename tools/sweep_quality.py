@@ -33,14 +33,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from assimilate.blender.bvh import new_empty_scene  # noqa: E402
-from assimilate.blender.clips import analyse_bvh  # noqa: E402
-from assimilate.engine.parts import list_presets, load_preset  # noqa: E402
-from assimilate.engine.placement import goal_from_offset, rest_state  # noqa: E402
-from assimilate.engine.stages.experiment import generate  # noqa: E402
+from assimilate.blender.clips import clip_of, import_clip  # noqa: E402
 from assimilate.engine.errors import StageError  # noqa: E402
 from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
+from assimilate.engine.parts import list_presets, load_preset  # noqa: E402
+from assimilate.engine.run import RunRequest, StateChoice, run_clip  # noqa: E402
 from assimilate.engine.stages.legs import STRAIGHT_KNEE, ik_flexion, legs_of, sole_depth  # noqa: E402
-from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 
 FOLDERS = (REPO.parent / "shared" / "mocap" / "cmu", REPO.parent / "shared" / "mocap" / "accad", REPO / "data" / "mocap" / "cmu")
@@ -51,23 +49,19 @@ def sweep_clip(path: Path, goals, presets: list, out=sys.stdout, rest: bool = Fa
     """The runs of one clip: a dict of figures per goal the source can reach (from its first frame,
     or with ``rest`` from the rest pose)."""
     new_empty_scene()
-    _, analysis = analyse_bvh(path, load_preset("standard"))
-    body = analysis.body
-    start = take(analysis.motion, 0)
-    if rest:
-        start = rest_state(body, analysis.dynamics.contact_model, analysis.motion.root_position[0], analysis.motion.dt)
-    characters = {"standard": body} | {name: body.with_preset(load_preset(name)) for name in presets if name != "standard"}
+    obj = import_clip(path)
+    clip = clip_of(obj, obj.animation_data.action)
+    presets = {"standard": load_preset("standard")} | {name: load_preset(name) for name in presets if name != "standard"}
     runs = []
     for text in goals:
         offset = tuple(float(v) for v in text.split(","))
         try:
-            generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start,
-                                  goal_from_offset(body, start, offset), characters,
-                                  source_frames=analysis.info.source_frames)
+            result = run_clip(RunRequest(clip, StateChoice(rest=rest), goal_offset=offset, characters=presets))
         except StageError as error:
             print(f"{path.name:36s} {text:>11s}  refused: {error}", file=out)
             continue
-        quality = generation.report["quality"]
+        body, generation, characters = result.analysis.body, result.generation, result.bodies
+        quality = {name: q.to_json() for name, q in generation.report.quality.items()}
         composition = generation.composition
         motion = composition.motion
         s_star, after = composition.reused

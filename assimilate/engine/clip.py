@@ -13,7 +13,8 @@ from .body import ArmatureBinding, Body, body_from_skeleton, detect_unit_scale
 from .costs import TransitionCosts, transition_costs
 from .dynamics import Dynamics, inverse_dynamics
 from .mapping import map_bones
-from .motion import DEFAULT_CUTOFF, DEFAULT_RATE, Motion, MotionInfo, motion_from_animation
+from .motion import Motion, MotionInfo, motion_from_animation
+from .options import CUTOFF, STATE_RATE
 from .parts import Preset
 from .skeleton import Skeleton, SkeletonAnimation
 
@@ -98,8 +99,8 @@ class ClipAnalysis:
                                                                                  "map_found_by"))}
 
 
-def analyse_clip(skeleton: Skeleton, animation: SkeletonAnimation, preset: Preset, *, rate: float = DEFAULT_RATE,
-                 cutoff: float | None = DEFAULT_CUTOFF, bone_override: dict | None = None, scheme: str | None = None,
+def analyse_clip(skeleton: Skeleton, animation: SkeletonAnimation, preset: Preset, *, rate: float = STATE_RATE,
+                 cutoff: float | None = CUTOFF, bone_override: dict | None = None, scheme: str | None = None,
                  unit_scale: float | None = None, height: float | None = None) -> ClipAnalysis:
     """Map the armature (once), tell its units, build the body, make the states and run the dynamics.
 

@@ -25,12 +25,11 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 from .body import ArmatureBinding, Body
+from .options import CUTOFF, STATE_RATE
 from .rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_multiply, quat_normalize, \
     quat_to_rotvec
 from .skeleton import Skeleton, SkeletonAnimation, world_matrices
 
-DEFAULT_RATE = 30.0  # states per second
-DEFAULT_CUTOFF = 6.0  # Hz
 
 
 MAX_STATES = 20_000  # a longer clip is refused (cut it with --frames): its reading alone passes 3 GB
@@ -145,7 +144,7 @@ def local_rotations(body: Body, world_rotation: np.ndarray) -> np.ndarray:
 
 
 def motion_from_animation(body: Body, binding: ArmatureBinding, skeleton: Skeleton, animation: SkeletonAnimation,
-                          *, rate: float = DEFAULT_RATE, cutoff: float | None = DEFAULT_CUTOFF) -> tuple:
+                          *, rate: float = STATE_RATE, cutoff: float | None = CUTOFF) -> tuple:
     """States of an armature's action at the working rate: ``(Motion, MotionInfo)``."""
     if animation.frame_count < 2:
         raise MotionError(f"the clip has {animation.frame_count} frame(s); at least 2 are needed")

@@ -34,6 +34,8 @@ _STANDARD_TABLE = {  # part: (mass kg, length m)
     "thigh": (6.00, 0.43), "calf": (2.40, 0.52), "foot": (0.60, 0.14),
 }
 
+# The shipped presets lie beside the package, <root>/presets next to <root>/assimilate, in the
+# repository and in the extension's zip alike (the manifest's build ships the folder).
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
 
 # What a preset may hold: a person's mass and height, strengths within a factor of 100 of the
@@ -162,11 +164,12 @@ def preset_from_json(data: dict, *, origin: str = "preset") -> Preset:
 PROPORTION_TOLERANCE = 0.02  # part lengths' ratios to the standard's this close count as the same proportions
 
 
-def proportions_note(preset: Preset) -> str | None:
+def proportions_note(preset: Preset, rig: str) -> str | None:
     """A line for people when ``preset``'s part lengths are not in the standard character's
     proportions (their ratios to the standard's lengths more than 2 % apart, e.g. a child's
-    shorter legs); None otherwise. A character keeps the source's geometry (:meth:`Body.with_preset`:
-    its result is an Action on the source's armature): only its masses and strengths apply."""
+    shorter legs); None otherwise. A character has the bones of the rig it goes on (``rig``, in
+    words; :meth:`Body.with_preset`): only its masses and strengths apply (a rig made of the
+    preset's own analytic body has its proportions)."""
     standard = standard_preset()
     ratio = {part: preset.parts[part].length / standard.parts[part].length for part in PART_NAMES}
     typical = statistics.median(ratio.values())
@@ -175,9 +178,8 @@ def proportions_note(preset: Preset) -> str | None:
     if not odd:
         return None
     what = ", ".join(f"{part} {r:.2f}" for part, r in sorted(odd.items()))
-    return (f"{preset.name}: its proportions ({what} x the standard's length, for its size) are not applied: every "
-            "character keeps the source's bones (its result is an Action on the source's armature); its masses and "
-            "strengths are")
+    return (f"{preset.name}: its proportions ({what} x the standard's length, for its size) are not applied: the "
+            f"character has the bones of {rig}; its masses and strengths apply")
 
 
 def preset_file(name_or_path: str | Path, preset_dir: Path = PRESET_DIR) -> Path:

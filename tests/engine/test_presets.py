@@ -207,13 +207,14 @@ def test_shipped_preset_files_are_plain_json_objects():
 
 
 def test_only_a_preset_of_other_proportions_gets_a_note_naming_its_odd_parts():
-    assert "calf 0.91, thigh 0.91" in proportions_note(load_preset("child"))  # legs x0.62, the rest x0.68
+    note = proportions_note(load_preset("child"), "Hero")
+    assert "calf 0.91, thigh 0.91" in note and "the bones of Hero" in note  # legs x0.62, the rest x0.68
     for name in set(list_presets()) - {"child"}:  # the others are the standard's shape at their own size
-        assert proportions_note(load_preset(name)) is None, name
+        assert proportions_note(load_preset(name), "Hero") is None, name
     standard = standard_preset()
     parts = dict(standard.parts)
     parts["upperarm_l"] = PartParameters(parts["upperarm_l"].mass_share, parts["upperarm_l"].length * 1.1)
-    note = proportions_note(dataclasses.replace(standard, name="long arm", parts=parts))
+    note = proportions_note(dataclasses.replace(standard, name="long arm", parts=parts), "Hero")
     assert note.startswith("long arm: its proportions (upperarm 1.10 x")
 
 

@@ -1068,11 +1068,11 @@ def test_settling_lets_the_root_s_height_go_on_as_it_came_into_s0_and_fade_out()
 
 def test_the_adaptation_summary_reads_part_by_part_with_sides_apart_only_where_they_differ():
     from assimilate.engine.parts import PART_NAMES
-    from assimilate.engine.stages.adapt import summary_lines
+    from assimilate.engine.report import Adaptation
+    from assimilate.engine.report_text import adaptation_lines
     amplitude = dict.fromkeys(PART_NAMES, 1.0)
     amplitude.update(head=1.258, upperarm_l=1.12, upperarm_r=1.121, thigh_l=0.91, thigh_r=1.0)
-    lines = summary_lines({"objective_before": 0.2064, "objective_after": 0.1694, "amplitude": amplitude,
-                           "bob": 1.06, "surge": 0.866})
+    lines = adaptation_lines(Adaptation(0.2064, 0.1694, amplitude, 1.06, 0.866))
     assert lines == ["objective 0.206 -> 0.169",
                      "trunk head 1.26, thoracic 1.00, lumbar 1.00, pelvis 1.00",
                      "arms upperarm 1.12, forearm 1.00, hand 1.00",

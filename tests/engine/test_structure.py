@@ -2,8 +2,7 @@
 and no module reaching into another's private names (``from X import _name`` or ``X._name``).
 
 Imports inside functions count as well as those at the top: a lazy import is a dependency all the
-same, only hidden. :data:`SCANNED` names the packages checked; the whole of ``assimilate`` goes
-in once the front ends are restructured.
+same, only hidden. :data:`SCANNED` names the packages checked: the whole of ``assimilate``.
 """
 from __future__ import annotations
 
@@ -12,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-SCANNED = ("assimilate/engine",)  # folders of the repository whose modules are checked
+SCANNED = ("assimilate",)  # folders of the repository whose modules are checked
 
 
 @dataclass(frozen=True)
@@ -151,7 +150,7 @@ def cycles(graph: dict) -> list:
 
 def test_the_scanned_modules_import_one_another_without_a_cycle():
     graph, _ = structure(REPO, SCANNED)
-    assert len(graph) > 20  # the whole engine was read
+    assert len(graph) > 50  # the whole package was read
     assert cycles(graph) == []
 
 

@@ -81,7 +81,8 @@ from ..costs import transition_costs
 from ..dynamics import Dynamics
 from ..kinematics import forward_kinematics
 from ..motion import Motion
-from ..parts import AXIAL_PARTS, LIMB_PARTS, PART_NAMES
+from ..parts import PART_NAMES
+from ..report import Adaptation as AdaptationFigures
 from ..rotations import matrix_to_quat, quat_conjugate, quat_make_continuous, quat_mean, quat_multiply, \
     quat_normalize, quat_to_rotvec, rotvec_to_quat
 from .legs import ankle_aims, hip_rise, ik_flexion, legs_of, solve_legs, straightness
@@ -117,30 +118,12 @@ class Adaptation:
     objective_before: float
     objective_after: float
 
-    def summary(self) -> dict:
+    def summary(self) -> AdaptationFigures:
         """The chosen variables between the ramps (their full values) and the objective, for a report."""
         middle = len(self.bob) // 2
-        return {"objective_before": self.objective_before, "objective_after": self.objective_after,
-                "amplitude": {p: float(a) for p, a in zip(PART_NAMES, self.amplitude[middle])},
-                "bob": float(self.bob[middle]), "surge": float(self.surge[middle])}
-
-
-def summary_lines(summary: dict) -> list:
-    """What adapt chose, from :meth:`Adaptation.summary`, as short lines for people: the objective,
-    then each part's amplitude (1 = as M_T moves it; "left/right" where the sides differ) by trunk,
-    arms and legs, and the root's bob and surge."""
-    a = summary["amplitude"]
-
-    def limb(part: str) -> str:
-        left, right = f"{a[part + '_l']:.2f}", f"{a[part + '_r']:.2f}"
-        return f"{part} {left}" if left == right else f"{part} {left}/{right}"
-
-    arms = LIMB_PARTS[:3]  # upperarm, forearm, hand; then thigh, calf, foot
-    return [f"objective {summary['objective_before']:.3f} -> {summary['objective_after']:.3f}",
-            "trunk " + ", ".join(f"{p} {a[p]:.2f}" for p in AXIAL_PARTS),
-            "arms " + ", ".join(limb(p) for p in arms),
-            "legs " + ", ".join(limb(p) for p in LIMB_PARTS if p not in arms),
-            f"root bob {summary['bob']:.2f}, surge {summary['surge']:.2f}"]
+        return AdaptationFigures(float(self.objective_before), float(self.objective_after),
+                                 {p: float(a) for p, a in zip(PART_NAMES, self.amplitude[middle])},
+                                 float(self.bob[middle]), float(self.surge[middle]))
 
 
 def _part_index(body: Body) -> np.ndarray:

@@ -42,13 +42,13 @@ import numpy as np
 
 from ..errors import StageError
 from ..motion import Motion
+from ..options import SEARCH_BUDGET
 from ..rotations import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 from .gap import MAX_INSERTED, Admissibility, Gap, chain_figures
 from .repairs import REPAIRS
 from .states import batch, interpolate, join, slerp, take
 from .transitions import Evaluator
 
-DEFAULT_BUDGET = 400
 TOP_JOINTS = 2
 BEAM = 256
 SEARCH_WEIGHT = 3.0  # weighted A*: within 3x of the optimal path cost, and fast on running starts
@@ -138,7 +138,7 @@ class Pace:
 
 
 def search(evaluator: Evaluator, before: Motion, s0: Motion, s1: Motion, after: Motion, threshold: float,
-           pace: Pace, *, budget: int = DEFAULT_BUDGET, use_h: bool = True, steps_scale: float = 1.0,
+           pace: Pace, *, budget: int = SEARCH_BUDGET, use_h: bool = True, steps_scale: float = 1.0,
            weight: float = 1.0, jump_limit: float = np.inf,
            top_joints: int = TOP_JOINTS, max_inserted: int = MAX_INSERTED, beam: int = BEAM) -> tuple:
     """A* over inserted states between ``s0`` and ``s1``: ``(inserted states, expanded, path cost)``.
@@ -412,7 +412,7 @@ def _rotvecs(B: int, segments: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out
 
 
-def complement(gap: Gap, pace: Pace, *, budget: int = DEFAULT_BUDGET, refine_sweeps: int = 2) -> Complement:
+def complement(gap: Gap, pace: Pace, *, budget: int = SEARCH_BUDGET, refine_sweeps: int = 2) -> Complement:
     """The inserted states of ``gap``: search, refine, then each repair (:data:`~.repairs.REPAIRS`).
 
     A gap whose direct transition is natural already (and leaves s0 and arrives at s1 within the

@@ -7,7 +7,7 @@ The source is placed at I and bent toward G first (:mod:`placement`); a goal far
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -16,14 +16,15 @@ from ..contact import ContactModel
 from ..costs import transition_costs
 from ..errors import StageError
 from ..motion import Motion
-from ..parts import proportions_note
+from ..options import SEARCH_BUDGET
+from ..report import Costs, GoalDistance, Identified, Lengths, Placement, Report, Search, Seconds
 # check_goal_offset, goal_from_offset and rest_state are re-exported ("x as x") for cli.py and
 # blender/pipeline.py, which import them from here, until they import them from placement (issue 21)
 from ..placement import GOAL_REACH, bend_toward, level_and_place, path_distance
 from ..placement import check_goal_offset as check_goal_offset, goal_from_offset as goal_from_offset
 from ..placement import rest_state as rest_state
 from .adapt import adapt
-from .complement import DEFAULT_BUDGET, Pace, complement
+from .complement import Pace, complement
 from .compose import Composition, compose
 from .gap import Footing, Gap
 from .identify import Identification, identify
@@ -57,11 +58,11 @@ class Generation:
     composition: Composition | None = None
     state_cost: np.ndarray | None = None
     adapted: dict = field(default_factory=dict)   # character -> Motion
-    report: dict = field(default_factory=dict)
+    report: Report | None = None
 
 
 def generate(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
-             characters: dict, *, source_frames: np.ndarray | None = None, budget: int = DEFAULT_BUDGET,
+             characters: dict, *, source_frames: np.ndarray | None = None, budget: int = SEARCH_BUDGET,
              stop_after: str = "adapt", progress=None, reach: float = GOAL_REACH) -> Generation:
     """Run the stages up to ``stop_after`` (one of :data:`STAGES`).
 
@@ -93,16 +94,9 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     seconds["identify"] = time.perf_counter() - clock
     frames = source_frames if source_frames is not None else np.arange(source.state_count)
     i, j = ident.s_star, ident.s_star_star
-    report = {
-        "placement": {"bend_deg": float(np.degrees(bent_by)), "goal_distance_m": {"straight": straight,
-                                                                                  "bent": nearest}},
-        "identify": {"s_star": float(frames[i]), "s_star_star": float(frames[j]),
-                     "s_star_state": i, "s_star_star_state": j,
-                     "h_start": float(ident.h_start[i]), "h_goal": float(ident.h_goal[j])},
-        "lengths": {"M_S": source.state_count, "M_R": j - i + 1},
-        "seconds": seconds,
-        "notes": notes,
-    }
+    report = Report(Placement(float(np.degrees(bent_by)), GoalDistance(straight, nearest)),
+                    Identified(float(frames[i]), float(frames[j]), i, j, float(ident.h_start[i]), float(ident.h_goal[j])),
+                    Lengths(source.state_count, j - i + 1), Seconds(seconds["identify"]), tuple(notes))
     generation = Generation(placed, contact, threshold, ident, report=report)
     tick(0.1, "identify")
     if last == 0:
@@ -120,10 +114,11 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     c0, c1 = (complement(gap, pace, budget=budget) for gap in (gap0, gap1))
     seconds["complement"] = time.perf_counter() - clock
     generation.complements = (c0, c1)
-    report["lengths"].update({"M_C0": c0.states.state_count, "M_C1": c1.states.state_count})
-    report["search"] = {"expanded": [c0.expanded, c1.expanded],
-                        "gap_cost_before": [c0.gap_cost_before, c1.gap_cost_before],
-                        "gap_cost_after": [c0.gap_cost_after, c1.gap_cost_after], "budget": budget}
+    generation.report = report = replace(
+        report, lengths=replace(report.lengths, M_C0=c0.states.state_count, M_C1=c1.states.state_count),
+        search=Search((c0.expanded, c1.expanded), (c0.gap_cost_before, c1.gap_cost_before),
+                      (c0.gap_cost_after, c1.gap_cost_after), budget),
+        seconds=Seconds(seconds["identify"], seconds["complement"]))
     tick(0.5, "complement")
     if last == 1:
         return generation
@@ -135,16 +130,16 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     motion = composition.motion
     costs = evaluator.costs(hold_ends(motion))
     generation.state_cost = np.concatenate(([0.0], costs.g[0, 1:-1]))
-    report["lengths"]["M_T"] = motion.state_count
-    report["costs"] = {"g": float(costs.g.sum()), "h": float(costs.h.sum()),
-                       "h_over_g": float(costs.h.sum() / max(costs.g.sum(), 1e-30)), "natural_threshold": threshold}
+    generation.report = report = replace(
+        report, lengths=replace(report.lengths, M_T=motion.state_count),
+        costs=Costs(float(costs.g.sum()), float(costs.h.sum()), float(costs.h.sum() / max(costs.g.sum(), 1e-30)),
+                    threshold),
+        seconds=Seconds(seconds["identify"], seconds["complement"], seconds["compose"]))
     tick(0.6, "compose")
     if last == 2:
         return generation
 
-    seconds["adapt"] = {}
-    report["quality"], report["range_of_motion"], report["adaptation"] = {}, {}, {}
-    report["notes"] += [note for note in (proportions_note(body.preset) for body in characters.values()) if note]
+    seconds["adapt"], qualities, ranges, adaptations = {}, {}, {}, {}
     for done, (name, body) in enumerate(characters.items()):
         clock = time.perf_counter()
         if name == "standard" and body is standard:
@@ -153,13 +148,16 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
             adaptation = adapt(evaluator, Evaluator(body, contact), motion, junctions=composition.junctions,
                                jump_limit=jump_limit)
             adapted = adaptation.motion
-            report["adaptation"][name] = adaptation.summary()
+            adaptations[name] = adaptation.summary()
         seconds["adapt"][name] = time.perf_counter() - clock
         generation.adapted[name] = adapted
         dyn = Evaluator(body, contact).dynamics(hold_ends(adapted))
-        report["quality"][name] = quality(body, dyn, adapted, goal, composition.junctions, jump_limit)
-        report["range_of_motion"][name] = range_of_motion(body, adapted)
+        qualities[name] = quality(body, dyn, adapted, goal, composition.junctions, jump_limit)
+        ranges[name] = range_of_motion(body, adapted)
         tick(0.6 + 0.4 * (done + 1) / max(len(characters), 1), f"adapt {name}")
+    generation.report = replace(report, quality=qualities, range_of_motion=ranges, adaptation=adaptations,
+                                seconds=Seconds(seconds["identify"], seconds["complement"], seconds["compose"],
+                                                seconds["adapt"]))
     return generation
 
 

@@ -15,10 +15,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..body import Body
-from ..contact import ContactModel, rest_clearance
+from ..contact import ContactModel
 from ..dynamics import Dynamics
 from ..motion import Motion
 from ..parts import PART_NAMES
+from ..report import Quality, SoleHeight
 from ..rotations import quat_conjugate, quat_mean, quat_multiply, quat_to_rotvec
 from .transitions import velocity_jumps
 
@@ -33,7 +34,7 @@ def range_of_motion(body: Body, motion: Motion) -> dict:
     return {p: float(spread[body.segments_of(p)].sum()) for p in PART_NAMES}
 
 
-def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, source_jump_p95: float) -> dict:
+def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, source_jump_p95: float) -> Quality:
     """The quality figures of ``motion`` (its dynamics ``dyn`` held still at both ends)."""
     inner = slice(1, -1)  # dyn covers the motion with its ends repeated
     root_error = np.linalg.norm(motion.root_position[-1] - goal.root_position[0])
@@ -47,17 +48,17 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
     model = dyn.contact_model
     depth = model.depth(soles)
     residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
-    return {
-        "goal_root_error_cm": float(100 * root_error),
-        "goal_joint_error_deg": float(joint_error),
-        "junction_jump_ratio": max(at_junctions.values()),
-        "junction_jump_ratios": {str(j): ratio for j, ratio in at_junctions.items()},  # state of M_T -> ratio
-        "foot_skate_cm_per_frame": foot_skate(soles, planted),
-        "penetration_cm": float(100 * max(depth.max(), 0.0)),
-        "planted_sole_height_cm": planted_sole_height(body, model, soles, planted, motion.dt),
-        "residual_force_peak_N": float(residual.max()),
-        "residual_force_rms_N": float(np.sqrt(np.mean(residual ** 2))),
-    }
+    return Quality(
+        goal_root_error_cm=float(100 * root_error),
+        goal_joint_error_deg=float(joint_error),
+        junction_jump_ratio=max(at_junctions.values()),
+        junction_jump_ratios={str(j): ratio for j, ratio in at_junctions.items()},  # state of M_T -> ratio
+        foot_skate_cm_per_frame=foot_skate(soles, planted),
+        penetration_cm=float(100 * max(depth.max(), 0.0)),
+        planted_sole_height_cm=planted_sole_height(model, soles, planted, motion.dt),
+        residual_force_peak_N=float(residual.max()),
+        residual_force_rms_N=float(np.sqrt(np.mean(residual ** 2))),
+    )
 
 
 def foot_skate(soles: np.ndarray, planted: np.ndarray) -> float:
@@ -68,17 +69,18 @@ def foot_skate(soles: np.ndarray, planted: np.ndarray) -> float:
     return float(100 * slide[both].mean()) if both.any() else 0.0
 
 
-def planted_sole_height(body: Body, contact: ContactModel, soles: np.ndarray, planted: np.ndarray, dt: float) -> dict:
-    """``{"median", "min", "max"}`` cm over the states where a foot stands (a planted sole point of it
-    slower than :data:`STANDING_SPEED`, up and down too: not a foot coming down or lifting off, which
-    the contacts' hysteresis still counts): how high the foot's lowest sole point stands above the
-    floor, less that point's height when the foot stands as at rest (:func:`contact.rest_clearance`);
-    < 0 below the floor, 0 standing as at rest. None values when no foot ever stands."""
-    height = soles[..., 2] - contact.floor_height(soles[..., :2]) - rest_clearance(body)  # (T, 2, 3)
+def planted_sole_height(contact: ContactModel, soles: np.ndarray, planted: np.ndarray, dt: float) -> SoleHeight:
+    """The median, least and greatest height (cm) over the states where a foot stands (a planted sole
+    point of it slower than :data:`STANDING_SPEED`, up and down too: not a foot coming down or lifting
+    off, which the contacts' hysteresis still counts): how high the foot's lowest sole point stands
+    above the floor, less that point's planted height (``contact.clearance``: on a character rig its
+    height when the foot stands as at rest, :func:`contact.rest_clearance`; on a capture's own
+    skeleton as the capture plants it); < 0 below the floor, 0 standing as planted. None values
+    when no foot ever stands."""
+    height = soles[..., 2] - contact.floor_height(soles[..., :2]) - contact.clearance  # (T, 2, 3)
     speed = np.linalg.norm(np.gradient(soles, dt, axis=0), axis=-1) if len(soles) > 1 else np.zeros(planted.shape)
     standing = (planted & (speed < STANDING_SPEED)).any(axis=-1)  # (T, 2)
     lowest = height.min(axis=-1)[standing]
     if not lowest.size:
-        return {"median": None, "min": None, "max": None}
-    return {"median": float(100 * np.median(lowest)), "min": float(100 * lowest.min()),
-            "max": float(100 * lowest.max())}
+        return SoleHeight(None, None, None)
+    return SoleHeight(float(100 * np.median(lowest)), float(100 * lowest.min()), float(100 * lowest.max()))

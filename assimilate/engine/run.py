@@ -1,0 +1,182 @@
+"""The one way through a run: a source clip, a start and a goal, characters and (optionally) a
+character rig in; the four stages' results and their report out. Pure numpy: the Blender layer
+reads armatures and actions into :class:`Clip` and :class:`Rig` and writes the results back
+(``blender.pipeline``); the command line, the batch, the panel, the tools and the tests all come
+through :func:`run_clip`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .clip import ClipAnalysis, analyse_clip
+from .body import body_from_skeleton
+from .mapping import BoneMap, map_bones
+from .motion import Motion, motion_from_animation
+from .options import GOAL_OFFSET, SEARCH_BUDGET, AnalysisOptions
+from .parts import Preset, proportions_note, standard_preset
+from .placement import GOAL_REACH, goal_from_offset, rest_state
+from .report import Report, Retargeting, Source
+from .skeleton import Skeleton, SkeletonAnimation
+from .stages.experiment import STAGES, Generation, generate
+from .stages.retarget import Retarget, carry, goal_reach, mean_stride, retarget_clip
+from .stages.states import take
+
+
+@dataclass(frozen=True)
+class Clip:
+    """A clip as the engine reads it: its armature at rest and its sampled pose channels."""
+
+    name: str
+    skeleton: Skeleton
+    animation: SkeletonAnimation
+
+
+@dataclass(frozen=True)
+class StateChoice:
+    """A state: a frame of a clip of the capture's skeleton (``clip`` None = the source; ``frame``
+    None = its first), the rest pose, or ``pose``: a pose held (the rig's current pose, sampled
+    for a few frames, on the rig's skeleton)."""
+
+    clip: Clip | None = None
+    frame: float | None = None
+    rest: bool = False
+    pose: SkeletonAnimation | None = None
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The character rig the results go onto: its bones at rest as its body reads them, and their
+    map (None: found from ``override`` and the tables and structure, :func:`mapping.map_bones`)."""
+
+    name: str
+    skeleton: Skeleton
+    bone_map: BoneMap | None = None
+    override: dict | None = None
+    body_of: str | None = None  # the preset whose analytic body the rig was made of (it has its proportions)
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """Everything a run needs (defaults: :mod:`options`)."""
+
+    source: Clip
+    start: StateChoice = StateChoice()
+    goal_offset: tuple = GOAL_OFFSET  # m: right, forward, up relative to I's facing
+    goal_pose: StateChoice | None = None
+    characters: dict = field(default_factory=lambda: {"standard": standard_preset()})  # name -> Preset
+    budget: int = SEARCH_BUDGET
+    options: AnalysisOptions = AnalysisOptions()
+    standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
+    target: Rig | None = None  # None: the capture's own skeleton
+    stop_after: str = "adapt"
+
+
+@dataclass
+class RunResult:
+    """What :func:`run_clip` made.
+
+    Attributes:
+        capture: the source clip on the capture's own body.
+        analysis: the source clip on the body the stages ran on (``capture``, or carried onto the rig).
+        retarget: how the capture went onto the rig (None without one).
+        start, goal: I and G (single states, on that body).
+        bodies: character -> the body it was adapted on.
+        report: the run's report.
+    """
+
+    capture: ClipAnalysis
+    analysis: ClipAnalysis
+    retarget: Retarget | None
+    start: Motion
+    goal: Motion
+    generation: Generation
+    bodies: dict
+    report: Report
+
+
+def analyse(clip: Clip, preset: Preset, options: AnalysisOptions) -> ClipAnalysis:
+    """``clip`` on its own body (masses of ``preset``), read as ``options`` say."""
+    return analyse_clip(clip.skeleton, clip.animation, preset, rate=options.rate, cutoff=options.cutoff,
+                        bone_override=options.override_for(clip.skeleton.names), scheme=options.scheme,
+                        unit_scale=options.unit_scale(), height=options.height)
+
+
+def onto_rig(capture: ClipAnalysis, rig: Rig | None) -> tuple:
+    """``(analysis, retarget)``: the capture as it is without a rig, else carried onto its body."""
+    if rig is None:
+        return capture, None
+    bone_map = rig.bone_map or map_bones(rig.skeleton, override=rig.override)
+    body, binding = body_from_skeleton(rig.skeleton, bone_map, capture.body.preset)
+    return retarget_clip(capture, body, binding)
+
+
+def chosen_state(choice: StateChoice, capture: ClipAnalysis, analysis: ClipAnalysis, retarget: Retarget | None,
+                 rig_skeleton: Skeleton, preset: Preset, options: AnalysisOptions, what: str) -> Motion:
+    """The state ``choice`` names, on the body the stages run on (``analysis``'s)."""
+    if choice.pose is not None:
+        motion, _ = motion_from_animation(analysis.body, analysis.binding, rig_skeleton, choice.pose,
+                                          rate=analysis.motion.rate, cutoff=None)
+        return take(motion, 0)
+    if choice.rest:
+        return rest_state(analysis.body, analysis.dynamics.contact_model, analysis.motion.root_position[0],
+                          analysis.motion.dt)
+    if choice.clip is None:
+        return take(analysis.motion, analysis.info.state_index(choice.frame, what))
+    other = analyse(choice.clip, preset, options)
+    motion = other.motion if retarget is None else carry(retarget, other.motion, other.dynamics.contact_model,
+                                                         other.dynamics.planted)
+    return take(motion, other.info.state_index(choice.frame, what))
+
+
+def run_clip(request: RunRequest, progress=None) -> RunResult:
+    """Run the stages up to ``request.stop_after`` on the rig's body (or the capture's). Raises
+    ``ValueError`` with a one-line message on bad input (nothing is made then)."""
+    if request.stop_after not in STAGES:
+        raise ValueError(f"unknown stage '{request.stop_after}' (stages: {', '.join(STAGES)})")
+    standard = request.standard or request.characters.get("standard") or standard_preset()
+    capture = analyse(request.source, standard, request.options)
+    analysis, retarget = onto_rig(capture, request.target)
+    skeleton = request.target.skeleton if request.target is not None else request.source.skeleton
+
+    def state(choice, what):
+        return chosen_state(choice, capture, analysis, retarget, skeleton, standard, request.options, what)
+
+    start = state(request.start, "the start frame")
+    pose = state(request.goal_pose, "the goal frame") if request.goal_pose is not None else None
+    body = analysis.body
+    goal = goal_from_offset(body, start, request.goal_offset, pose)
+    bodies = {name: (body if name == "standard" else body.with_preset(preset))
+              for name, preset in request.characters.items()}
+    reach = GOAL_REACH if retarget is None else goal_reach(retarget, capture.motion, GOAL_REACH)
+    generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, bodies,
+                          source_frames=analysis.info.source_frames, budget=request.budget,
+                          stop_after=request.stop_after, progress=progress, reach=reach)
+    info = analysis.info
+    rig = request.target
+    notes = [proportions_note(preset, "the capture's armature" if rig is None else rig.name)
+             for preset in request.characters.values() if rig is None or preset.name != rig.body_of]
+    report = replace(generation.report, notes=generation.report.notes + tuple(n for n in notes if n),
+                     source=Source(request.source.name, len(info.source_frames), info.source_rate,
+                                   analysis.motion.state_count, analysis.motion.rate, capture.binding.unit_name),
+                     mapping=capture.binding.bone_map.to_json(),
+                     characters={name: preset.to_json() for name, preset in request.characters.items()},
+                     retarget=None if retarget is None else retargeting(request.target.name, analysis, capture,
+                                                                        retarget, generation))
+    return RunResult(capture, analysis, retarget, start, goal, generation, bodies, report)
+
+
+def retargeting(name: str, analysis: ClipAnalysis, capture: ClipAnalysis, retarget: Retarget,
+                generation: Generation) -> Retargeting:
+    """The report's ``retarget`` section: the rig, its bone map, its legs' length and its stride over
+    the capture's over the reused states M_R."""
+    ident = generation.identification
+    reused = slice(ident.s_star, ident.s_star_star + 1)
+    planted = capture.dynamics.planted[reused]
+    strides = [mean_stride(body, Motion(motion.dt, motion.root_position[reused], motion.rotation[reused]), planted)
+               for body, motion in ((analysis.body, analysis.motion), (capture.body, capture.motion))]
+    ratio = strides[0] / strides[1] if np.isfinite(strides).all() and strides[1] > 0 else None
+    bone_map = analysis.binding.bone_map
+    return Retargeting(name, bone_map.classes(), bone_map.describe(), float(retarget.leg_ratio),
+                       None if ratio is None else float(ratio))
