@@ -16,9 +16,11 @@ test:
 envs:
 	$(TESTENV) ensure
 
-# Newest Blender first; falls back to blender-5.0 when no Python 3.13 is available.
+# Newest Blender first; falls back to blender-5.0 when no Python 3.13 is available. The paper's
+# experiment, then the same walk onto a child's rig the demo makes (its own proportions and masses).
 demo:
-	PY=$$($(TESTENV) python blender-5.2 blender-5.0) && "$$PY" -m assimilate run $(ARGS)
+	PY=$$($(TESTENV) python blender-5.2 blender-5.0) && "$$PY" -m assimilate run $(ARGS) && \
+	"$$PY" -m assimilate run --target-body child --preset child --out out/assimilate-child.blend $(ARGS)
 
 # The Generate button in Blender 5.2 (5.0 without Python 3.13) first, then the engine: its JSON line stays last.
 bench:

@@ -27,11 +27,20 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
+from .arguments import (UsageError, add_clip_options, add_goal_option, add_run_options, analysis_options,
+                        characters, goal_offset, output_path, preset_files, require_bpy, target_of)
+from .arguments import preset as character_of
 from .engine.messages import one_line, quote
+from .engine.options import PAPER_PRESETS
 from .engine.outputs import OutputPlan, json_text, temporaries_of, write_atomic
+from .engine.report import Report
+from .engine.report_text import SUMMARY_COLUMNS, summary_row
+from .runfiles import FileRun, Outputs, bvh_paths
+
+STOPPED = 130  # the exit code of a batch stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it)
 
 REPORT_VERSION = 1
 SCHEDULER_TIMEOUT = 10.0  # s to reach a Dask scheduler
@@ -43,15 +52,13 @@ TASK_ENV = "ASSIMILATE_TASK"
 
 
 def add_commands(commands) -> None:
-    from .cli import _add_clip_options
-
     rank = commands.add_parser("rank", help="rank the clips of a library folder as sources for I and G")
     _add_reference_options(rank)
     rank.add_argument("--top", type=int, default=10, help="how many candidates to print (default: 10; 0 = all)")
     rank.add_argument("--json", default=None, help="also write the ranking to this .json file")
     rank.add_argument("--workers", type=int, default=1,
                       help="processes that analyse the clips not cached yet (default: 1, this one)")
-    _add_clip_options(rank)
+    add_clip_options(rank)
     rank.set_defaults(handler=command_rank)
     batch = commands.add_parser("batch", help="the stages for every clip of a library folder, one .blend per clip")
     _add_reference_options(batch, required=False)
@@ -65,12 +72,8 @@ def add_commands(commands) -> None:
                        help="local worker processes (default: 1; 0 = in this process); with --rank-top they also "
                             "analyse the library's clips not cached yet")
     batch.add_argument("--scheduler", default=None, help="run the tasks on a Dask cluster: tcp://HOST:PORT")
-    batch.add_argument("--search-budget", type=int, default=400, help="nodes the complement search may expand")
-    batch.add_argument("--cm", action="append", default=[], metavar="PART=VALUE",
-                       help="muscle strength of a part for an extra 'custom' character (repeatable)")
-    batch.add_argument("--cb", action="append", default=[], metavar="PART=VALUE",
-                       help="segment strength of a part for the 'custom' character (repeatable)")
-    _add_clip_options(batch, many=True)
+    add_run_options(batch, goal=False)
+    add_clip_options(batch, many=True)
     batch.set_defaults(handler=command_batch)
 
 
@@ -78,14 +81,11 @@ def _add_reference_options(parser, required: bool = True) -> None:
     parser.add_argument("--library", required=True, help="a folder of .bvh files")
     parser.add_argument("--start", required=required, default=None, metavar="CLIP.bvh[:FRAME]",
                         help="I: a frame of this clip (a file, or a clip of the library; default frame: its first)")
-    parser.add_argument("--goal-offset", default="0,3,0", help="G = I moved by X,Y,Z metres (sideways to the right, "
-                        "forward, up) relative to where I faces (default: 0,3,0)")
+    add_goal_option(parser)
 
 
 def parse_start(text: str, library_dir) -> tuple:
     """``(path, frame or None)`` of ``CLIP[:FRAME]``; a bare name is looked up in the library."""
-    from .cli import UsageError
-
     path, frame = text, None
     head, sep, tail = text.rpartition(":")
     if sep and head:
@@ -123,17 +123,16 @@ class ReadingProgress:
         self.stream.flush()
 
 
-def rank_library(args, out=sys.stdout, err=sys.stderr, stop: Stop | None = None) -> tuple:
+def rank_library(args, out=sys.stdout, err=sys.stderr, stop: Stop | None = None, launcher=None) -> tuple:
     """Rank the library (read through its cache, one clip at a time) for the reference:
     ``(candidates, tally, skipped, reference, start)``; ``stop``: a batch's, whose signals stop the
-    worker processes that analyse the clips not cached yet."""
+    worker processes that analyse the clips not cached yet (started by ``launcher``, :func:`task_command`)."""
     from .blender import library as blender_library
     from .blender.bvh import new_empty_scene
-    from .cli import UsageError, _options, _parse_goal_offset, _preset, _require_bpy
 
-    offset = _parse_goal_offset(args.goal_offset)
-    _require_bpy()
-    options, preset = _options(args), _preset(args)
+    offset = goal_offset(args.goal_offset)
+    require_bpy()
+    options, preset = analysis_options(args), character_of(args)
     files = blender_library.library_files(args.library)
     reference_path, frame = parse_start(args.start, args.library)
     new_empty_scene()
@@ -143,7 +142,7 @@ def rank_library(args, out=sys.stdout, err=sys.stderr, stop: Stop | None = None)
         if len(stale) > 1:
             processes = min(workers, len(stale))
             print(f"analysing  {len(stale)} clips not cached yet, in {processes} processes", file=err, flush=True)
-            cache_in_parallel(stale, preset, options, processes, stop)
+            cache_in_parallel(stale, preset, options, processes, stop, launcher)
             analysed = len(set(stale) - set(blender_library.stale_files(args.library, preset, options)))
     candidates, tally, other, reference, start = blender_library.rank_folder(args.library, reference_path, frame,
                                                                              offset, preset, options,
@@ -163,7 +162,6 @@ def rank_library(args, out=sys.stdout, err=sys.stderr, stop: Stop | None = None)
 def library_plan(args, presets) -> OutputPlan:
     """An output plan whose inputs are the library's clips, the --start clip and the ``presets``."""
     from .blender.library import library_files
-    from .cli import preset_files
 
     plan = OutputPlan()
     plan.read(*library_files(args.library), *preset_files(presets))
@@ -173,18 +171,16 @@ def library_plan(args, presets) -> OutputPlan:
 
 
 def command_rank(args) -> int:
-    from .cli import UsageError, _output_path, _parse_goal_offset
-
-    _parse_goal_offset(args.goal_offset)  # checked before anything is read
+    goal_offset(args.goal_offset)  # checked before anything is read
     if args.top < 0:
         raise UsageError(f"--top must be 0 or more, got {args.top}")
     if args.workers < 1:
         raise UsageError(f"--workers must be 1 or more, got {args.workers}")
     plan = library_plan(args, [args.preset])
-    json_path = plan.write(_output_path(args.json, ".json", "--json"), "--json") if args.json else None
+    json_path = plan.write(output_path(args.json, ".json", "--json"), "--json") if args.json else None
     plan.check()
     clock = time.perf_counter()
-    candidates, tally, skipped, reference, _ = rank_library(args)
+    candidates, tally, skipped, reference, _ = rank_library(args, launcher=getattr(args, "task_launcher", None))
     seconds = time.perf_counter() - clock
     shown = candidates if args.top == 0 else candidates[:args.top]
     print(f"reference  I = {reference.name} frame {args.start.rpartition(':')[2] if ':' in args.start else 'first'}; "
@@ -208,80 +204,37 @@ def command_rank(args) -> int:
 # batch: tasks
 
 
-def _clip_stem(name: str) -> str:
-    return Path(name).stem
+def clip_run(clip: Path, out_dir: Path, common: FileRun, bvh: bool) -> FileRun:
+    """One clip's run of a batch: ``common``'s settings on ``clip``, its files in ``out_dir`` named
+    after it (with its characters' BVH files if ``bvh``), its report without timings (so that it
+    is the same from run to run)."""
+    stem = clip.stem
+    outputs = Outputs(out_dir / f"{stem}.blend", out_dir / f"{stem}.json",
+                      bvh_paths(out_dir / f"{stem}.bvh", common.characters) if bvh else {})
+    return replace(common, source=clip, outputs=outputs, timings=False)
 
 
-def clip_outputs(out_dir, clip: str, characters, bvh: bool) -> tuple:
-    """The files one clip's task writes: ``(.blend, report .json, {character: .bvh})``."""
-    from .cli import bvh_outputs
-
-    out_dir, stem = Path(out_dir), _clip_stem(clip)
-    return (out_dir / f"{stem}.blend", out_dir / f"{stem}.json",
-            bvh_outputs(out_dir / f"{stem}.bvh", characters) if bvh else {})
-
-
-def _files(outputs: tuple) -> list:
-    """The paths of :func:`clip_outputs`."""
-    blend, report, bvh_paths = outputs
-    return [blend, report, *bvh_paths.values()]
+def _files(run: FileRun) -> list:
+    """The paths a clip's run writes."""
+    return [run.outputs.blend, run.outputs.report, *run.outputs.bvh.values()]
 
 
 def run_task_here(task: dict) -> dict:
     """One clip through the stages in this process (needs bpy): writes its outputs, returns its figures."""
-    import bpy
-
-    from .blender import pipeline
-    from .blender.bvh import new_empty_scene
-    from .blender.clips import AnalysisOptions, clip_options, import_clip
-    from .cli import plan_run_outputs, save_outputs
-    from .engine.parts import preset_from_json
+    from .blender.headless import run_files
 
     clock = time.perf_counter()
-    clip = Path(task["clip"])
-    characters = {name: preset_from_json(data) for name, data in task["characters"].items()}
-    out, report_path, bvh_paths = clip_outputs(task["out"], clip.name, characters, task["bvh"])
-    plan = OutputPlan()
-    plan.read(clip, task.get("start_clip"))
-    plan_run_outputs(plan, out, report_path, bvh_paths)
-    plan.check()
-    options = clip_options(clip, AnalysisOptions(**task["options"]))
-    new_empty_scene()
-    obj = import_clip(clip, options)
-    source_action = obj.animation_data.action
-    helper = None
-    if task.get("start_clip"):
-        helper = import_clip(task["start_clip"], options, all_frames=True)
-        if [b.name for b in helper.data.bones] != [b.name for b in obj.data.bones]:
-            raise ValueError(f"{task['start_clip']} has another skeleton than {clip.name}")
-        start = pipeline.StateChoice(helper.animation_data.action, task.get("start_frame"))
-    else:
-        start = pipeline.StateChoice(None, task.get("start_frame"))
-    request = pipeline.StageRequest(start, tuple(task["goal_offset"]), None, characters, task["budget"], options)
-    pipeline.assign(obj, source_action)
-    run = pipeline.run_stages(obj, source_action, request)
-    if helper is not None:
-        data, action = helper.data, helper.animation_data.action
-        bpy.data.objects.remove(helper)
-        bpy.data.armatures.remove(data)
-        bpy.data.actions.remove(action)
-    written = {label.split(" ", 1)[1]: action for label, action in run.actions.items() if label.startswith("adapt")}
-    report = run.report
-    seconds = report.pop("seconds", {})
-    report["source"]["clip"] = clip.name
-    save_outputs(plan, out, report_path, report, bvh_paths, obj, written, bpy.context.scene,
-                 pipeline.last_frame(run))
-    return {"clip": clip.name, "status": "ok", "report": report,
-            "seconds": {"stages": seconds, "task": time.perf_counter() - clock}}
+    run = FileRun.from_json(task["run"])
+    result = run_files(run, run.plan())
+    return {"clip": run.source.name, "status": "ok", "report": result.report.to_json(),
+            "seconds": {"stages": result.result.report.seconds.to_json(), "task": time.perf_counter() - clock}}
 
 
-TASK_LAUNCHER = None  # inside a Blender binary: blender.cli_command sets how to start Blender itself
-
-
-def _task_command() -> list:
-    """How to start a fresh interpreter with bpy that runs one task (this Python, as a module)."""
-    if TASK_LAUNCHER is not None:
-        return TASK_LAUNCHER()
+def task_command(launcher=None) -> list:
+    """How to start a fresh interpreter with bpy that runs one task: ``launcher()`` (inside a Blender
+    binary: Blender itself, :mod:`blender.cli_command`), else this Python, as a module."""
+    if launcher is not None:
+        return launcher()
     return [sys.executable, "-m", "assimilate.batch"]
 
 
@@ -335,8 +288,8 @@ class Stop:
         return None if self.signal is not None else (process.returncode, stderr)
 
 
-def _spawn(task: dict, stop: Stop | None = None) -> tuple:
-    """Run ``task`` in a fresh process (:func:`_task_main`): ``(its result, None)``, or ``(None, why)``
+def _spawn(task: dict, stop: Stop | None = None, launcher=None) -> tuple:
+    """Run ``task`` in a fresh process (:func:`task_main`): ``(its result, None)``, or ``(None, why)``
     when the process left no result (its last line of stderr, None when ``stop`` stopped it) or
     timed out."""
     repo = str(Path(__file__).resolve().parents[1])
@@ -346,7 +299,7 @@ def _spawn(task: dict, stop: Stop | None = None) -> tuple:
         result_path = Path(scratch) / "result.json"
         env[TASK_ENV] = json.dumps({**task, "result": str(result_path)})
         try:
-            done = (stop or Stop()).run(_task_command(), env, task.get("timeout", 3600))
+            done = (stop or Stop()).run(task_command(launcher), env, task.get("timeout", 3600))
         except subprocess.TimeoutExpired:
             return None, "the task timed out"
         if result_path.exists():
@@ -358,19 +311,20 @@ def _spawn(task: dict, stop: Stop | None = None) -> tuple:
         return None, lines[-1] if lines else f"the task process exited with code {code}"
 
 
-def run_task(task: dict, stop: Stop | None = None) -> dict:
+def run_task(task: dict, stop: Stop | None = None, launcher=None) -> dict:
     """One clip in a fresh process (the unit of work locally and on a Dask worker); never raises:
     a failure comes back as ``{"status": "failed", "error": ...}``, a clip ``stop`` ended as
     ``{"status": "stopped"}``. A clip that does not finish leaves no temporary file; one that
     fails, none of its outputs either (nothing of it may look complete)."""
     clock = time.perf_counter()
-    result, why = _spawn(task, stop)
+    result, why = _spawn(task, stop, launcher)
+    run = FileRun.from_json(task["run"])
     if result is None:
         stopped = why is None
         result = {"clip": Path(task["clip"]).name, "status": "stopped" if stopped else "failed",
                   "error": f"stopped by {stop.signal}" if stopped else why}
     if result["status"] != "ok":
-        for path in _files(clip_outputs(task["out"], task["clip"], task["characters"], task["bvh"])):
+        for path in _files(run):
             for leftover in temporaries_of(path) + ([path] if result["status"] == "failed" and path.exists() else []):
                 leftover.unlink(missing_ok=True)
     result.setdefault("seconds", {})["wall"] = time.perf_counter() - clock
@@ -381,7 +335,7 @@ def cache_task_here(task: dict) -> dict:
     """Analyse and cache some files of a library in this process (needs bpy)."""
     from .blender import library as blender_library
     from .blender.bvh import new_empty_scene
-    from .blender.clips import AnalysisOptions
+    from .engine.options import AnalysisOptions
     from .engine.parts import preset_from_json
 
     new_empty_scene()
@@ -389,7 +343,7 @@ def cache_task_here(task: dict) -> dict:
     return {"status": "ok"}  # what was cached is read from the cache afterwards, not from here
 
 
-def cache_in_parallel(paths, preset, options, workers: int, stop: Stop | None = None) -> None:
+def cache_in_parallel(paths, preset, options, workers: int, stop: Stop | None = None, launcher=None) -> None:
     """Analyse and cache library files in ``workers`` fresh processes at once (a library's first
     read is mostly Blender's BVH importer, about a second a clip, one core each). A file a process
     could not analyse or cache is left as it was (the reading that follows analyses it again, and
@@ -397,10 +351,10 @@ def cache_in_parallel(paths, preset, options, workers: int, stop: Stop | None = 
     tasks = [{"kind": "cache", "files": [str(p) for p in paths[n::workers]], "preset": preset.to_json(exact=True),
               "options": asdict(options)} for n in range(workers) if paths[n::workers]]
     with concurrent.futures.ThreadPoolExecutor(max_workers=len(tasks)) as pool:  # each thread waits on one process
-        list(pool.map(lambda task: _spawn(task, stop), tasks))
+        list(pool.map(lambda task: _spawn(task, stop, launcher), tasks))
 
 
-def _task_main() -> int:
+def task_main() -> int:
     """Entry point of a task process: the task in $ASSIMILATE_TASK, the result written to its file."""
     task = json.loads(os.environ[TASK_ENV])
     try:
@@ -439,10 +393,11 @@ class Progress:
 
 
 def execute(tasks: list, workers: int = 1, scheduler: str | None = None, progress=None,
-            stop: Stop | None = None) -> list:
-    """Run the tasks (locally or on a Dask cluster); results in the tasks' order. When ``stop``
-    stops the batch, a task that did not finish has None (or a ``"stopped"`` result): clips
-    running on a cluster's workers are let finish there, only the ones not started are cancelled."""
+            stop: Stop | None = None, launcher=None) -> list:
+    """Run the tasks (locally, each in a process ``launcher`` starts (:func:`task_command`), or on a
+    Dask cluster); results in the tasks' order. When ``stop`` stops the batch, a task that did not
+    finish has None (or a ``"stopped"`` result): clips running on a cluster's workers are let
+    finish there, only the ones not started are cancelled."""
     results = [None] * len(tasks)
 
     def record(n: int, result: dict) -> None:
@@ -463,16 +418,16 @@ def execute(tasks: list, workers: int = 1, scheduler: str | None = None, progres
         except Stopped:
             pass
     else:
-        _run_locally(tasks, workers, record, stop or Stop())
+        _run_locally(tasks, workers, record, stop or Stop(), launcher)
     return results
 
 
-def _run_locally(tasks: list, workers: int, record, stop: Stop) -> None:
+def _run_locally(tasks: list, workers: int, record, stop: Stop, launcher) -> None:
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers)  # each thread waits on one process
     futures = {}
     try:
         for n, task in enumerate(tasks):
-            futures[pool.submit(run_task, task, stop)] = n
+            futures[pool.submit(run_task, task, stop, launcher)] = n
         for future in concurrent.futures.as_completed(futures):
             record(futures.pop(future), future.result())
     except Stopped:
@@ -508,8 +463,6 @@ def _run_on_cluster(tasks: list, scheduler: str, record) -> None:
 def connect(address: str):
     """A Dask client for ``tcp://HOST:PORT``, or a one-line error within :data:`SCHEDULER_TIMEOUT`
     whatever the peer does (:func:`check_scheduler` first)."""
-    from .cli import UsageError
-
     check_scheduler(address, SCHEDULER_TIMEOUT)
     try:
         from distributed import Client
@@ -534,8 +487,6 @@ def check_scheduler(address: str, timeout: float) -> None:
     waiting for a request), sends something else, or closes is refused here, where ``distributed``
     itself would wait for ever or allocate what a garbage length asks for.
     """
-    from .cli import UsageError
-
     host, sep, port = address.removeprefix("tcp://").rpartition(":")
     if not address.startswith("tcp://") or not sep or not host or not port.isdigit():
         raise UsageError(f"--scheduler takes tcp://HOST:PORT, got {quote(address)}")
@@ -580,76 +531,60 @@ def _receive(peer: socket.socket, count: int, deadline: float) -> bytes:
     return data
 
 
-def summary_rows(results: list) -> list:
-    """The summary table: one row per clip, fixed columns."""
-    header = ["clip", "status", "S*", "S**", "M_R", "M_C0", "M_C1", "M_T", "h_over_g", "characters",
-              "goal_error_cm_max", "error"]
-    rows = [header]
-    for r in results:
-        rep = r.get("report") or {}
-        ident, lengths = rep.get("identify", {}), rep.get("lengths", {})
-        quality = rep.get("quality", {})
-        goal = max((q.get("goal_root_error_cm", 0.0) for q in quality.values()), default=float("nan"))
-
-        def fmt(x):
-            return "" if x is None else (f"{x:.6g}" if isinstance(x, float) else str(x))
-
-        rows.append([r["clip"], r["status"], fmt(ident.get("s_star")), fmt(ident.get("s_star_star")),
-                     fmt(lengths.get("M_R")), fmt(lengths.get("M_C0")), fmt(lengths.get("M_C1")),
-                     fmt(lengths.get("M_T")), fmt(rep.get("costs", {}).get("h_over_g")), ",".join(quality),
-                     fmt(goal) if quality else "", r.get("error", "")])
-    return rows
-
-
 def command_batch(args) -> int:
     from .blender.library import library_files, scans
-    from .cli import STOPPED, UsageError, _characters, _options, _parse_goal_offset, _require_bpy
 
-    offset = _parse_goal_offset(args.goal_offset)
+    offset = goal_offset(args.goal_offset)
     if args.workers < 0:
         raise UsageError(f"--workers must be 0 or more, got {args.workers}")
     if args.rank_top is not None and (args.rank_top < 1 or args.start is None):
         raise UsageError("--rank-top takes N >= 1 and needs --start CLIP[:FRAME]")
-    characters = _characters(args)
-    _require_bpy()
-    options = _options(args)
+    chosen = characters(args)
+    require_bpy()
+    options = analysis_options(args)
     files = library_files(args.library)
     out_dir = Path(args.out)
     if scans(args.library, out_dir):
         raise UsageError(f"--out is the library folder itself ({out_dir}): its clips would be overwritten and its "
                          "outputs read as clips; give another folder, or a subfolder (a library's subfolders are "
                          "not read)")
-    plan, summary_path, report_path = _batch_plan(args, files, characters, out_dir)
     start_clip, start_frame = parse_start(args.start, args.library) if args.start is not None else (None,
                                                                                                    args.start_frame)
+    common = FileRun(Path(), Outputs(Path(), Path()), chosen, options,
+                     start_clip=start_clip, start_frame=start_frame, goal_offset=tuple(float(v) for v in offset),
+                     budget=args.search_budget, target=target_of(args),
+                     preset_files=tuple(preset_files(args.preset_list or PAPER_PRESETS)))
+    plan, summary_path, report_path = _batch_plan(args, files, common, out_dir)
     if args.scheduler:
         connect(args.scheduler).close()  # unreachable: fail before any output
+    launcher = getattr(args, "task_launcher", None)
     stop = Stop()
     with stop.installed():
         ranking = None
         try:
             if args.rank_top is not None:
-                candidates, *_ = rank_library(args, stop=stop)
+                candidates, *_ = rank_library(args, stop=stop, launcher=launcher)
                 ranking = [c.to_json() for c in candidates[:args.rank_top]]
                 files = [Path(args.library) / c["name"] for c in ranking]
         except Stopped:
             print(f"batch      stopped by {stop.signal} while ranking: no clip ran, nothing written", file=sys.stderr)
             return STOPPED
-        tasks = [{"clip": str(path), "out": str(out_dir), "start_clip": str(start_clip) if start_clip else None,
-                  "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
-                  "characters": {name: p.to_json() for name, p in characters.items()}, "budget": args.search_budget,
-                  "options": asdict(options), "bvh": bool(args.bvh)} for path in sorted(files, key=lambda p: p.name)]
+        tasks = [{"clip": str(path), "run": clip_run(path, out_dir, common, args.bvh).to_json()}
+                 for path in sorted(files, key=lambda p: p.name)]
         clock = time.perf_counter()
-        results = execute(tasks, args.workers, args.scheduler, Progress(len(tasks)).update, stop)
+        results = execute(tasks, args.workers, args.scheduler, Progress(len(tasks)).update, stop, launcher)
         wall = time.perf_counter() - clock
         finished = [r for r in results if r is not None and r["status"] != "stopped"]
         settings = {"start": args.start, "start_frame": start_frame, "goal_offset": [float(v) for v in offset],
-                    "characters": sorted(characters), "options": asdict(options), "bvh": bool(args.bvh),
-                    "rank_top": args.rank_top}
+                    "characters": sorted(chosen), "options": asdict(options), "bvh": bool(args.bvh),
+                    "rank_top": args.rank_top, "target": common.target.describe() if common.target else None}
         report = _batch_report(args, settings, tasks, results, finished, stop.signal, wall, ranking)
         text = json_text(report)
+        rows = [list(SUMMARY_COLUMNS)] + [summary_row(r["clip"], r["status"], Report.from_json(r["report"])
+                                                      if r.get("report") else None, r.get("error", ""))
+                                          for r in finished]
         with plan.writing() as writing:
-            writing.text(summary_path, "\n".join("\t".join(row) for row in summary_rows(finished)) + "\n")
+            writing.text(summary_path, "\n".join("\t".join(row) for row in rows) + "\n")
             writing.text(report_path, text)
     failed = [r for r in finished if r["status"] != "ok"]
     for r in failed:
@@ -662,14 +597,14 @@ def command_batch(args) -> int:
     return STOPPED if stop.signal else 1 if failed else 0
 
 
-def _batch_plan(args, files, characters, out_dir: Path) -> tuple:
+def _batch_plan(args, files, common: FileRun, out_dir: Path) -> tuple:
     """``(plan, summary path, report path)``: every clip's outputs and the batch's own, checked
-    against the library's clips, the --start clip and the presets before anything runs."""
-    from .cli import PAPER_PRESETS, plan_run_outputs
-
+    against the library's clips, the --start clip, the rig and the presets before anything runs."""
     plan = library_plan(args, args.preset_list or PAPER_PRESETS)
+    if common.target is not None:
+        plan.read(*common.target.files())
     for path in files:
-        plan_run_outputs(plan, *clip_outputs(out_dir, path.name, characters, args.bvh))
+        clip_run(path, out_dir, common, args.bvh).outputs.planned(plan)
     summary_path = plan.write(out_dir / "summary.tsv", "the summary")
     report_path = plan.write(out_dir / "report.json", "the batch report")
     plan.check()
@@ -693,4 +628,4 @@ def _batch_report(args, settings: dict, tasks: list, results: list, finished: li
 
 
 if __name__ == "__main__":
-    sys.exit(_task_main())
+    sys.exit(task_main())

@@ -11,16 +11,9 @@ import atexit
 import bpy
 
 from ..engine import workers
-from . import cli_command, library_ops, operators, panel, properties, user_presets
+from . import cli_command, library_ops, operators, panel, properties
 
 CLASSES = properties.CLASSES + operators.CLASSES + panel.CLASSES
-_SUFFIX = ".assimilate.blender"
-
-
-def extension_package() -> str:
-    """The extension's top-level package (``bl_ext.<repo>.assimilate`` when installed)."""
-    package = __package__ or ""
-    return package[:-len(_SUFFIX)] if package.endswith(_SUFFIX) else package
 
 
 def _import_menu(self, context):
@@ -32,7 +25,6 @@ def register() -> None:
     comes first: Blender 4.2 as a Python module (``bpy``) crashes at exit (segmentation fault)
     with an operator, a menu entry or a CLI command still registered, and 4.5 hangs."""
     atexit.register(unregister)
-    user_presets.PACKAGE[0] = extension_package()
     workers.set_count(1)  # inside Blender the engine starts no process of its own
     for cls in CLASSES:
         bpy.utils.register_class(cls)
@@ -51,4 +43,3 @@ def unregister() -> None:
     for cls in reversed(CLASSES):
         if getattr(cls, "is_registered", True):
             bpy.utils.unregister_class(cls)
-    user_presets.PACKAGE[0] = None

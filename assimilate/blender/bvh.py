@@ -9,7 +9,7 @@ import bpy
 from bpy_extras.io_utils import axis_conversion
 
 from ..engine.bvh_text import BvhFile, read_bvh
-from ..engine.motion import DEFAULT_RATE
+from ..engine.options import STATE_RATE
 
 BVH_ADDON = "io_anim_bvh"
 # Blender's axes (Z up, -Y forward) into a BVH file's (Y up, Z forward): the inverse of the matrix
@@ -57,7 +57,7 @@ def _has_keys(obj) -> bool:
 
 def import_bvh(path, *, rotate_mode: str = "QUATERNION", global_scale: float = 1.0,
                update_scene_fps: bool = False, frames: tuple | None = None,
-               rate: float | None = DEFAULT_RATE) -> bpy.types.Object:
+               rate: float | None = STATE_RATE) -> bpy.types.Object:
     """Import a BVH file with Blender's importer and return the new armature Object.
 
     The scene's frame rate and range are left alone unless ``update_scene_fps`` (note that

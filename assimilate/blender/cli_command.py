@@ -17,15 +17,13 @@ _handle = None
 
 def command(argv) -> int:
     """The CLI command's function: ``argv`` are the arguments after ``--command assimilate``."""
-    from .. import batch, cli
+    from .. import cli
 
     argv = list(argv)
     if argv[:1] == ["batch"] and "--workers" not in argv and not any(a.startswith("--workers=") for a in argv) \
             and bpy.app.binary_path:
         argv += ["--workers", "0"]
-    if bpy.app.binary_path:
-        batch.TASK_LAUNCHER = _blender_task_command
-    return cli.main(argv)
+    return cli.main(argv, task_launcher=_blender_task_command if bpy.app.binary_path else None)
 
 
 def _blender_task_command() -> list:
@@ -34,7 +32,7 @@ def _blender_task_command() -> list:
     folder = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the package's folder
     root, name = os.path.dirname(folder), os.path.basename(folder)  # imported by its folder name, not as bl_ext.*
     code = (f"import sys; sys.path.insert(0, {root!r}); import importlib; "
-            f"sys.exit(importlib.import_module({name + '.batch'!r})._task_main())")
+            f"sys.exit(importlib.import_module({name + '.batch'!r}).task_main())")
     return [bpy.app.binary_path, "--background", "--factory-startup", "--python-exit-code", "1", "--python-expr", code]
 
 

@@ -20,7 +20,8 @@ from ..engine import library as engine_library
 from ..engine.messages import one_line
 from ..engine.outputs import same_file
 from ..engine.parts import Preset, standard_preset
-from .clips import AnalysisOptions, analyse_action, clip_options, import_clip
+from ..engine.options import AnalysisOptions
+from .clips import analyse_action, import_clip
 
 
 @dataclass
@@ -97,7 +98,7 @@ def _read_clip(path: Path, preset: Preset, options: AnalysisOptions, tally: Libr
     reason goes to ``tally.skipped``; hits and misses are counted). The clip's own map file is
     part of its settings (and so of its cache key)."""
     try:
-        options = clip_options(path, options)
+        options = options.for_clip(path)
     except ValueError as error:
         tally.skipped.append((path.name, one_line(error)))
         return None
@@ -154,7 +155,7 @@ def stale_files(folder, preset: Preset | None = None, options: AnalysisOptions =
     for path in library_files(folder):
         digest = _digest(path)
         try:
-            settings = analysis_settings(preset or standard_preset(), clip_options(path, options))
+            settings = analysis_settings(preset or standard_preset(), options.for_clip(path))
         except ValueError:
             settings = None
         if settings is None or isinstance(digest, OSError) or not engine_library.cache_is_current(
@@ -187,7 +188,7 @@ def rank_folder(folder, reference_path, frame, offset, preset: Preset | None = N
             raise ValueError(f"--start clip cannot be read: {dict(tally.skipped)[reference_path.name]}")
         read[reference_path.name] = reference
     else:
-        own = clip_options(reference_path, options)
+        own = options.for_clip(reference_path)
         key = engine_library.cache_key(engine_library.file_digest(reference_path), analysis_settings(preset, own))
         reference = bvh_features(reference_path, preset, own, key)
     start = reference.state(reference.state_index(frame))

@@ -17,9 +17,11 @@ from bpy.props import StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from ..engine.messages import one_line
-from ..engine.parts import PresetError, load_preset, proportions_note
+from ..engine.parts import PresetError, proportions_note
+from ..engine.report_text import operator_summary
 from ..engine.stages.experiment import STAGES
 from . import pipeline, properties, targets, user_presets
+from .rigs import BODY_PRESET
 
 
 # --- what the stage buttons need ---------------------------------------------------------------
@@ -133,41 +135,6 @@ def _restore(obj, scene, before: dict) -> None:
             action.use_fake_user = before["fake_users"][action.as_pointer()]
 
 
-def figures(run, stage: str, seconds: float, character: str) -> dict:
-    """The last run's figures for the panel's box (plain JSON)."""
-    report = run.report
-    out = {"stage": stage, "character": character, "seconds_total": seconds,
-           "s_star": report["identify"]["s_star"], "s_star_star": report["identify"]["s_star_star"],
-           "lengths": {k: int(v) for k, v in report["lengths"].items()},
-           "seconds": {k: (float(v) if not isinstance(v, dict) else {n: float(t) for n, t in v.items()})
-                       for k, v in report["seconds"].items()},
-           "actions": dict(report["actions"]),
-           "placement": {"bend_deg": float(report["placement"]["bend_deg"]),
-                         "goal_distance_m": float(report["placement"]["goal_distance_m"]["bent"])},
-           "notes": list(report.get("notes", []))}
-    if "costs" in report:
-        out["h_over_g"] = float(report["costs"]["h_over_g"])
-    if report.get("quality"):
-        out["goal_error"] = {name: [float(q["goal_root_error_cm"]), float(q["goal_joint_error_deg"])]
-                             for name, q in report["quality"].items()}
-    if report.get("adaptation"):
-        out["adaptation"] = report["adaptation"]  # what adapt chose per character (plain floats)
-    return out
-
-
-def summary(fig: dict) -> str:
-    parts = [f"{fig['stage'].capitalize()}: S* {fig['s_star']:g}, S** {fig['s_star_star']:g}"]
-    lengths = fig["lengths"]
-    parts.append(", ".join(f"{k} {lengths[k]}" for k in ("M_R", "M_C0", "M_C1", "M_T") if k in lengths))
-    if "h_over_g" in fig:
-        parts.append(f"h/g {fig['h_over_g']:.3f}")
-    if fig.get("goal_error") and fig["character"] in fig["goal_error"]:
-        cm, deg = fig["goal_error"][fig["character"]]
-        parts.append(f"goal error {cm:.2f} cm / {deg:.2f} deg")
-    parts.append(f"{len(set(fig['actions'].values()))} action(s) in {fig['seconds_total']:.2f} s")
-    return "; ".join(parts)
-
-
 class _StageOperator:
     bl_options = {"REGISTER", "UNDO"}
     stage = "adapt"
@@ -214,10 +181,10 @@ class _StageOperator:
             pipeline.assign(run.rig.obj, final)
         if settings.source_action is None:
             settings.source_action = source
-        fig = figures(run, self.stage, time.perf_counter() - clock, character)
-        settings.last_report = json.dumps(fig)
-        self.report({"INFO"}, summary(fig))
-        for note in fig["notes"]:  # I or G in mid-air, proportions not applied
+        seconds = time.perf_counter() - clock
+        settings.last_report = json.dumps(properties.last_run_document(run.report, self.stage, character, seconds))
+        self.report({"INFO"}, operator_summary(run.report, self.stage, character, seconds))
+        for note in run.report.notes:  # I or G in mid-air, proportions not applied
             self.report({"WARNING"}, note)
         return {"FINISHED"}
 
@@ -333,7 +300,10 @@ class ASSIMILATE_OT_preset_load(_PresetOperator, bpy.types.Operator):
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         properties.set_character(settings, preset)
-        note = proportions_note(preset)
+        target = settings.target
+        body_of = target.get(BODY_PRESET) if target is not None else None  # a rig of this preset's own body
+        note = None if preset.name == body_of else proportions_note(
+            preset, target.name if target is not None else "the capture's armature")
         self.report({"WARNING"} if note else {"INFO"}, note or f"Character '{preset.name}': {preset.mass:g} kg")
         return {"FINISHED"}
 
@@ -383,4 +353,4 @@ CLASSES = (ASSIMILATE_OT_identify, ASSIMILATE_OT_complement, ASSIMILATE_OT_compo
            ASSIMILATE_OT_generate, ASSIMILATE_OT_import_bvh, ASSIMILATE_OT_preset_load, ASSIMILATE_OT_preset_save,
            ASSIMILATE_OT_preset_delete)
 
-__all__ = ["CLASSES", "request_for", "source_action", "stage_problem", "load_preset"]
+__all__ = ["CLASSES", "request_for", "source_action", "stage_problem"]

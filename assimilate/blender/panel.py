@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..engine.stages.adapt import summary_lines
+from ..engine.report_text import panel_lines
 from . import library_ops, properties, user_presets
 
 
@@ -81,33 +81,12 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
         box.operator("assimilate.find_source", icon="VIEWZOOM")
         library_ops.draw_candidates(box, context)
 
-        fig = properties.last_report(s)
-        if fig:
+        document, report = properties.last_run(s)
+        if report is not None:
             box = layout.box()
-            box.label(text=f"Last run: {fig['stage']} ({fig['seconds_total']:.2f} s)", icon="INFO")
-            box.label(text=f"S* frame {fig['s_star']:g}, S** frame {fig['s_star_star']:g}")
-            if "placement" in fig:
-                bend = fig["placement"]
-                box.label(text=f"Source bent {bend['bend_deg']:.1f} deg toward G (passes {bend['goal_distance_m']:.2f} m from it)")
-            lengths = fig["lengths"]
-            box.label(text="States: " + ", ".join(f"{k} {lengths[k]}" for k in ("M_S", "M_R", "M_C0", "M_C1", "M_T")
-                                                  if k in lengths))
-            seconds = fig["seconds"]
-            text = ", ".join(f"{k} {v:.2f}" for k, v in seconds.items() if not isinstance(v, dict))
-            if isinstance(seconds.get("adapt"), dict):
-                text += ", adapt " + ", ".join(f"{v:.2f}" for v in seconds["adapt"].values())
-            box.label(text=f"Seconds: {text}")
-            if "h_over_g" in fig:
-                box.label(text=f"h/g {fig['h_over_g']:.3f}")
-            for note in fig.get("notes", []):
-                box.label(text=note, icon="ERROR")
-            for name, (cm, deg) in fig.get("goal_error", {}).items():
-                box.label(text=f"Goal error {name}: {cm:.2f} cm / {deg:.2f} deg")
-            for name, summary in fig.get("adaptation", {}).items():
-                first, *rest = summary_lines(summary)
-                box.label(text=f"Adapt {name}: {first}")
-                for line in rest:
-                    box.label(text=f"    {line}")
+            box.label(text=f"Last run: {document['stage']} ({document['seconds_total']:.2f} s)", icon="INFO")
+            for text, icon in panel_lines(report):
+                box.label(text=text, icon=icon)
 
 
 CLASSES = (ASSIMILATE_UL_parts, VIEW3D_PT_assimilate)

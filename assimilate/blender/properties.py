@@ -23,7 +23,6 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 
 from ..engine.parts import PART_NAMES, PartParameters, Preset, standard_preset
 
-_loading = [False]  # True while a preset is copied into the properties (no "custom" renaming, no mirroring)
 
 
 def counterpart(part: str) -> str | None:
@@ -36,14 +35,14 @@ def counterpart(part: str) -> str | None:
 
 
 def _edited(settings) -> None:
-    if not _loading[0] and settings.character_name != "custom":
+    if not settings.loading and settings.character_name != "custom":
         settings.character_name = "custom"
 
 
 def _part_update(key: str):
     def update(self, context):
         settings = self.id_data.assimilate
-        if _loading[0]:
+        if settings.loading:
             return
         _edited(settings)
         other = counterpart(self.name)
@@ -115,6 +114,8 @@ class AssimilateSettings(bpy.types.PropertyGroup):
     budget: IntProperty(name="Search Budget", default=400, min=10, max=100000,
                         description="Node expansions per complement search")
     last_report: StringProperty(default="", options={"HIDDEN"}, description="The last run's report (JSON)")
+    loading: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"},
+                          description="True while a preset is copied in (no 'custom' renaming, no mirroring)")
 
 
 _items_cache = []  # Blender needs the dynamic enum's strings kept alive
@@ -138,7 +139,7 @@ def ensure_parts(settings) -> None:
 
 def set_character(settings, preset: Preset) -> None:
     """Copy a preset into the properties (character name, mass, height, every part)."""
-    _loading[0] = True
+    settings.loading = True
     try:
         settings.parts.clear()
         for part in PART_NAMES:
@@ -151,7 +152,7 @@ def set_character(settings, preset: Preset) -> None:
         settings.height = preset.height if preset.height is not None else standard_preset().height
         settings.character_name = preset.name
     finally:
-        _loading[0] = False
+        settings.loading = False
 
 
 def character(settings) -> Preset:
@@ -176,11 +177,22 @@ def standard_character(settings) -> Preset:
     return replace(standard_preset(), mass=settings.mass)
 
 
-def last_report(settings) -> dict:
+def last_run_document(report, stage: str, character: str, seconds: float) -> dict:
+    """What :attr:`AssimilateSettings.last_report` stores of a run: its report and which button ran
+    for which character, in how long."""
+    return {"stage": stage, "character": character, "seconds_total": seconds, "report": report.to_json()}
+
+
+def last_run(settings) -> tuple:
+    """``(document, Report)`` of the last run stored on ``settings`` (``({}, None)`` when there is none
+    or it cannot be read: a file saved by another version)."""
+    from ..engine.report import Report
+
     try:
-        return json.loads(settings.last_report) if settings.last_report else {}
-    except ValueError:
-        return {}
+        document = json.loads(settings.last_report) if settings.last_report else {}
+        return document, Report.from_json(document["report"]) if document else None
+    except (ValueError, KeyError, TypeError):
+        return {}, None
 
 
 CLASSES = (AssimilatePart, AssimilateSettings)
@@ -196,4 +208,4 @@ def unregister_properties() -> None:
 
 
 __all__ = ["AssimilatePart", "AssimilateSettings", "CLASSES", "PartParameters", "character", "counterpart",
-           "ensure_parts", "last_report", "set_character", "standard_character"]
+           "ensure_parts", "last_run", "last_run_document", "set_character", "standard_character"]

@@ -50,7 +50,13 @@ def body_bones(body: Body) -> list:
     return out
 
 
+BODY_PRESET = "assimilate_body_of"  # custom property: the preset whose analytic body a rig was made of
+
+
 def armature_from_body(body: Body, name: str) -> bpy.types.Object:
     """A rig of ``body``'s proportions (e.g. :func:`engine.body.standard_body` of a preset): one bone
-    per segment, named after it, so that the bone maps read it back as the same body."""
-    return new_armature(name, body_bones(body))
+    per segment, named after it, so that the bone maps read it back as the same body. The rig
+    remembers the preset (:data:`BODY_PRESET`): that character has the rig's proportions."""
+    obj = new_armature(name, body_bones(body))
+    obj[BODY_PRESET] = body.preset.name
+    return obj

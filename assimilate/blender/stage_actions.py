@@ -22,12 +22,12 @@ def scene_fps(scene) -> float:
     return scene.render.fps / scene.render.fps_base
 
 
-def write_motion(rig, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
-    """Write ``motion`` (states at the working rate, on ``rig``'s body: a :class:`targets.CharacterRig`)
-    as a new Action on ``rig.obj`` at the scene's frame rate: pose channels of its bones, or on a
+def write_motion(rig, analysis, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
+    """Write ``motion`` (states at the working rate, on the body of ``analysis``: the clip on the rig
+    ``rig``, a :class:`targets.CharacterRig`) as a new Action on ``rig.obj`` at the scene's frame rate: pose channels of its bones, or on a
     generated Rigify rig its FK controls baked once per state (:mod:`.rigify`). The Action keeps a
     fake user, so that it is saved with the file whether or not anything plays it."""
-    analysis, fps = rig.analysis, scene_fps(bpy.context.scene)
+    fps = scene_fps(bpy.context.scene)
     if rig.baked:
         location, rotation, _ = pose_channels(analysis.body, analysis.binding, rig.skeleton, motion)
         world = world_matrices(rig.skeleton, SkeletonAnimation(motion.rate, frame_start, fps / motion.rate,
@@ -39,7 +39,7 @@ def write_motion(rig, motion: Motion, name: str, *, frame_start: float) -> bpy.t
     skeleton = skeleton_from_armature(rig.obj)
     frames = resample_for_output(motion, fps)
     location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, frames)
-    bones = rig.keyed_bones() or [skeleton.names[k] for k in np.flatnonzero(driven)]
+    bones = rig.keyed_bones(analysis) or [skeleton.names[k] for k in np.flatnonzero(driven)]
     action = write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
     action.use_fake_user = True  # saved with the file whether or not anything plays it
     return action

@@ -14,23 +14,13 @@ import numpy as np
 
 import bpy
 
-from ..engine.body import body_from_skeleton
 from ..engine.clip import ClipAnalysis
 from ..engine.mapping import map_bones
-from ..engine.motion import Motion
+from ..engine.run import Rig
 from ..engine.skeleton import Skeleton
-from ..engine.placement import GOAL_REACH
-from ..engine.stages.retarget import Retarget, carry, goal_reach, retarget_clip
 from . import rigify
+from .rigs import BODY_PRESET
 from .armature_data import skeleton_from_armature
-
-
-def parse_blend_target(text: str) -> tuple:
-    """``FILE.blend:OBJECT`` -> ``(Path, object name)`` (ValueError when it is not of that form)."""
-    path, sep, name = text.rpartition(":")
-    if not sep or not path.lower().endswith(".blend") or not name:
-        raise ValueError(f"--target takes FILE.blend:OBJECT (an armature in a .blend file), got '{text}'")
-    return Path(path), name
 
 
 def append_armature(path, name: str) -> bpy.types.Object:
@@ -83,66 +73,46 @@ def target_problem(obj, driven_bones=()) -> str | None:
     return None
 
 
-@dataclass
+@dataclass(frozen=True)
 class CharacterRig:
-    """The armature the results go on and the source clip on its body.
+    """The armature the results go on.
 
     Attributes:
         obj: the armature Object (the capture's own, or the character rig).
-        skeleton: its bones at rest as the body reads them (a generated Rigify rig's ORG bones).
-        source: the source clip on the capture's armature.
-        analysis: the source clip on this rig's body (``source`` itself, or carried onto the rig:
-            :func:`engine.stages.retarget.retarget_clip`).
-        retarget: how the capture goes onto the rig (None on the capture's own armature).
+        skeleton: its bones at rest as its body reads them (a generated Rigify rig's ORG bones).
+        rig: the engine's :class:`engine.run.Rig` for it (None: the capture's own armature).
         baked: True for a generated Rigify rig: its keys are baked onto its FK controls
-            (:mod:`.rigify`); otherwise pose channels are keyed on the mapped bones.
+            (:mod:`.rigify`); otherwise pose channels are keyed on its bones.
     """
 
     obj: object
     skeleton: Skeleton
-    source: ClipAnalysis
-    analysis: ClipAnalysis
-    retarget: Retarget | None = None
+    rig: Rig | None = None
     baked: bool = False
 
-    def carry(self, other: ClipAnalysis) -> Motion:
-        """Another clip of the capture's armature (a start or goal pose) as this rig's states."""
-        if self.retarget is None:
-            return other.motion
-        return carry(self.retarget, other.motion, other.dynamics.contact_model, other.dynamics.planted)
-
-    def goal_reach(self) -> float:
-        """m: how far from the source's path (carried onto this rig) G may lie (:func:`goal_reach`)."""
-        if self.retarget is None:
-            return GOAL_REACH
-        return goal_reach(self.retarget, self.source.motion, GOAL_REACH)
-
-    def keyed_bones(self) -> list | None:
-        """The bones results are keyed on: every segment's bone on the capture's own armature (None),
-        the mapped bones on a character rig (its unmapped links keep their pose)."""
-        return None if self.retarget is None else list(self.analysis.binding.bone_map.bone_class)
+    def keyed_bones(self, analysis: ClipAnalysis) -> list | None:
+        """The bones results are keyed on (``analysis``: the clip on this rig's body): every segment's
+        bone on the capture's own armature (None), the mapped bones on a character rig (its unmapped
+        links keep their pose)."""
+        return None if self.rig is None else list(analysis.binding.bone_map.bone_class)
 
 
-def character_rig(source_obj, analysis: ClipAnalysis, target=None, *, override: dict | None = None,
-                  scheme: str | None = None) -> CharacterRig:
-    """The rig the results of ``analysis`` (the source clip on ``source_obj``) go on: ``target``, or the
-    capture's own armature when ``target`` is None or is it. A target is refused (ValueError, one
-    line) when :func:`target_problem` says why, or when its bones do not map (``override`` and
-    ``scheme`` as :func:`engine.mapping.map_bones`)."""
+def character_rig(source_obj, target=None, *, override: dict | None = None) -> CharacterRig:
+    """The rig the results of a clip of ``source_obj`` go on: ``target``, or the capture's own
+    armature when ``target`` is None or is it. A target is refused (ValueError, one line) when
+    :func:`target_problem` says why, or when its bones do not map (``override`` as
+    :func:`engine.mapping.map_bones`'s)."""
     if target is None or target == source_obj:
-        return CharacterRig(source_obj, skeleton_from_armature(source_obj), analysis, analysis)
+        return CharacterRig(source_obj, skeleton_from_armature(source_obj))
     problem = target_problem(target)
     if problem:
         raise ValueError(problem)
-    baked = rigify.is_generated_rig(target) and not override and scheme is None
-    if baked:
+    if rigify.is_generated_rig(target) and not override:
         skeleton, bone_map = rigify.body_skeleton(target)
-    else:
-        skeleton = skeleton_from_armature(target)
-        bone_map = map_bones(skeleton, scheme=scheme, override=override)
-        problem = target_problem(target, list(bone_map.bone_class))
-        if problem:
-            raise ValueError(problem)
-    body, binding = body_from_skeleton(skeleton, bone_map, analysis.body.preset)
-    carried, retarget = retarget_clip(analysis, body, binding)
-    return CharacterRig(target, skeleton, analysis, carried, retarget, baked)
+        return CharacterRig(target, skeleton, Rig(target.name, skeleton, bone_map), baked=True)
+    skeleton = skeleton_from_armature(target)
+    bone_map = map_bones(skeleton, override=override)
+    problem = target_problem(target, list(bone_map.bone_class))
+    if problem:
+        raise ValueError(problem)
+    return CharacterRig(target, skeleton, Rig(target.name, skeleton, bone_map, body_of=target.get(BODY_PRESET)))

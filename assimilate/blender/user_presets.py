@@ -15,15 +15,22 @@ from ..engine.messages import quote
 from ..engine.outputs import json_text, write_atomic
 from ..engine.parts import PRESET_DIR, Preset, PresetError, list_presets, load_preset
 
-PACKAGE = [None]  # the extension's package (bl_ext.<repo>.assimilate), set by addon.register()
+_SUFFIX = ".assimilate.blender"  # this module's package within the extension's
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,62}$")
 _DEVICE = re.compile(r"(con|prn|aux|nul|com[1-9]|lpt[1-9])(\..*)?", re.IGNORECASE)  # Windows opens a device
 
 
+def extension_package() -> str:
+    """The extension's top-level package (``bl_ext.<repo>.assimilate`` when installed), from this
+    module's own package."""
+    package = __package__ or ""
+    return package[:-len(_SUFFIX)] if package.endswith(_SUFFIX) else package
+
+
 def user_dir(create: bool = False) -> Path:
     """Where the user's presets live (outside the extension's folder)."""
-    package = PACKAGE[0]
-    if package and package.startswith("bl_ext."):
+    package = extension_package()
+    if package.startswith("bl_ext."):
         return Path(bpy.utils.extension_path_user(package, path="presets", create=create))
     # Loaded as a plain module (development, tests): Blender's user config folder.
     path = Path(bpy.utils.user_resource("CONFIG", path=os.path.join("assimilate", "presets"), create=create))

@@ -24,7 +24,10 @@ from conftest import REPO, require_clip  # noqa: E402
 
 from assimilate.blender import addon, operators, pipeline, properties, user_presets  # noqa: E402
 from assimilate.blender.armature_data import action_fcurves, is_slotted, object_slot  # noqa: E402
+from assimilate.blender.clips import analyse_action  # noqa: E402
 from assimilate.blender.targets import character_rig  # noqa: E402
+from assimilate.engine import run as engine_run  # noqa: E402
+from assimilate.engine.options import AnalysisOptions  # noqa: E402
 from assimilate.engine.parts import PART_NAMES, load_preset  # noqa: E402
 
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
@@ -138,10 +141,10 @@ def test_generate_writes_the_stages_actions_markers_and_cost_without_touching_th
         assert bpy.app.version < (4, 4, 0)
     marks = {m.name: m.frame for m in scene.timeline_markers}
     assert set(marks) >= {"I", "S*", "S**", "G"} and marks["I"] < marks["S*"] < marks["S**"] < marks["G"]
-    fig = json.loads(s.last_report)
+    fig = json.loads(s.last_report)["report"]
     assert fig["notes"] == []  # I and G stand on the floor; the paper's characters have the standard's proportions
-    assert marks["S*"] == round(fig["s_star"]) and marks["S**"] == round(fig["s_star_star"])
-    assert fig["goal_error"]["strong-muscles"][0] < 1.0 and 0 < fig["h_over_g"] < 1
+    assert marks["S*"] == round(fig["identify"]["s_star"]) and marks["S**"] == round(fig["identify"]["s_star_star"])
+    assert fig["quality"]["strong-muscles"]["goal_root_error_cm"] < 1.0 and 0 < fig["costs"]["h_over_g"] < 1
     for name in (f"{stem} | compose | M_T", f"{stem} | adapt | strong-muscles"):
         fcs = curves(new[name], obj)
         bones = {p.split('"')[1] for p, _ in fcs if p.startswith("pose.bones")}
@@ -174,7 +177,7 @@ def test_the_panel_character_gives_what_the_pipeline_gives_for_that_preset(walk)
     run = pipeline.run_stages(obj, obj.assimilate.source_action, request, write=("adapt",))
     direct = run.actions["adapt strong-muscles"]
     a, b = curves(panel, obj), curves(direct, obj)
-    assert set(a) == set(b) | {('["assimilate_cost_g"]', 0)}  # the operator adds the character's g
+    assert set(a) == set(b) and ('["assimilate_cost_g"]', 0) in b  # every front end writes the character's g
     worst = max(np.abs(key_values(a[k]) - key_values(b[k])).max() for k in a if k[0].startswith("pose.bones"))
     assert worst < 1e-5
     for action in (direct, run.actions["adapt standard"]):
@@ -201,8 +204,9 @@ def test_each_stage_button_writes_its_own_actions(walk, op, labels):
     assert fig["stage"] == op
     if op == "identify":  # M_R spans S* .. S** of the source: one key per scene frame
         (action,) = new
+        ident = fig["report"]["identify"]
         assert action.frame_range[1] - action.frame_range[0] == pytest.approx(
-            round(fig["s_star_star"]) - round(fig["s_star"]), abs=2)
+            round(ident["s_star_star"]) - round(ident["s_star"]), abs=2)
 
 
 def test_current_pose_start_is_the_pose_at_that_frame(walk):
@@ -211,21 +215,25 @@ def test_current_pose_start_is_the_pose_at_that_frame(walk):
     source = s.source_action
     pipeline.assign(obj, source)
     bpy.context.scene.frame_set(121)
-    rig = character_rig(obj, pipeline.analyse_action(obj, source, load_preset("standard")))
-    pose = pipeline.chosen_state(obj, rig, pipeline.StateChoice(pose=True), None, None, "start")
-    frame = pipeline.chosen_state(obj, rig, pipeline.StateChoice(frame=121), None, None, "start")
+    rig, standard, options = character_rig(obj), load_preset("standard"), AnalysisOptions()
+    capture = analyse_action(obj, source, standard, options)
+
+    def state(choice):
+        chosen = pipeline.engine_choice(obj, source, rig, choice, options.rate)
+        return engine_run.chosen_state(chosen, capture, capture, None, rig.skeleton, standard, options, "start")
+    pose, frame = state(pipeline.StateChoice(pose=True)), state(pipeline.StateChoice(frame=121))
     assert np.linalg.norm(pose.root_position - frame.root_position) < 0.03  # the source states are filtered
     dots = np.abs(np.sum(pose.rotation * frame.rotation, axis=-1))
     assert np.degrees(2 * np.arccos(np.clip(dots, 0, 1))).max() < 10
     s.start_frame = 121
     try:
         assert bpy.ops.assimilate.identify() == {"FINISHED"}
-        by_frame = json.loads(s.last_report)
+        by_frame = json.loads(s.last_report)["report"]["identify"]
         pipeline.assign(obj, source)
         bpy.context.scene.frame_set(121)
         s.start_mode = "POSE"
         assert bpy.ops.assimilate.identify() == {"FINISHED"}
-        by_pose = json.loads(s.last_report)
+        by_pose = json.loads(s.last_report)["report"]["identify"]
         assert abs(by_pose["s_star"] - by_frame["s_star"]) <= 8  # within two states (4 frames each)
         assert by_pose["s_star_star"] == by_frame["s_star_star"]
     finally:
@@ -455,7 +463,9 @@ def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
             "mirror_sides"} <= props
     assert ("list", "parts") in log
     labels = " ".join(x for kind, x in log if kind == "label")
-    assert "S* frame" in labels and "M_R" in labels and "Seconds" in labels and "toward G" in labels
+    ident = json.loads(armature(walk[0]).assimilate.last_report)["report"]["identify"]
+    assert f"Reused frames {round(ident['s_star'])}-{round(ident['s_star_star'])} of the capture" in labels
+    assert "M_R" in labels and "Last run: identify" in labels
     assert "Adapt" not in labels  # identify adapts nothing
 
     assert bpy.ops.assimilate.preset_load(name="strong-muscles") == {"FINISHED"}
@@ -463,7 +473,7 @@ def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
     log.clear()
     VIEW3D_PT_assimilate.draw(fake, bpy.context)
     labels = [x for kind, x in log if kind == "label"]
-    chose = json.loads(armature(walk[0]).assimilate.last_report)["adaptation"]["strong-muscles"]
+    chose = json.loads(armature(walk[0]).assimilate.last_report)["report"]["adaptation"]["strong-muscles"]
     assert f"Adapt strong-muscles: objective {chose['objective_before']:.3f} -> {chose['objective_after']:.3f}" in labels
     assert any(f"upperarm {chose['amplitude']['upperarm_l']:.2f}" in x for x in labels)
     assert any(x.strip().startswith("root bob") for x in labels)
@@ -478,7 +488,7 @@ def test_a_start_in_mid_air_is_told_in_the_panel(walk):
     try:
         assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
         assert bpy.ops.assimilate.identify() == {"FINISHED"}
-        notes = json.loads(obj.assimilate.last_report)["notes"]
+        notes = json.loads(obj.assimilate.last_report)["report"]["notes"]
         assert [note.split(" ", 1)[0] for note in notes] == ["I", "G"]
         assert all("has no foot on the floor" in note and "mid-air" in note for note in notes)
     finally:
@@ -496,7 +506,7 @@ def test_every_result_action_is_in_the_file_saved_and_opened_again(walk, tmp_pat
         assert bpy.ops.assimilate.generate() == {"FINISHED"}
     finally:
         s.also_adapt = ""
-    written = set(json.loads(s.last_report)["actions"].values())
+    written = set(json.loads(s.last_report)["report"]["actions"].values())
     assert len(written) == 5 and all(bpy.data.actions[name].use_fake_user for name in written)  # M_T is standard's
     path = tmp_path / "saved.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)

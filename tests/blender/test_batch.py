@@ -294,7 +294,7 @@ def test_an_http_server_is_not_taken_for_a_scheduler():
     import http.server
 
     from assimilate import batch
-    from assimilate.cli import UsageError
+    from assimilate.arguments import UsageError
 
     server = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
     threading.Thread(target=server.serve_forever, daemon=True).start()

@@ -19,7 +19,8 @@ from rigs import LAYOUTS, build, nameless  # noqa: E402
 
 from assimilate.blender.armature_data import animation_from_action, skeleton_from_armature  # noqa: E402
 from assimilate.blender.bvh import new_empty_scene  # noqa: E402
-from assimilate.blender.clips import AnalysisOptions, analyse_bvh, import_clip  # noqa: E402
+from assimilate.blender.clips import analyse_bvh, import_clip  # noqa: E402
+from assimilate.engine.options import AnalysisOptions  # noqa: E402
 from assimilate.blender.library import stale_files  # noqa: E402
 from assimilate.engine.body import detect_unit_scale  # noqa: E402
 from assimilate.engine.mapping import MappingError, map_bones  # noqa: E402

@@ -12,6 +12,8 @@ pytest.importorskip("bpy")
 
 from conftest import REPO  # noqa: E402
 
+from assimilate.engine.report import Report  # noqa: E402
+
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
 SPEC_KEYS = {  # issue: the inspection command's keys, B segments, T states
     "segment_names": "B", "parents": "B", "joint_offset": "B3", "rest_rotation": "B33", "mass": "B", "com": "B3",
@@ -89,6 +91,7 @@ def test_run_prints_the_dynamics_summary_of_the_bundled_walk_and_its_stages(demo
     for name in names:  # the user's umask (022), not mkstemp's 0600
         assert stat.S_IMODE((out / name).stat().st_mode) == 0o644, name
     report = json.loads((out / "demo.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in the report"))
+    assert Report.from_json(report).to_json() == report  # every key the typed report knows, and only those
     # the map, as a map file holds it
     assert report["mapping"]["classes"]["hand_l"] == {"bones": ["LeftWrist", "lhand"], "found_by": "table:cmu_3dsmax"}
     assert report["mapping"]["format"] == "assimilate-bone-map" and report["source"]["units"] == "m"

@@ -11,15 +11,13 @@ bpy = pytest.importorskip("bpy")
 from conftest import REPO, require_clip  # noqa: E402
 
 from assimilate.blender.bvh import new_empty_scene  # noqa: E402
-from assimilate.blender.clips import analyse_bvh  # noqa: E402
+from assimilate.blender.clips import clip_of, import_clip  # noqa: E402
 from assimilate.engine.contact import sole_positions  # noqa: E402
 from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
 from assimilate.engine.parts import load_preset  # noqa: E402
-from assimilate.engine.placement import goal_from_offset, rest_state  # noqa: E402
 from assimilate.engine.rotations import quat_conjugate, quat_multiply, quat_to_rotvec  # noqa: E402
-from assimilate.engine.stages.experiment import generate  # noqa: E402
+from assimilate.engine.run import RunRequest, StateChoice, run_clip  # noqa: E402
 from assimilate.engine.stages.gap import STEP_CROUCH, Footing  # noqa: E402
-from assimilate.engine.stages.states import take  # noqa: E402
 from assimilate.engine.stages.transitions import Evaluator, hold_ends  # noqa: E402
 
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
@@ -33,22 +31,17 @@ def experiment(path=WALK, offset=(0.0, 3.0, 0.0), presets=("strong-muscles", "we
     key = (str(path), offset, presets)
     if key not in _cache:
         new_empty_scene()
-        _, analysis = analyse_bvh(path, load_preset("standard"))
-        body = analysis.body
-        start = take(analysis.motion, 0)
-        goal = goal_from_offset(body, start, offset)
-        characters = {"standard": body}
-        for name in presets:
-            characters[name] = body.with_preset(load_preset(name))
-        generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, characters,
-                              source_frames=analysis.info.source_frames)
-        _cache[key] = analysis, start, goal, generation
+        obj = import_clip(path)
+        characters = {name: load_preset(name) for name in ("standard",) + presets}
+        result = run_clip(RunRequest(clip_of(obj, obj.animation_data.action), goal_offset=offset,
+                                     characters=characters))
+        _cache[key] = result.analysis, result.start, result.goal, result.generation
     return _cache[key]
 
 
 def test_the_papers_experiment_ends_at_the_goal_with_a_contiguous_reused_part():
     analysis, start, goal, generation = experiment()
-    report = generation.report
+    report = generation.report.to_json()
     for name, motion in generation.adapted.items():
         assert np.linalg.norm(motion.root_position[-1] - goal.root_position[0]) < 0.01, name
         angle = np.linalg.norm(quat_to_rotvec(quat_multiply(quat_conjugate(goal.rotation[0]), motion.rotation[-1])),
@@ -68,7 +61,7 @@ def test_the_walk_is_bent_toward_the_goal_so_that_it_ends_nearer_it():
     """The walk was captured some 10 degrees off the way its first frame faces, so G, 3 m ahead of
     I, lies 0.69 m from its straight path; bent toward G, it passes 0.31 m from it."""
     _, start, goal, generation = experiment()
-    placement = generation.report["placement"]
+    placement = generation.report.to_json()["placement"]
     assert 0.0 < placement["bend_deg"] <= 30.0
     assert placement["goal_distance_m"]["bent"] < 0.6 * placement["goal_distance_m"]["straight"]
     placed = generation.placed_source
@@ -85,7 +78,7 @@ def test_each_complement_lowers_its_gap_cost_and_junctions_stay_within_the_sourc
             assert gap.gap_cost_after < 0.01 * gap.gap_cost_before
     assert any(gap.states.state_count for gap in generation.complements)  # the 3 m goal needs M_C1
     junctions = generation.composition.junctions
-    for name, quality in generation.report["quality"].items():
+    for name, quality in generation.report.to_json()["quality"].items():
         assert quality["junction_jump_ratio"] <= 1.0, name
         per_junction = quality["junction_jump_ratios"]
         assert [int(j) for j in per_junction] == junctions  # every junction, by its state in M_T
@@ -141,7 +134,7 @@ def test_adapted_knees_never_fold_further_back_than_the_capture(path):
 
 def test_the_report_says_what_adapt_changed_and_weak_segments_walk_steadier():
     _, _, _, generation = experiment()
-    adaptation = generation.report["adaptation"]
+    adaptation = generation.report.to_json()["adaptation"]
     assert set(adaptation) == {"strong-muscles", "weak-segments"}
     for name, summary in adaptation.items():
         assert summary["objective_after"] <= summary["objective_before"], name
@@ -153,13 +146,13 @@ def test_the_report_says_what_adapt_changed_and_weak_segments_walk_steadier():
 
 def test_strong_muscles_widen_the_arm_swing():
     _, _, _, generation = experiment()
-    rom = generation.report["range_of_motion"]
+    rom = generation.report.to_json()["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in ARMS) > 1.01 * sum(rom["standard"][p] for p in ARMS)
 
 
 def test_strong_muscles_widen_the_leg_swing():
     _, _, _, generation = experiment()
-    rom = generation.report["range_of_motion"]
+    rom = generation.report.to_json()["range_of_motion"]
     assert sum(rom["strong-muscles"][p] for p in LEGS) > 1.01 * sum(rom["standard"][p] for p in LEGS)
 
 
@@ -189,7 +182,7 @@ def test_a_knee_the_capture_straightens_on_a_foothold_straightens_there_for_ever
 
 def test_weak_segments_change_the_legs_and_hips_more_than_the_arms():
     _, _, _, generation = experiment()
-    rom = generation.report["range_of_motion"]
+    rom = generation.report.to_json()["range_of_motion"]
 
     def change(parts):
         return sum(abs(rom["weak-segments"][p] - rom["standard"][p]) / rom["standard"][p] for p in parts) / len(parts)
@@ -214,7 +207,7 @@ def test_a_generated_motion_reaches_s_star_and_g_as_smoothly_as_the_capture_move
     _, _, _, generation = experiment(require_clip("cmu", name), offset=(0.0, 2.0, 0.0))
     composition = generation.composition
     arrivals = (composition.reused[0], composition.motion.state_count - 1)  # S*, G
-    for character, quality in generation.report["quality"].items():
+    for character, quality in generation.report.to_json()["quality"].items():
         for state in arrivals:
             assert quality["junction_jump_ratios"][str(state)] <= 1.0, (character, state)
 
@@ -225,7 +218,7 @@ def test_a_generated_motion_leaves_s_star_star_without_turning_a_leg_at_it(sub, 
     # capture's 95th percentile of velocity change, the crouch's at 1.21; eased out, it goes on first
     _, _, _, generation = experiment(require_clip(sub, name), offset=(0.0, 2.0, 0.0))
     s_star_star = generation.composition.reused[1] - 1
-    for character, quality in generation.report["quality"].items():
+    for character, quality in generation.report.to_json()["quality"].items():
         assert quality["junction_jump_ratios"][str(s_star_star)] <= 1.0, character
 
 
@@ -278,12 +271,10 @@ def _from_the_rest_pose(path, offset=(0.0, 2.0, 0.0)):
     """The body, the first three stages from the rest pose to it moved by ``offset`` on the clip
     at ``path``, and M_T's dynamics with its ends held still."""
     new_empty_scene()
-    _, analysis = analyse_bvh(path, load_preset("standard"))
-    body, motion = analysis.body, analysis.motion
-    start = rest_state(body, analysis.dynamics.contact_model, motion.root_position[0], motion.dt)
-    generation = generate(body, motion, analysis.dynamics.contact_model, start,
-                          goal_from_offset(body, start, offset), {"standard": body},
-                          source_frames=analysis.info.source_frames, stop_after="compose")
+    obj = import_clip(path)
+    result = run_clip(RunRequest(clip_of(obj, obj.animation_data.action), StateChoice(rest=True), goal_offset=offset,
+                                 stop_after="compose"))
+    body, generation = result.analysis.body, result.generation
     return body, generation, Evaluator(body, generation.contact).dynamics(hold_ends(generation.composition.motion))
 
 
@@ -296,7 +287,7 @@ def test_from_the_rest_pose_the_steps_reach_the_walk_as_it_goes_on(sub, name):
     # whose joints and foot reached it at rest was refused: the glide needed 2327 N there
     body, generation, dyn = _from_the_rest_pose(WALK if sub is None else require_clip(sub, name))
     s_star, _ = generation.composition.reused
-    assert generation.report["lengths"]["M_C0"] > 0
+    assert generation.report.to_json()["lengths"]["M_C0"] > 0
     assert np.all(dyn.planted[1:s_star + 2].any(axis=(-1, -2)))  # I, M_C0 and S*: a foot down at each
     assert np.linalg.norm(dyn.residual_force[s_star + 1]) < 0.1 * body.total_mass * 9.81
 
@@ -320,7 +311,7 @@ def test_into_the_rest_pose_the_walk_stops_in_steps_not_at_once(name, offset):
     # across in a state (258 N; its axis now never flips)
     body, generation, dyn = _from_the_rest_pose(require_clip("accad", name), offset)
     _, after_s_star_star = generation.composition.reused
-    assert generation.report["lengths"]["M_C1"] > 0
+    assert generation.report.to_json()["lengths"]["M_C1"] > 0
     assert np.all(dyn.planted[after_s_star_star:-1].any(axis=(-1, -2)))  # S**, M_C1 and G: a foot down at each
     residual = np.linalg.norm(dyn.residual_force[after_s_star_star:-1], axis=-1)
     assert residual.max() < 0.1 * body.total_mass * 9.81
@@ -342,7 +333,7 @@ def test_the_steps_into_g_crouch_no_lower_than_the_capture_does(sub, name, offse
     leg = np.mean([np.linalg.norm(position[0, leg.calf] - position[0, leg.thigh])
                    + np.linalg.norm(position[0, leg.foot] - position[0, leg.calf])
                    for leg in Footing.of(analysis.body, placed).legs])
-    assert generation.report["lengths"]["M_C1"] > 0
+    assert generation.report.to_json()["lengths"]["M_C1"] > 0
     assert motion.root_position[after_s_star_star:, 2].min() >= lowest - STEP_CROUCH * leg
 
 
@@ -354,8 +345,8 @@ def test_adapted_characters_keep_the_junctions_as_smooth_as_m_t(sub, name, offse
     # the ACCAD walk at 2.2 times the capture's 95th percentile of velocity change (M_T: 0.97),
     # the child's on the crouch-to-walk at 2.25 (0.93), the heavy one's on the jumps at 1.9 (0.90)
     _, _, _, generation = experiment(require_clip(sub, name), offset, presets=("heavy", "child", "light-slender"))
-    standard = generation.report["quality"]["standard"]["junction_jump_ratios"]
-    for character, quality in generation.report["quality"].items():
+    standard = generation.report.to_json()["quality"]["standard"]["junction_jump_ratios"]
+    for character, quality in generation.report.to_json()["quality"].items():
         for state, ratio in quality["junction_jump_ratios"].items():
             assert ratio <= max(1.0, standard[state]) + 1e-6, (character, state)
 

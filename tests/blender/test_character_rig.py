@@ -88,30 +88,30 @@ def test_the_capture_goes_onto_the_rig_reaching_g_with_its_feet_planted_and_its_
     run, before, after, assigned = runs[clip, rig]
     assert after == before  # the source action's keys, bit for bit
     assert run.rig.obj.name == (rig if rig != "rigify" else "rig")
-    assert assigned == f"{run.report['source']['action']} on {run.rig.obj.name} | compose | M_T"  # plays on the rig
-    quality, retarget = run.report["quality"]["standard"], run.report["retarget"]
-    assert quality["goal_root_error_cm"] < 1.0 and quality["goal_joint_error_deg"] < 1.0
-    assert quality["junction_jump_ratio"] <= 1.0  # no junction pops more than the capture's 95th percentile
-    own = run.rig.source.dynamics
-    assert quality["foot_skate_cm_per_frame"] <= foot_skate(own.soles, own.planted)
-    ratio = retarget["leg_length_ratio"]
-    assert abs(retarget["stride_ratio"] / ratio - 1.0) < 0.1
-    assert abs(quality["planted_sole_height_cm"]["median"]) < 1.0
+    assert assigned == f"{run.report.source.action} on {run.rig.obj.name} | compose | M_T"  # plays on the rig
+    quality, retarget = run.report.quality["standard"], run.report.retarget
+    assert quality.goal_root_error_cm < 1.0 and quality.goal_joint_error_deg < 1.0
+    assert quality.junction_jump_ratio <= 1.0  # no junction pops more than the capture's 95th percentile
+    own = run.result.capture.dynamics
+    assert quality.foot_skate_cm_per_frame <= foot_skate(own.soles, own.planted)
+    assert abs(retarget.stride_ratio / retarget.leg_length_ratio - 1.0) < 0.1
+    assert retarget.baked_onto_controls == (rig == "rigify")
+    assert abs(quality.planted_sole_height_cm.median) < 1.0
     assert _reused_standing_height(run) < 0.01  # where the capture stands, the rig's soles are on the floor
 
 
 def _reused_standing_height(run) -> float:
     """m: the largest height above or below the floor (as the foot stands at rest) of a foot's lowest
     sole point, over the reused states where the capture has that foot planted."""
-    generation, rig = run.generation, run.rig
+    generation, analysis = run.generation, run.analysis
     ident, composition = generation.identification, generation.composition
     first = composition.reused[0]
     count = ident.s_star_star - ident.s_star + 1
     motion = generation.adapted["standard"]
-    _, frames, position = forward_kinematics(rig.analysis.body, motion)
-    soles = sole_positions(rig.analysis.body, position, frames)[first:first + count]
-    height = soles[..., 2] - generation.contact.floor_height(soles[..., :2]) - rest_clearance(rig.analysis.body)
-    planted = rig.source.dynamics.planted[ident.s_star:ident.s_star_star + 1].any(axis=-1)
+    _, frames, position = forward_kinematics(analysis.body, motion)
+    soles = sole_positions(analysis.body, position, frames)[first:first + count]
+    height = soles[..., 2] - generation.contact.floor_height(soles[..., :2]) - rest_clearance(analysis.body)
+    planted = run.result.capture.dynamics.planted[ident.s_star:ident.s_star_star + 1].any(axis=-1)
     return float(np.abs(height.min(axis=-1)[planted]).max())
 
 
@@ -122,10 +122,10 @@ def test_a_stronger_shorter_character_still_steps_into_g_3_m_ahead(scene):
                                     characters={"standard": load_preset("standard"),
                                                 "strong-muscles": load_preset("strong-muscles")})
     run = pipeline.run_stages(source, source.animation_data.action, request)
-    for name, quality in run.report["quality"].items():
-        assert quality["goal_root_error_cm"] < 1.0, name
-    assert set(run.report["adaptation"]) == {"strong-muscles"}
-    assert run.report["retarget"]["leg_length_ratio"] < 0.7
+    for name, quality in run.report.quality.items():
+        assert quality.goal_root_error_cm < 1.0, name
+    assert set(run.report.adaptation) == {"strong-muscles"}
+    assert run.report.retarget.leg_length_ratio < 0.7
 
 
 def _segment_axes(obj, analysis, names, frames):
@@ -155,19 +155,19 @@ def test_every_mapped_bone_points_where_the_capture_s_bone_points(scene, runs, r
     clips, _ = scene
     source = clips["131_01"]
     run = runs["131_01", rig][0]
-    capture = character_rig(source, run.rig.source)  # the capture on its own armature
-    frames = [1 + 4 * t for t in range(0, run.rig.analysis.motion.state_count, 12)]
-    ours = stage_actions.write_motion(run.rig, run.rig.analysis.motion, "carried", frame_start=1.0)
-    theirs = stage_actions.write_motion(capture, run.rig.source.motion, "captured", frame_start=1.0)
+    capture, captured = character_rig(source), run.result.capture  # the capture on its own armature
+    frames = [1 + 4 * t for t in range(0, run.analysis.motion.state_count, 12)]
+    ours = stage_actions.write_motion(run.rig, run.analysis, run.analysis.motion, "carried", frame_start=1.0)
+    theirs = stage_actions.write_motion(capture, captured, captured.motion, "captured", frame_start=1.0)
     skipped = LEG_CLASSES | {"pelvis"} | ({"lumbar", "thoracic", "neck"} if rig == "rigify" else set())
-    theirs_of = capture.analysis.binding.bone_map.classes()
-    checked = {cls: (bones[0], theirs_of[cls][0]) for cls, bones in run.rig.analysis.binding.bone_map.classes().items()
+    theirs_of = captured.binding.bone_map.classes()
+    checked = {cls: (bones[0], theirs_of[cls][0]) for cls, bones in run.analysis.binding.bone_map.classes().items()
                if cls not in skipped and len(bones) == 1 and len(theirs_of.get(cls, ())) == 1}
     assert {"head", "upperarm_l", "upperarm_r", "forearm_l", "forearm_r", "clavicle_l"} <= set(checked), checked
     pairs = list(checked.values())
-    mine = _segment_axes(run.rig.obj, run.rig.analysis, [a for a, _ in pairs], frames)
-    captured = _segment_axes(source, capture.analysis, [b for _, b in pairs], frames)
-    assert _degrees(mine, captured).max() < 2.0
+    mine = _segment_axes(run.rig.obj, run.analysis, [a for a, _ in pairs], frames)
+    theirs_axes = _segment_axes(source, captured, [b for _, b in pairs], frames)
+    assert _degrees(mine, theirs_axes).max() < 2.0
     for action in (ours, theirs):
         bpy.data.actions.remove(action)
 
@@ -187,7 +187,7 @@ def test_the_capture_s_own_armature_as_the_rig_gives_the_same_results_as_no_rig(
         request = pipeline.StageRequest(goal_offset=(0.0, 2.0, 0.0), target=target,
                                         characters={"standard": load_preset("standard")})
         run = pipeline.run_stages(source, action, request)
-        report = {k: v for k, v in run.report.items() if k not in ("seconds", "actions")}
+        report = {k: v for k, v in run.report.to_json().items() if k not in ("seconds", "actions")}
         reports.append(report)
         keys.append({label: _keys(a, source) for label, a in run.actions.items()})
     assert "retarget" not in reports[0]
