@@ -67,8 +67,11 @@ def run_files(run: FileRun, plan: OutputPlan) -> pipeline.StageRun:
                                     target=target, target_map=run.target.override if run.target else None)
     pipeline.assign(obj, source_action)
     result = pipeline.run_stages(obj, source_action, request)
+    retarget = result.report.retarget
+    if retarget is not None:  # named as the user gave it (a .bvh's rig is named after its clip's stem)
+        retarget = replace(retarget, target=run.target.describe())
     result.report = replace(result.report, source=replace(result.report.source, clip=run.source.name),
-                            seconds=result.report.seconds if run.timings else None)
+                            seconds=result.report.seconds if run.timings else None, retarget=retarget)
     for other in lenders:  # not part of the result
         data, action = other.data, other.animation_data.action
         bpy.data.objects.remove(other)

@@ -93,6 +93,22 @@ def test_batch_reports_the_failed_clip_goes_on_and_exits_1(one_worker):
     assert report["timing"]["clips_per_min"] > 0
 
 
+def test_batch_puts_every_clip_onto_the_character_rig(tmp_path):
+    library = tmp_path / "lib"
+    library.mkdir()
+    shutil.copy(CMU / "131_01_start_walk_stop_metres.bvh", library / "walk.bvh")
+    out = tmp_path / "child"
+    result = run("batch", "--library", library, "--preset", "child", "--target-body", "child", "--out", out,
+                 "--workers", "1", "--goal-offset", "0,2,0")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["settings"]["target"] == "the child body"
+    [row] = report["results"]
+    retarget = row["report"]["retarget"]
+    assert retarget["target"] == "the child body" and retarget["leg_length_ratio"] < 0.85
+    assert abs(retarget["stride_ratio"] / retarget["leg_length_ratio"] - 1.0) < 0.1
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
