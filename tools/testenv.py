@@ -11,12 +11,14 @@ list (with its -r includes) and the interpreter version makes a second
     python3 tools/testenv.py python NAME [FALLBACK ...] # print interpreter path
     python3 tools/testenv.py test [--env NAME ...] [--require-all] [PYTEST ARGS ...]
 
-``test`` ensures the environments, then runs pytest: tests/engine in ``engine``
-(no bpy installed) and the whole tests/ in every blender-* env (test paths
-given among the pytest args replace these defaults).  Extra
-arguments are passed to pytest (put ``--`` before them if they could be mistaken
-for ours).  A missing interpreter skips that env with a printed reason; pytest
-exit 5 ("no tests collected") is reported but is not a failure.
+``test`` ensures the environments, then runs pytest in each, two at a time
+(``--jobs``): tests/engine in ``engine`` (no bpy installed), the whole tests/ in
+the oldest and the newest Blender and tests/blender without its ``ends`` tests
+in the versions between (see ENVS; test paths given among the pytest args
+replace these defaults).  Extra arguments are passed to pytest (put ``--``
+before them if they could be mistaken for ours).  A missing interpreter skips
+that env with a printed reason; pytest exit 5 ("no tests collected") is
+reported but is not a failure.
 
 Interpreters are found, per Python version X.Y, from: $PYTHONXY (e.g.
 PYTHON311=/usr/bin/python3.11), ``pythonX.Y`` on PATH if it really runs (pyenv
@@ -36,6 +38,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import xml.etree.ElementTree as ET
 
@@ -44,15 +47,19 @@ REQ_DIR = os.path.join(REPO, "tools", "requirements")
 VENV_ROOT = os.path.join(REPO, ".venv")
 SCHEMA = "assimilate-testenv-1"  # bump to force every env to be re-synced
 
-# name -> (python version, pytest paths).  Order is the order `test` runs them.
+# name -> (python version, pytest paths).  Order is the order `test` runs them.  The oldest and
+# the newest Blender (legacy and slotted actions, numpy 1 and 2, Python 3.11 and 3.13) run every
+# test; the versions between run the Blender tests without the `ends` ones (MIDDLE, see
+# tests/conftest.py): Blender's API changes between versions, the engine does not.
 ENVS: dict[str, tuple[str, list[str]]] = {
     "engine": ("3.11", ["tests/engine"]),
     "blender-4.2": ("3.11", ["tests"]),
-    "blender-4.5": ("3.11", ["tests"]),
-    "blender-5.0": ("3.11", ["tests"]),
-    "blender-5.1": ("3.13", ["tests"]),
+    "blender-4.5": ("3.11", ["tests/blender"]),
+    "blender-5.0": ("3.11", ["tests/blender"]),
+    "blender-5.1": ("3.13", ["tests/blender"]),
     "blender-5.2": ("3.13", ["tests"]),
 }
+MIDDLE = {"blender-4.5", "blender-5.0", "blender-5.1"}
 # Modules whose import is checked (and versions printed) after installing.
 CHECK_IMPORTS = ["numpy", "scipy", "pytest"]
 
@@ -352,6 +359,57 @@ def _junit_counts(path: str) -> dict[str, int] | None:
     return c
 
 
+def _run_env(n: str, python: str, explicit: list[str], pytest_args: list[str],
+             buffered: bool) -> tuple[tuple[str, str], dict[str, int]]:
+    """Run pytest in env `n`; return (status, counts).  Buffered output is printed when it ends."""
+    ver, paths = ENVS[n]
+    if explicit:  # the caller named test paths: run those instead of the env's default ones
+        paths = []
+    paths = [p for p in paths if os.path.exists(os.path.join(REPO, p))]
+    bar = "=" * 78
+    header = (f"\n{bar}\n== [{n}] Python {ver} | pytest {' '.join(paths) or '(no test dir)'}"
+              f"{' | no bpy' if not n.startswith('blender-') else ''}\n== {python}\n{bar}")
+    if not paths and not explicit:
+        print(f"{header}\n[{n}] no test directory yet: {', '.join(ENVS[n][1])}", flush=True)
+        return ("NO TESTS", f"none of {', '.join(ENVS[n][1])} exist"), {}
+    with tempfile.TemporaryDirectory(prefix="assimilate-pytest-") as tmp:
+        junit = os.path.join(tmp, "junit.xml")
+        cmd = [python, "-m", "pytest", "-p", "no:cacheprovider", "-rfEs",
+               f"--junitxml={junit}", *paths, *pytest_args]
+        env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "ASSIMILATE_TESTENV": n,
+               "ASSIMILATE_MATRIX_PART": "middle" if n in MIDDLE and not explicit else "whole"}
+        if buffered:  # two envs share the cores: no BLAS thread pools fighting over them
+            env.update({"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+        t1 = time.monotonic()
+        if buffered:
+            with open(os.path.join(tmp, "out.log"), "w+", encoding="utf-8", errors="replace") as out:
+                rc = subprocess.run(cmd, cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT).returncode
+                out.seek(0)
+                with _PRINT_LOCK:
+                    print(header, flush=True)
+                    shutil.copyfileobj(out, sys.stdout)
+                    sys.stdout.flush()
+        else:
+            print(header, flush=True)
+            rc = subprocess.run(cmd, cwd=REPO, env=env).returncode
+        dt = time.monotonic() - t1
+        c = _junit_counts(junit)
+    counts: dict[str, int] = {}
+    text = ""
+    if c:
+        failed = c["failures"] + c["errors"]
+        counts = {"passed": c["tests"] - failed - c["skipped"], "failed": failed, "skipped": c["skipped"]}
+        text = f"{counts['passed']} passed, {failed} failed, {c['skipped']} skipped"
+    if rc == 0:
+        return ("PASSED", f"{text} in {dt:.1f}s"), counts
+    if rc == 5:
+        return ("NO TESTS", f"pytest exit 5: no tests collected (not counted as a failure), {dt:.1f}s"), counts
+    return ("FAILED", f"pytest exit {rc}: {text} in {dt:.1f}s"), counts
+
+
+_PRINT_LOCK = threading.Lock()
+
+
 def cmd_test(args, pytest_args: list[str]) -> int:
     names = args.env or list(ENVS)
     for n in names:
@@ -393,47 +451,22 @@ def cmd_test(args, pytest_args: list[str]) -> int:
                     print("\n".join("      | " + line for line in tail), flush=True)
     print(f"==> environments prepared in {time.monotonic() - t0:.1f}s", flush=True)
 
-    # 2. run pytest in each
+    # 2. run pytest in each, `jobs` envs at a time: each pytest is one process on one core
     explicit = [a for a in pytest_args
                 if not a.startswith("-") and os.path.exists(os.path.join(REPO, a.split("::")[0]))]
     totals = {"passed": 0, "failed": 0, "skipped": 0}
-    for n in names:
-        if n not in ready:
-            continue
-        ver, paths = ENVS[n]
-        if explicit:  # the caller named test paths: run those instead of the env's default ones
-            paths = []
-        paths = [p for p in paths if os.path.exists(os.path.join(REPO, p))]
-        bar = "=" * 78
-        print(f"\n{bar}\n== [{n}] Python {ver} | pytest {' '.join(paths) or '(no test dir)'}"
-              f"{' | no bpy' if not n.startswith('blender-') else ''}\n== {ready[n]}\n{bar}", flush=True)
-        if not paths and not explicit:
-            status[n] = ("NO TESTS", f"none of {', '.join(ENVS[n][1])} exist")
-            print(f"[{n}] no test directory yet: {', '.join(ENVS[n][1])}", flush=True)
-            continue
-        with tempfile.TemporaryDirectory(prefix="assimilate-pytest-") as tmp:
-            junit = os.path.join(tmp, "junit.xml")
-            cmd = [ready[n], "-m", "pytest", "-p", "no:cacheprovider", "-rfEs",
-                   f"--junitxml={junit}", *paths, *pytest_args]
-            env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "ASSIMILATE_TESTENV": n}
-            t1 = time.monotonic()
-            rc = subprocess.run(cmd, cwd=REPO, env=env).returncode
-            dt = time.monotonic() - t1
-            c = _junit_counts(junit)
-        counts = ""
-        if c:
-            failed = c["failures"] + c["errors"]
-            passed = c["tests"] - failed - c["skipped"]
-            totals["passed"] += passed
-            totals["failed"] += failed
-            totals["skipped"] += c["skipped"]
-            counts = f"{passed} passed, {failed} failed, {c['skipped']} skipped"
-        if rc == 0:
-            status[n] = ("PASSED", f"{counts} in {dt:.1f}s")
-        elif rc == 5:
-            status[n] = ("NO TESTS", f"pytest exit 5: no tests collected (not counted as a failure), {dt:.1f}s")
-        else:
-            status[n] = ("FAILED", f"pytest exit {rc}: {counts} in {dt:.1f}s")
+    runnable = [n for n in names if n in ready]
+    jobs = max(1, min(args.jobs, len(runnable) or 1))
+    if jobs > 1:
+        print(f"==> running {len(runnable)} environments, {jobs} at a time (each one's output follows when it ends)",
+              flush=True)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+        futs = {pool.submit(_run_env, n, ready[n], explicit, pytest_args, jobs > 1): n for n in runnable}
+        for fut in concurrent.futures.as_completed(futs):
+            n = futs[fut]
+            status[n], counts = fut.result()
+            for k in totals:
+                totals[k] += counts.get(k, 0)
 
     # 3. summary
     print(f"\n{'=' * 78}\n== summary ({time.monotonic() - t_all:.1f}s)", flush=True)
@@ -461,6 +494,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("test", help="ensure envs and run pytest in each; extra args go to pytest")
     p.add_argument("--env", action="append", help="only this env (repeatable)")
     p.add_argument("--require-all", action="store_true", help="a skipped env (missing interpreter) is a failure")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="environments tested at once (default: 2, or 1 on a one-core machine)")
     if "--" in argv:
         i = argv.index("--")
         argv, extra = argv[:i], argv[i + 1:]

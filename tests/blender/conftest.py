@@ -37,3 +37,34 @@ def require_clip(sub: str, name: str) -> Path:
 def mocap_clip():
     """``mocap_clip(sub, name) -> Path`` (see ``require_clip``): a test skips when it is absent."""
     return require_clip
+
+
+@pytest.fixture(scope="session")
+def rigify_blend(tmp_path_factory):
+    """A .blend holding Blender's human metarig ("metarig") and the rig Rigify generates from it
+    ("rig"), made once per session (generating takes about 5-13 s)."""
+    import addon_utils
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon_utils.enable("rigify", default_set=True)
+    try:
+        bpy.ops.object.armature_human_metarig_add()
+        bpy.ops.pose.rigify_generate()
+        path = tmp_path_factory.mktemp("rigify") / "rigify.blend"
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    finally:
+        addon_utils.disable("rigify", default_set=True)
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+    return path
+
+
+def append_rigify_rigs(path) -> tuple:
+    """(metarig, generated rig) appended from ``rigify_blend`` into the current scene."""
+    import bpy
+
+    with bpy.data.libraries.load(str(path), link=False) as (data_from, data_to):
+        data_to.objects = ["metarig", "rig"]
+    for obj in data_to.objects:
+        bpy.context.scene.collection.objects.link(obj)
+    return tuple(data_to.objects)

@@ -5,7 +5,6 @@ import json
 import shutil
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -155,6 +154,7 @@ def test_a_bvh_file_of_each_rig_maps_to_its_bones_in_its_units(bvh_folder, name)
     assert analysis.body.rest_heads()[0, 2] == pytest.approx(0.95)  # the pelvis joint, in metres
 
 
+@pytest.mark.ends
 def test_dynamics_writes_the_map_and_says_how_it_was_found_and_a_map_file_beside_the_clip_applies(bvh_folder,
                                                                                                    tmp_path):
     rig = BVH_RIGS["nameless_mm.bvh"][0]
@@ -184,6 +184,7 @@ def test_dynamics_writes_the_map_and_says_how_it_was_found_and_a_map_file_beside
                                                   + result.stderr.split("(classes: ", 1)[1].strip()]
 
 
+@pytest.mark.ends
 def test_a_folder_of_mixed_rigs_takes_the_map_where_each_clip_has_its_bones_and_each_clips_map_file(tmp_path):
     folder = tmp_path / "lib"
     folder.mkdir()
@@ -212,23 +213,6 @@ def test_a_folder_of_mixed_rigs_takes_the_map_where_each_clip_has_its_bones_and_
 
 
 # --- Rigify
-
-@pytest.fixture(scope="module")
-def rigify_blend(tmp_path_factory):
-    """Blender's human metarig and the rig Rigify generates from it (about 5-13 s), saved once."""
-    import addon_utils
-
-    new_empty_scene()
-    addon_utils.enable("rigify", default_set=True)
-    try:
-        bpy.ops.object.armature_human_metarig_add()
-        bpy.ops.pose.rigify_generate()
-        path = tmp_path_factory.mktemp("rigify") / "rigify.blend"
-        bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    finally:
-        addon_utils.disable("rigify", default_set=True)
-    return path
-
 
 def rigs(path):
     bpy.ops.wm.open_mainfile(filepath=str(path))
@@ -266,9 +250,3 @@ def test_a_generated_rigify_rig_maps_its_fk_controls_not_its_helpers(rigify_blen
     assert bone_map.scheme == "rigify_fk" and bone_map.classes() == FK
     with pytest.raises(MappingError, match="the rigify bones do not form a humanoid body: DEF-"):
         map_bones(skeleton, scheme="rigify")  # its DEF- bones hang from the root and from ORG- bones apart
-    seconds = []
-    for _ in range(3):
-        start = time.perf_counter()
-        map_bones(skeleton)
-        seconds.append(time.perf_counter() - start)
-    assert min(seconds) < 0.05

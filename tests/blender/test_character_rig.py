@@ -9,7 +9,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from character_rigs import humanoid, rolled  # noqa: E402
-from conftest import REPO, require_clip  # noqa: E402
+from conftest import REPO, append_rigify_rigs, require_clip  # noqa: E402
 
 from assimilate.blender import addon, pipeline  # noqa: E402
 from assimilate.blender.armature_data import action_fcurves, object_slot  # noqa: E402
@@ -35,7 +35,7 @@ def _keys(action, obj):
     return out
 
 
-def _make_rigs() -> dict:
+def _make_rigs(rigify_blend) -> dict:
     rigs = {}
     for name, scheme, legs, arms in (("mixamo", "mixamo", 1.0, 0.0), ("unreal", "unreal", 1.0, 0.0),
                                      ("a_pose_rolled", "mixamo", 1.0, 45.0), ("legs_short", "unreal", 0.8, 0.0),
@@ -43,15 +43,12 @@ def _make_rigs() -> dict:
         bones = humanoid(scheme, leg_scale=legs, arm_down_deg=arms)
         rigs[name] = new_armature(name, bones, rolls=rolled(bones) if name == "a_pose_rolled" else None)
     rigs["child"] = new_armature("child", humanoid("mixamo", leg_scale=0.62 / 0.68, height_scale=0.68))
-    bpy.ops.object.armature_human_metarig_add()
-    rigs["metarig"] = bpy.context.active_object
-    bpy.ops.pose.rigify_generate()  # about 4-10 s: once for the module
-    rigs["rigify"] = next(o for o in bpy.data.objects if o.type == "ARMATURE" and o.name == "rig")
+    rigs["metarig"], rigs["rigify"] = append_rigify_rigs(rigify_blend)
     return rigs
 
 
 @pytest.fixture(scope="module")
-def scene(mocap_clip=None):
+def scene(rigify_blend):
     """A fresh file: the bundled walk and the CMU 12_01 walk imported, and the rigs."""
     import addon_utils
 
@@ -60,30 +57,38 @@ def scene(mocap_clip=None):
     addon.register()
     clips = {"131_01": import_clip(require_clip("cmu", WALK.name)),
              "12_01": import_clip(require_clip("cmu", "12_01_walk.bvh"))}
-    rigs = _make_rigs()
+    rigs = _make_rigs(rigify_blend)
     yield clips, rigs
     addon.unregister()
 
 
+class _Runs(dict):
+    """Each capture onto each rig, 2 m ahead, for the standard character, run when first asked for:
+    ``{(clip, rig): (run, source keys before, after, the rig's action after the run)}``."""
+
+    def __init__(self, clips, rigs):
+        super().__init__()
+        self.clips, self.rigs = clips, rigs
+
+    def __missing__(self, key):
+        clip, rig = key
+        source = self.clips[clip]
+        action = source.animation_data.action
+        before = _keys(action, source)
+        request = pipeline.StageRequest(goal_offset=(0.0, 2.0, 0.0), target=self.rigs[rig],
+                                        characters={"standard": load_preset("standard")})
+        run = pipeline.run_stages(source, action, request)
+        self[key] = run, before, _keys(action, source), run.rig.obj.animation_data.action.name
+        return self[key]
+
+
 @pytest.fixture(scope="module")
 def runs(scene):
-    """Each capture onto each rig, 2 m ahead, for the standard character: ``{(clip, rig): (run, source keys
-    before, after, the rig's action after the run)}``."""
-    clips, rigs = scene
-    out = {}
-    for clip, source in clips.items():
-        action = source.animation_data.action
-        for rig in RIGS:
-            before = _keys(action, source)
-            request = pipeline.StageRequest(goal_offset=(0.0, 2.0, 0.0), target=rigs[rig],
-                                            characters={"standard": load_preset("standard")})
-            run = pipeline.run_stages(source, action, request)
-            out[clip, rig] = run, before, _keys(action, source), run.rig.obj.animation_data.action.name
-    return out
+    return _Runs(*scene)
 
 
 @pytest.mark.parametrize("rig", RIGS)
-@pytest.mark.parametrize("clip", ("131_01", "12_01"))
+@pytest.mark.parametrize("clip", ("131_01", pytest.param("12_01", marks=pytest.mark.ends)))
 def test_the_capture_goes_onto_the_rig_reaching_g_with_its_feet_planted_and_its_stride_scaled(runs, clip, rig):
     run, before, after, assigned = runs[clip, rig]
     assert after == before  # the source action's keys, bit for bit

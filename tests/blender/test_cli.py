@@ -191,6 +191,7 @@ BAD_INPUT = {
 }
 
 
+@pytest.mark.ends
 @pytest.mark.parametrize("case", sorted(BAD_INPUT))
 def test_bad_input_gets_one_line_exit_2_and_writes_nothing(tmp_path, case):
     make, words = BAD_INPUT[case]
@@ -205,6 +206,7 @@ def test_bad_input_gets_one_line_exit_2_and_writes_nothing(tmp_path, case):
     assert os.listdir(out.parent) == []
 
 
+@pytest.mark.ends
 @pytest.mark.parametrize("args,words", [
     (["--preset", "no-such-preset"], "unknown preset 'no-such-preset'"),
     (["--rate", "-5"], "--rate must be a positive number"),
@@ -221,6 +223,7 @@ def test_bad_options_get_one_line_exit_2(tmp_path, args, words):
     assert not out.exists()
 
 
+@pytest.mark.ends
 def test_a_clip_with_a_byte_order_mark_is_read_as_the_same_clip(tmp_path, walk_dynamics):
     marked = tmp_path / WALK.name
     marked.write_bytes(b"\xef\xbb\xbf" + WALK.read_bytes())
@@ -230,6 +233,7 @@ def test_a_clip_with_a_byte_order_mark_is_read_as_the_same_clip(tmp_path, walk_d
                                   np.load(walk_dynamics[0])["joint_force"])
 
 
+@pytest.mark.ends
 def test_a_clip_too_long_is_refused_fast_and_frames_a_to_b_read_a_part(tmp_path):
     long = _walk_with_frames(tmp_path, "long.bvh", 995, lambda rows: (rows * 81)[:80010])  # 20,003 states
     out = tmp_path / "out" / "long.npz"
@@ -246,6 +250,7 @@ def test_a_clip_too_long_is_refused_fast_and_frames_a_to_b_read_a_part(tmp_path)
         assert bad.returncode == 2 and words in bad.stderr and "Traceback" not in bad.stderr, frames
 
 
+@pytest.mark.ends
 def test_an_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path):
     source = tmp_path / "walk.bvh"
     source.write_bytes(WALK.read_bytes())
@@ -262,6 +267,7 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hard.bvh", "walk.bvh", "walk.npz"]
 
 
+@pytest.mark.ends
 def test_a_run_that_cannot_write_one_output_writes_none_and_makes_no_folder(tmp_path):
     (tmp_path / "x.json").write_text("earlier report")
     (tmp_path / "y.bvh").write_text("earlier motion")
@@ -275,6 +281,7 @@ def test_a_run_that_cannot_write_one_output_writes_none_and_makes_no_folder(tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.blend", "x.json", "y.bvh"]  # no "new" folder
 
 
+@pytest.mark.ends
 @pytest.mark.parametrize("document, words", [
     ('{"name": "big", "mass_kg": 1e308}', "mass_kg must be a number from 1 to 1000, got 1e+308"),
     ('{"name": "big", "parts": {"head": {"C_m": 1e308}}}', "head.C_m must be a number from 0.01 to 100"),
@@ -291,6 +298,7 @@ def test_a_preset_out_of_bounds_is_refused_in_one_short_line(tmp_path, document,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.json"]
 
 
+@pytest.mark.ends
 def test_a_broken_preset_file_is_refused(tmp_path):
     preset = tmp_path / "broken.json"
     preset.write_text("{ 'name': 'x', __import__('os').system('echo hacked') }")

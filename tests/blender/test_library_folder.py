@@ -10,6 +10,8 @@ import pytest
 
 pytest.importorskip("bpy")
 
+pytestmark = pytest.mark.ends  # the library's ranking through the command line: see tests/conftest.py
+
 from assimilate.engine.files import load_arrays  # noqa: E402
 from conftest import REPO  # noqa: E402
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
+pytestmark = pytest.mark.ends  # the engine's stages on real clips: see tests/conftest.py
 
 from conftest import REPO, require_clip  # noqa: E402
 
