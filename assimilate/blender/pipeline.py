@@ -126,7 +126,8 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
         target=rig.rig, stop_after=stop_after)
     result = engine_run.run_clip(engine_request, progress)
     actions = write_results(rig, result, source_action, [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]])
-    report = replace(result.report, actions={label: action.name for label, action in actions.items()})
+    report = replace(result.report, actions={label: action.name for label, action in actions.items()},
+                     markers=written_markers() if result.generation.composition is not None else None)
     if report.retarget is not None:
         report = replace(report, retarget=replace(report.retarget, baked_onto_controls=rig.baked))
     return StageRun(result, actions, report, rig)
@@ -177,6 +178,11 @@ def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action
     if source_action.library is None:  # a linked one (a library override's) is kept by its library
         source_action.use_fake_user = True
     return actions
+
+
+def written_markers() -> dict:
+    """``{marker: scene frame}`` of the markers :func:`write_results` places (I, S*, S**, G)."""
+    return {m.name: m.frame for m in bpy.context.scene.timeline_markers if m.name in ("I", "S*", "S**", "G")}
 
 
 def assign(obj, action) -> None:

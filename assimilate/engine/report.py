@@ -140,6 +140,17 @@ class Quality(Record):
 
 
 @dataclass(frozen=True)
+class CaptureQuality(Record):
+    """The capture's own foot skate, penetration and residual force over the states a run reuses
+    (M_R), on the body the stages ran on: what each result's :class:`Quality` is compared with."""
+
+    foot_skate_cm_per_frame: float
+    penetration_cm: float
+    residual_force_peak_N: float
+    residual_force_rms_N: float
+
+
+@dataclass(frozen=True)
 class Adaptation(Record):
     """What adapt chose for a character: the objective before and after, each part's amplitude
     (1 = as M_T moves it) and the root's bob and surge, between the ramps."""
@@ -196,7 +207,9 @@ class Report(Record):
     characters: dict | None = None  # character -> preset document
     actions: dict | None = None  # label -> Action name (Blender)
     retarget: Retargeting | None = None
+    capture: CaptureQuality | None = None  # the capture's own figures over M_R
+    markers: dict | None = None  # timeline marker -> scene frame (Blender)
     NESTED = {"placement": Placement, "identify": Identified, "lengths": Lengths, "seconds": Seconds,
               "search": Search, "costs": Costs, "quality": (dict, Quality), "adaptation": (dict, Adaptation),
-              "source": Source, "retarget": Retargeting}
+              "source": Source, "retarget": Retargeting, "capture": CaptureQuality}
     TUPLES = ("notes",)

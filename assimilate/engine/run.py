@@ -20,6 +20,7 @@ from .placement import GOAL_REACH, goal_from_offset, rest_state
 from .report import Report, Retargeting, Source
 from .skeleton import Skeleton, SkeletonAnimation
 from .stages.experiment import STAGES, Generation, generate
+from .stages.quality import contact_figures
 from .stages.retarget import Retarget, carry, goal_reach, mean_stride, retarget_clip
 from .stages.states import take
 
@@ -163,7 +164,9 @@ def run_clip(request: RunRequest, progress=None) -> RunResult:
                      mapping=capture.binding.bone_map.to_json(),
                      characters={name: preset.to_json() for name, preset in request.characters.items()},
                      retarget=None if retarget is None else retargeting(request.target.name, analysis, capture,
-                                                                        retarget, generation))
+                                                                        retarget, generation),
+                     capture=contact_figures(analysis.dynamics, slice(generation.identification.s_star,
+                                                                      generation.identification.s_star_star + 1)))
     return RunResult(capture, analysis, retarget, start, goal, generation, bodies, report)
 
 

@@ -61,3 +61,15 @@ def test_a_start_from_the_rest_pose_stands_on_the_floor_where_the_source_starts(
 def test_an_unknown_stage_is_refused_before_anything_runs():
     with pytest.raises(ValueError, match="unknown stage 'dance'"):
         run_clip(RunRequest(_swaying_clip(), stop_after="dance"))
+
+
+def test_the_capture_s_own_figures_are_those_of_its_reused_states(identified):
+    # the figure stands in its rest pose and the hips carry it sideways, feet and all: every planted
+    # sole point slides as the root does, so the capture's own foot skate is the root's mean step
+    report, motion = identified.report, identified.analysis.motion
+    reused = slice(report.identify.s_star_state, report.identify.s_star_star_state + 1)
+    assert identified.analysis.dynamics.planted[reused].all()
+    step = np.linalg.norm(np.diff(motion.root_position[reused, :2], axis=0), axis=-1)
+    assert step.mean() > 1e-3  # m a state: a slide the figure could miss
+    assert report.capture.foot_skate_cm_per_frame == pytest.approx(100 * step.mean(), rel=1e-6)
+    assert report.capture.residual_force_peak_N >= report.capture.residual_force_rms_N >= 0

@@ -19,7 +19,7 @@ from ..contact import ContactModel
 from ..dynamics import Dynamics
 from ..motion import Motion
 from ..parts import PART_NAMES
-from ..report import Quality, SoleHeight
+from ..report import CaptureQuality, Quality, SoleHeight
 from ..rotations import quat_conjugate, quat_mean, quat_multiply, quat_to_rotvec
 from .transitions import velocity_jumps
 
@@ -43,22 +43,27 @@ def quality(body: Body, dyn: Dynamics, motion: Motion, goal: Motion, junctions, 
     jumps = velocity_jumps(dyn)[inner]
     scale = max(source_jump_p95, 1e-12)
     at_junctions = {int(j): float(jumps[j]) / scale for j in junctions}
-    soles = dyn.soles[inner]
-    planted = dyn.planted[inner]
-    model = dyn.contact_model
-    depth = model.depth(soles)
-    residual = np.linalg.norm(dyn.residual_force[inner], axis=-1)
+    contact = contact_figures(dyn, inner)
     return Quality(
         goal_root_error_cm=float(100 * root_error),
         goal_joint_error_deg=float(joint_error),
         junction_jump_ratio=max(at_junctions.values()),
         junction_jump_ratios={str(j): ratio for j, ratio in at_junctions.items()},  # state of M_T -> ratio
-        foot_skate_cm_per_frame=foot_skate(soles, planted),
-        penetration_cm=float(100 * max(depth.max(), 0.0)),
-        planted_sole_height_cm=planted_sole_height(model, soles, planted, motion.dt),
-        residual_force_peak_N=float(residual.max()),
-        residual_force_rms_N=float(np.sqrt(np.mean(residual ** 2))),
+        planted_sole_height_cm=planted_sole_height(dyn.contact_model, dyn.soles[inner], dyn.planted[inner], motion.dt),
+        **contact.to_json(),
     )
+
+
+def contact_figures(dyn: Dynamics, states: slice) -> CaptureQuality:
+    """Foot skate, penetration and residual force of the states ``states`` of ``dyn``: a result's, or
+    (:func:`engine.run.run_clip`) the capture's own over the states it reuses, M_R, which the
+    report sets beside each result's."""
+    soles, planted = dyn.soles[states], dyn.planted[states]
+    residual = np.linalg.norm(dyn.residual_force[states], axis=-1)
+    return CaptureQuality(foot_skate_cm_per_frame=foot_skate(soles, planted),
+                          penetration_cm=float(100 * max(dyn.contact_model.depth(soles).max(), 0.0)),
+                          residual_force_peak_N=float(residual.max()),
+                          residual_force_rms_N=float(np.sqrt(np.mean(residual ** 2))))
 
 
 def foot_skate(soles: np.ndarray, planted: np.ndarray) -> float:
