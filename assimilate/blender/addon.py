@@ -11,9 +11,9 @@ import atexit
 import bpy
 
 from ..engine import workers
-from . import cli_command, library_ops, operators, panel, properties
+from . import adapt_list, cli_command, library_ops, operators, panel, properties
 
-CLASSES = properties.CLASSES + operators.CLASSES + panel.CLASSES
+CLASSES = properties.CLASSES + operators.CLASSES + adapt_list.CLASSES + panel.CLASSES
 
 
 def _import_menu(self, context):

@@ -20,7 +20,7 @@ from ..engine.messages import one_line
 from ..engine.parts import PresetError, proportions_note
 from ..engine.report_text import operator_summary
 from ..engine.stages.experiment import STAGES
-from . import pipeline, properties, targets, user_presets
+from . import adapt_list, pipeline, properties, targets, user_presets
 from .rigs import BODY_PRESET
 
 
@@ -87,7 +87,7 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
     else:
         panel = standard
     characters = {panel.name: panel}
-    for name in [n.strip() for n in settings.also_adapt.split(",") if n.strip()]:
+    for name in adapt_list.chosen(settings):
         if name not in characters:
             characters[name] = user_presets.load(name)
     if settings.start_mode == "POSE":
@@ -102,7 +102,8 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
-                                 standard=standard, target=settings.target)
+                                 options=properties.analysis_options(settings), standard=standard,
+                                 target=settings.target)
 
 
 def _snapshot(obj, scene) -> dict:

@@ -1,10 +1,26 @@
-"""The 3D Viewport sidebar panel (tab "Assimilate"): source, start, goal, character, stages, last run."""
+"""The 3D Viewport sidebar panel (tab "Assimilate").
+
+Generate is the first, large button; then Import BVH, the motion (source, character rig, start,
+goal) and the character (preset, mass, parts, "Also Adapt To"). Sub-panels below: the last run's
+results, the four stages one by one
+("Stages", closed) and the search and analysis settings ("Advanced", closed). Each part is drawn
+by a function of its own, so that other controls go in their own places (the ``draw_*`` slots).
+"""
 from __future__ import annotations
 
 import bpy
 
 from ..engine.report_text import panel_lines
-from . import library_ops, properties, user_presets
+from ..engine.stages.experiment import STAGES
+from . import adapt_list, library_ops, properties, user_presets
+
+STAGE_SYMBOLS = {"identify": "S*, S**, M_R", "complement": "M_C0, M_C1", "compose": "M_T, g", "adapt": "C_m, C_b"}
+
+
+def armature_settings(context):
+    """``Object.assimilate`` of the active object when it is an armature, else None."""
+    obj = context.active_object
+    return obj.assimilate if obj is not None and obj.type == "ARMATURE" else None
 
 
 class ASSIMILATE_UL_parts(bpy.types.UIList):
@@ -18,6 +34,85 @@ class ASSIMILATE_UL_parts(bpy.types.UIList):
         row.prop(item, "C_b", text="")
 
 
+# --- slots for the controls of the other parts of issue 24 (each drawn where it belongs) -----------
+
+def draw_progress(layout, context) -> None:
+    """Generate's progress and Cancel, under Generate (issue 24 item 2)."""
+
+
+def draw_goal_object(layout, settings) -> None:
+    """The goal as an Empty of the scene, in the motion box (issue 24 item 8)."""
+
+
+def draw_live(layout, settings) -> None:
+    """The Live toggle, by the character's sliders (issue 24 item 8)."""
+
+
+def draw_result_options(layout, settings) -> None:
+    """How results are written and compared, at the top of Results (issue 24 items 3 and 7: Key every
+    frame, Keep earlier results, push to the NLA, Compare characters)."""
+    if hasattr(settings, "key_every_frame"):
+        layout.prop(settings, "key_every_frame")
+
+
+# --- the main panel --------------------------------------------------------------------------------
+
+def draw_generate(layout) -> None:
+    row = layout.row()
+    row.scale_y = 1.6
+    row.operator("assimilate.generate", icon="PLAY")
+
+
+def draw_motion(layout, context, settings) -> None:
+    layout.label(text="Motion", icon="ACTION")
+    layout.prop(settings, "source_action")
+    layout.operator("assimilate.find_source", text="Find a Source in This File", icon="VIEWZOOM")
+    library_ops.draw_candidates(layout, context)
+    layout.prop(settings, "target")
+    layout.prop(settings, "start_mode", expand=True)
+    if settings.start_mode == "ACTION":
+        col = layout.column(align=True)
+        col.prop(settings, "start_action", text="Start Action")
+        col.prop(settings, "start_frame")
+    layout.prop(settings, "goal_mode", expand=True)
+    if settings.goal_mode == "ACTION":
+        col = layout.column(align=True)
+        col.prop(settings, "goal_action", text="Goal Action")
+        col.prop(settings, "goal_frame")
+    layout.prop(settings, "goal_offset", text="Offset (side, fwd, up)")
+    draw_goal_object(layout, settings)
+
+
+def draw_presets(layout, settings) -> None:
+    """The preset menu and its buttons, each with its words."""
+    layout.prop(settings, "preset", text="Preset")
+    row = layout.row(align=True)
+    row.operator("assimilate.preset_load", text="Load", icon="CHECKMARK")
+    row.operator("assimilate.preset_save", text="Save As", icon="FILE_TICK")
+    delete = row.row(align=True)
+    delete.enabled = settings.preset in user_presets.user() and settings.preset not in user_presets.shipped()
+    delete.operator("assimilate.preset_delete", text="Delete", icon="TRASH")
+
+
+def draw_character(layout, settings) -> None:
+    layout.label(text=f"Character: {settings.character_name}", icon="ARMATURE_DATA")
+    draw_presets(layout, settings)
+    col = layout.column(align=True)
+    col.prop(settings, "mass")
+    col.prop(settings, "height")
+    draw_live(layout, settings)
+    if len(settings.parts):
+        layout.prop(settings, "mirror_sides")
+        head = layout.row()
+        for text in ("Part", "Mass", "C_m", "C_b"):
+            head.label(text=text)
+        layout.template_list("ASSIMILATE_UL_parts", "", settings, "parts", settings, "active_part", rows=4)
+    else:
+        layout.label(text="Standard character (load a preset to edit parts)")
+    layout.label(text="Also Adapt To")
+    adapt_list.draw_checklist(layout, settings)
+
+
 class VIEW3D_PT_assimilate(bpy.types.Panel):
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
@@ -26,67 +121,84 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        obj = context.active_object
+        draw_generate(layout)
+        draw_progress(layout, context)
         layout.operator("assimilate.import_bvh", icon="IMPORT")
-        if obj is None or obj.type != "ARMATURE":
-            layout.label(text="Select an armature", icon="INFO")
+        settings = armature_settings(context)
+        if settings is None:
+            layout.label(text="Select an armature, or import a BVH clip", icon="INFO")
             return
-        s = obj.assimilate
+        draw_motion(layout.box(), context, settings)
+        draw_character(layout.box(), settings)
 
-        box = layout.box()
-        box.label(text="Motion", icon="ACTION")
-        box.prop(s, "source_action")
-        box.prop(s, "target")
-        box.prop(s, "start_mode", expand=True)
-        if s.start_mode == "ACTION":
-            col = box.column(align=True)
-            col.prop(s, "start_action", text="Start Action")
-            col.prop(s, "start_frame")
-        box.prop(s, "goal_mode", expand=True)
-        if s.goal_mode == "ACTION":
-            col = box.column(align=True)
-            col.prop(s, "goal_action", text="Goal Action")
-            col.prop(s, "goal_frame")
-        box.prop(s, "goal_offset", text="Offset (side, fwd, up)")
 
-        box = layout.box()
-        box.label(text=f"Character: {s.character_name}", icon="ARMATURE_DATA")
-        row = box.row(align=True)
-        row.prop(s, "preset", text="")
-        row.operator("assimilate.preset_load", text="", icon="IMPORT")
-        row.operator("assimilate.preset_save", text="", icon="ADD")
-        delete = row.row(align=True)
-        delete.enabled = s.preset in user_presets.user() and s.preset not in user_presets.shipped()
-        delete.operator("assimilate.preset_delete", text="", icon="REMOVE")
-        col = box.column(align=True)
-        col.prop(s, "mass")
-        col.prop(s, "height")
-        if len(s.parts):
-            box.prop(s, "mirror_sides")
-            head = box.row()
-            for text in ("Part", "Mass", "C_m", "C_b"):
-                head.label(text=text)
-            box.template_list("ASSIMILATE_UL_parts", "", s, "parts", s, "active_part", rows=4)
-        else:
-            box.label(text="Standard character (load a preset to edit parts)")
-        box.prop(s, "also_adapt")
+class _SubPanel:
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Assimilate"
+    bl_parent_id = "VIEW3D_PT_assimilate"
 
-        col = layout.column(align=True)
-        row = col.row(align=True)
-        for stage in ("identify", "complement", "compose", "adapt"):
+    @classmethod
+    def poll(cls, context):
+        return armature_settings(context) is not None
+
+
+class VIEW3D_PT_assimilate_results(_SubPanel, bpy.types.Panel):
+    """How results are written, and what the last run found, in plain words."""
+    bl_label = "Results"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = armature_settings(context)
+        draw_result_options(layout, settings)
+        draw_last_run(layout, settings)
+
+
+def draw_last_run(layout, settings) -> None:
+    document, report = properties.last_run(settings)
+    if report is None:
+        layout.label(text="No run yet: press Generate")
+        return
+    box = layout.box()
+    box.label(text=f"Last run: {document['stage']} for {document['character']} "
+                   f"({document['seconds_total']:.1f} s)", icon="INFO")
+    for line in panel_lines(report):
+        row = box.row()
+        row.label(text=line.text, icon=line.icon)
+        if line.symbols:  # the paper's symbols in small print after the words
+            small = row.row()
+            small.alignment = "RIGHT"
+            small.active = False
+            small.label(text=line.symbols)
+
+
+class VIEW3D_PT_assimilate_stages(_SubPanel, bpy.types.Panel):
+    """The four stages one at a time, each writing its own Actions (Generate runs all four)."""
+    bl_label = "Stages"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        col = self.layout.column(align=True)
+        for stage in STAGES:
+            row = col.row(align=True)
             row.operator(f"assimilate.{stage}")
-        col.operator("assimilate.generate", icon="PLAY")
-
-        box = layout.box()
-        box.operator("assimilate.find_source", icon="VIEWZOOM")
-        library_ops.draw_candidates(box, context)
-
-        document, report = properties.last_run(s)
-        if report is not None:
-            box = layout.box()
-            box.label(text=f"Last run: {document['stage']} ({document['seconds_total']:.2f} s)", icon="INFO")
-            for text, icon in panel_lines(report):
-                box.label(text=text, icon=icon)
+            small = row.row()
+            small.active = False
+            small.label(text=STAGE_SYMBOLS[stage])
 
 
-CLASSES = (ASSIMILATE_UL_parts, VIEW3D_PT_assimilate)
+class VIEW3D_PT_assimilate_advanced(_SubPanel, bpy.types.Panel):
+    """The search budget and how the capture is read."""
+    bl_label = "Advanced"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        settings = armature_settings(context)
+        col = self.layout.column(align=True)
+        col.prop(settings, "budget")
+        col.prop(settings, "state_rate")
+        col.prop(settings, "cutoff")
+
+
+CLASSES = (ASSIMILATE_UL_parts, VIEW3D_PT_assimilate, VIEW3D_PT_assimilate_results, VIEW3D_PT_assimilate_stages,
+           VIEW3D_PT_assimilate_advanced)

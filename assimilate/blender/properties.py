@@ -21,6 +21,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty,
                        IntProperty, PointerProperty, StringProperty)
 
+from ..engine.options import CUTOFF, SEARCH_BUDGET, STATE_RATE, AnalysisOptions
 from ..engine.parts import PART_NAMES, PartParameters, Preset, standard_preset
 
 
@@ -57,13 +58,30 @@ def _settings_update(self, context):
     _edited(self)
 
 
+_items_cache = []  # Blender needs the dynamic enum's strings kept alive
+
+
+def preset_items(self, context) -> list:
+    """The preset menu's items: the shipped presets, then the user's (a dynamic EnumProperty's
+    items callback, defined before the class because the annotations are evaluated late)."""
+    from . import user_presets
+
+    items = []
+    for n, (name, origin) in enumerate(user_presets.available()):
+        items.append((name, name, f"{'Your' if origin == 'user' else 'Shipped'} preset '{name}'", n))
+    _items_cache[:] = items or [("standard", "standard", "The paper's standard character", 0)]
+    return _items_cache
+
+
 class AssimilatePart(bpy.types.PropertyGroup):
     """One body part of the panel's character (``name`` is the part, e.g. ``thigh_l``)."""
 
-    C_m: FloatProperty(name="C_m", description="Muscle strength relative to the standard character",
+    C_m: FloatProperty(name="C_m", description="Muscle strength of this part relative to the standard character: adapt "
+                       "lets a stronger part move more and faster (the paper's C_m)",
                        default=1.0, min=0.01, soft_min=0.1, soft_max=4.0, precision=2, step=5,
                        update=_part_update("C_m"))
-    C_b: FloatProperty(name="C_b", description="Segment (bone) strength relative to the standard character",
+    C_b: FloatProperty(name="C_b", description="Bone strength of this part relative to the standard character: adapt "
+                       "lets a part with stronger bones bear more load (the paper's C_b)",
                        default=1.0, min=0.01, soft_min=0.1, soft_max=4.0, precision=2, step=5,
                        update=_part_update("C_b"))
     mass_share: FloatProperty(name="Mass share", description="Fraction of the total mass in this part "
@@ -99,36 +117,33 @@ class AssimilateSettings(bpy.types.PropertyGroup):
 
     character_name: StringProperty(name="Character", default="standard",
                                    description="The loaded preset, or 'custom' once a value is edited")
-    preset: EnumProperty(name="Preset", items=lambda self, context: _preset_items(), description="Character preset")
-    mass: FloatProperty(name="Total Mass", description="Total body mass (kg)", default=60.0, min=1.0, soft_max=200.0,
+    preset: EnumProperty(name="Preset", items=preset_items,
+                        description="The character to load with Load: the shipped presets, then yours")
+    mass: FloatProperty(name="Total Mass", description="Total body mass (kg): each part weighs its mass share of it, and the "
+                        "forces the stages weigh scale with it", default=60.0, min=1.0, soft_max=200.0,
                         precision=1, update=_settings_update)
-    height: FloatProperty(name="Height", description="Standing height of the analytic body (m; clips keep their "
-                          "captured size)", default=1.85, min=0.3, soft_max=2.5, unit="LENGTH", update=_settings_update)
+    height: FloatProperty(name="Height", description="The character's standing height, kept in its preset file "
+                          "(m). It changes no result: the body has the bones of the rig it goes on",
+                          default=1.85, min=0.3, soft_max=2.5, unit="LENGTH", update=_settings_update)
     parts: CollectionProperty(type=AssimilatePart)
     active_part: IntProperty(default=0, options={"HIDDEN"})
     mirror_sides: BoolProperty(name="Left and Right Together", default=True,
                                description="Editing a left part edits the right one too, and back")
     also_adapt: StringProperty(name="Also Adapt To", default="",
-                               description="Comma-separated preset names adapted too (e.g. 'strong-muscles, "
-                               "weak-segments' for the paper's experiment)")
-    budget: IntProperty(name="Search Budget", default=400, min=10, max=100000,
-                        description="Node expansions per complement search")
+                               description="Presets adapted too, each to an Action of its own, comma-separated (the "
+                               "panel's checklist sets it; 'strong-muscles, weak-segments' is the paper's experiment)")
+    budget: IntProperty(name="Search Budget", default=SEARCH_BUDGET, min=10, max=100000,
+                        description="How many states the search for the way in and the way out may try per gap: "
+                        "more finds cheaper joins and takes longer")
+    state_rate: FloatProperty(name="State Rate", default=STATE_RATE, min=5.0, max=240.0, precision=0,
+                              description="States per second the stages work at (Hz): the capture is sampled at "
+                              "this rate before the search, and the results keyed at the scene's frames")
+    cutoff: FloatProperty(name="Filter Cut-off", default=CUTOFF, min=0.0, soft_max=30.0, precision=1,
+                          description="The capture is low-pass filtered at this frequency before its forces are "
+                          "computed (Hz; 0 = not filtered)")
     last_report: StringProperty(default="", options={"HIDDEN"}, description="The last run's report (JSON)")
     loading: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"},
                           description="True while a preset is copied in (no 'custom' renaming, no mirroring)")
-
-
-_items_cache = []  # Blender needs the dynamic enum's strings kept alive
-
-
-def _preset_items():
-    from . import user_presets
-
-    items = []
-    for n, (name, origin) in enumerate(user_presets.available()):
-        items.append((name, name, f"{'Your' if origin == 'user' else 'Shipped'} preset '{name}'", n))
-    _items_cache[:] = items or [("standard", "standard", "The paper's standard character", 0)]
-    return _items_cache
 
 
 def ensure_parts(settings) -> None:
@@ -195,6 +210,11 @@ def last_run(settings) -> tuple:
         return {}, None
 
 
+def analysis_options(settings) -> AnalysisOptions:
+    """How the stages read the clip: the Advanced sub-panel's state rate and filter cut-off."""
+    return AnalysisOptions(rate=settings.state_rate, cutoff=settings.cutoff if settings.cutoff > 0 else None)
+
+
 CLASSES = (AssimilatePart, AssimilateSettings)
 
 
@@ -207,5 +227,5 @@ def unregister_properties() -> None:
         del bpy.types.Object.assimilate
 
 
-__all__ = ["AssimilatePart", "AssimilateSettings", "CLASSES", "PartParameters", "character", "counterpart",
-           "ensure_parts", "last_run", "last_run_document", "set_character", "standard_character"]
+__all__ = ["AssimilatePart", "AssimilateSettings", "CLASSES", "PartParameters", "analysis_options",
+           "character", "counterpart", "ensure_parts", "last_run", "last_run_document", "set_character", "standard_character"]

@@ -2,8 +2,10 @@
 panel's last-run box and the batch's summary table all come from here."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from .parts import AXIAL_PARTS, LIMB_PARTS
-from .report import Adaptation, Quality, Report
+from .report import Adaptation, CaptureQuality, Quality, Report
 
 
 def adaptation_lines(summary: Adaptation) -> list:
@@ -66,28 +68,67 @@ def command_lines(report: Report) -> list:
     return lines
 
 
+@dataclass(frozen=True)
+class PanelLine:
+    """A line of the panel's last-run box: plain words, an icon, and the paper's symbols for what it
+    names (drawn after the words in small print); ``worse`` marks a figure worse than the capture's."""
+
+    text: str
+    icon: str = "NONE"
+    symbols: str = ""
+    worse: bool = False
+
+
+def _figure(what: str, value: float, capture: float | None, unit: str, digits: int) -> PanelLine:
+    """A result's figure beside the capture's own, marked where it is worse (as rounded for reading)."""
+    shown, own = round(value, digits), None if capture is None else round(capture, digits)
+    worse = own is not None and shown > own
+    text = f"    {what} {shown:.{digits}f} {unit}" + ("" if own is None else f" (capture {own:.{digits}f})")
+    return PanelLine(text, "ERROR" if worse else "NONE", worse=worse)
+
+
+def quality_panel_lines(name: str, q: Quality, capture: CaptureQuality | None) -> list:
+    """One character's result: the goal reached, then foot skate, penetration, junction jumps and
+    residual force, each beside the capture's own figure and marked where it is worse."""
+    jump = round(q.junction_jump_ratio, 2)
+    lines = [PanelLine(f"{name}: reaches the goal within {q.goal_root_error_cm:.1f} cm and "
+                       f"{q.goal_joint_error_deg:.1f} degrees", "USER"),
+             _figure("foot skate", q.foot_skate_cm_per_frame, capture and capture.foot_skate_cm_per_frame,
+                     "cm a state", 2),
+             _figure("feet below the floor", q.penetration_cm, capture and capture.penetration_cm, "cm", 1),
+             PanelLine(f"    largest jump where pieces join {jump:.2f} x the capture's own", "ERROR" if jump > 1 else "NONE",
+                       "junction jump / source p95", worse=jump > 1),
+             _figure("unexplained force", q.residual_force_rms_N, capture and capture.residual_force_rms_N,
+                     "N rms", 0)]
+    return lines
+
+
 def panel_lines(report: Report) -> list:
-    """The panel's last-run box, in plain words (the paper's symbols after them): ``[(text, icon)]``."""
+    """The panel's last-run box as :class:`PanelLine`: plain words with whole frame numbers (the
+    capture's frames it reuses; where the timeline markers are), the pieces, each character's
+    quality beside the capture's own, what adapt chose for it, and the notes."""
     ident, lengths = report.identify, report.lengths
-    lines = [(f"Reused frames {round(ident.s_star)}-{round(ident.s_star_star)} of the capture "
-              f"({lengths.M_R} of {lengths.M_S} states, M_R)", "ACTION")]
+    lines = [PanelLine(f"Reused frames {round(ident.s_star)}-{round(ident.s_star_star)} of the capture "
+                       f"({lengths.M_R} of its {lengths.M_S} states)", "ACTION", "S*, S**, M_R")]
+    markers = report.markers or {}
+    if {"S*", "S**", "G"} <= set(markers):
+        lines.append(PanelLine(f"In the result: they play at frames {markers['S*']}-{markers['S**']}, the goal at "
+                               f"frame {markers['G']}", "MARKER_HLT", "markers S*, S**, G"))
     if lengths.M_T is not None:
-        lines.append((f"Way in {lengths.M_C0} states, way out {lengths.M_C1}, whole motion {lengths.M_T} "
-                      f"(M_C0, M_C1, M_T)", "NONE"))
+        lines.append(PanelLine(f"Way in {lengths.M_C0} states, way out {lengths.M_C1}, whole motion {lengths.M_T}",
+                               "NONE", "M_C0, M_C1, M_T"))
     if report.retarget is not None:
         r = report.retarget
-        lines.append((f"On {r.target}: legs {r.leg_length_ratio:.2f} x the capture's"
-                      + (f", stride {r.stride_ratio:.2f} x" if r.stride_ratio is not None else ""), "ARMATURE_DATA"))
+        lines.append(PanelLine(f"On {r.target}: legs {r.leg_length_ratio:.2f} x the capture's"
+                               + (f", stride {r.stride_ratio:.2f} x" if r.stride_ratio is not None else ""),
+                               "ARMATURE_DATA"))
     for name, q in report.quality.items():
-        lines.append((f"{name}: goal {q.goal_root_error_cm:.1f} cm / {q.goal_joint_error_deg:.1f} deg, "
-                      f"junction {q.junction_jump_ratio:.2f}", "ERROR" if q.junction_jump_ratio > 1.0 else "CHECKMARK"))
-        lines.append((f"    skate {q.foot_skate_cm_per_frame:.2f} cm/state, penetration {q.penetration_cm:.1f} cm, "
-                      f"residual {q.residual_force_rms_N:.0f} N rms", "NONE"))
+        lines += quality_panel_lines(name, q, report.capture)
     for name, summary in report.adaptation.items():
         first, *rest = adaptation_lines(summary)
-        lines.append((f"Adapt {name}: {first}", "MOD_ARMATURE"))
-        lines += [(f"    {line}", "NONE") for line in rest]
-    lines += [(note, "ERROR") for note in report.notes]
+        lines.append(PanelLine(f"What adapt chose for {name}: {first}", "MOD_ARMATURE", "adapt"))
+        lines += [PanelLine(f"    {line}") for line in rest]
+    lines += [PanelLine(note, "ERROR") for note in report.notes]
     return lines
 
 

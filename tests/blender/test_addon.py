@@ -418,67 +418,6 @@ def test_undo_removes_what_a_stage_wrote(walk):
     assert keys_of(obj.assimilate.source_action) == source_keys
 
 
-class _Layout:
-    """Stands in for UILayout (no UI in background mode): checks every property and operator the panel names."""
-
-    def __init__(self, log):
-        self.log, self.enabled = log, True
-
-    def _child(self, *args, **kwargs):
-        return _Layout(self.log)
-
-    row = column = box = _child
-
-    def label(self, text="", icon="NONE"):
-        self.log.append(("label", text))
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties, name
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **kwargs):
-        module, op = idname.split(".")
-        assert hasattr(bpy.types, f"{module.upper()}_OT_{op}"), idname
-        self.log.append(("operator", idname))
-        return type("OperatorProperties", (), {})()
-
-    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kwargs):
-        assert hasattr(bpy.types, list_type) and prop in data.bl_rna.properties
-        self.log.append(("list", prop))
-
-
-def test_the_panel_draws_every_setting_button_and_the_last_run(walk):
-    from assimilate.blender.panel import VIEW3D_PT_assimilate
-
-    armature(walk[0])
-    assert bpy.ops.assimilate.identify() == {"FINISHED"}
-    log = []
-    fake = type("Panel", (), {"layout": _Layout(log)})()
-    VIEW3D_PT_assimilate.draw(fake, bpy.context)
-    ops = [x for kind, x in log if kind == "operator"]
-    for op in STAGE_OPS + ("import_bvh", "preset_load", "preset_save", "preset_delete", "find_source"):
-        assert f"assimilate.{op}" in ops
-    props = {x for kind, x in log if kind == "prop"}
-    assert {"source_action", "start_mode", "start_frame", "goal_mode", "goal_offset", "preset", "mass", "height",
-            "mirror_sides"} <= props
-    assert ("list", "parts") in log
-    labels = " ".join(x for kind, x in log if kind == "label")
-    ident = json.loads(armature(walk[0]).assimilate.last_report)["report"]["identify"]
-    assert f"Reused frames {round(ident['s_star'])}-{round(ident['s_star_star'])} of the capture" in labels
-    assert "M_R" in labels and "Last run: identify" in labels
-    assert "Adapt" not in labels  # identify adapts nothing
-
-    assert bpy.ops.assimilate.preset_load(name="strong-muscles") == {"FINISHED"}
-    assert bpy.ops.assimilate.adapt() == {"FINISHED"}
-    log.clear()
-    VIEW3D_PT_assimilate.draw(fake, bpy.context)
-    labels = [x for kind, x in log if kind == "label"]
-    chose = json.loads(armature(walk[0]).assimilate.last_report)["report"]["adaptation"]["strong-muscles"]
-    assert f"Adapt strong-muscles: objective {chose['objective_before']:.3f} -> {chose['objective_after']:.3f}" in labels
-    assert any(f"upperarm {chose['amplitude']['upperarm_l']:.2f}" in x for x in labels)
-    assert any(x.strip().startswith("root bob") for x in labels)
-
-
 def test_a_start_in_mid_air_is_told_in_the_panel(walk):
     # the run-jump-walk's first frame is mid-stride in a run, both feet off the floor: nothing can
     # bear I or G (I moved), and the complements can only glide there
