@@ -11,9 +11,9 @@ import atexit
 import bpy
 
 from ..engine import workers
-from . import adapt_list, cli_command, library_ops, operators, panel, properties
+from . import adapt_list, bone_map_ops, cli_command, library_ops, operators, panel, properties
 
-CLASSES = properties.CLASSES + operators.CLASSES + adapt_list.CLASSES + panel.CLASSES
+CLASSES = properties.CLASSES + operators.CLASSES + adapt_list.CLASSES + bone_map_ops.OPERATORS + panel.CLASSES
 
 
 def _import_menu(self, context):

@@ -100,10 +100,12 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
         goal_pose = pipeline.StateChoice(settings.goal_action or source, settings.goal_frame)
     if STAGES.index(stage) < STAGES.index("adapt"):  # identify, complement, compose: the standard motion
         characters = {"standard": standard}
+    rig = settings.target if settings.target not in (None, obj) else None
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
                                  options=properties.analysis_options(settings), standard=standard,
-                                 target=settings.target)
+                                 target=settings.target,
+                                 target_map=properties.bone_map_override(rig.assimilate) if rig else None)
 
 
 def _snapshot(obj, scene) -> dict:

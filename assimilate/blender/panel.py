@@ -1,8 +1,8 @@
 """The 3D Viewport sidebar panel (tab "Assimilate").
 
 Generate is the first, large button; then Import BVH, the motion (source, character rig, start,
-goal) and the character (preset, mass, parts, "Also Adapt To"). Sub-panels below: the last run's
-results, the four stages one by one
+goal) and the character (preset, mass, parts, "Also Adapt To"). Sub-panels below: the character
+rig's bone map (when there is a rig), the last run's results, the four stages one by one
 ("Stages", closed) and the search and analysis settings ("Advanced", closed). Each part is drawn
 by a function of its own, so that other controls go in their own places (the ``draw_*`` slots).
 """
@@ -12,7 +12,7 @@ import bpy
 
 from ..engine.report_text import panel_lines
 from ..engine.stages.experiment import STAGES
-from . import adapt_list, library_ops, properties, user_presets
+from . import adapt_list, bone_map_ops, library_ops, properties, user_presets
 
 STAGE_SYMBOLS = {"identify": "S*, S**, M_R", "complement": "M_C0, M_C1", "compose": "M_T, g", "adapt": "C_m, C_b"}
 
@@ -32,6 +32,15 @@ class ASSIMILATE_UL_parts(bpy.types.UIList):
         row.prop(item, "mass_share", text="")
         row.prop(item, "C_m", text="")
         row.prop(item, "C_b", text="")
+
+
+class ASSIMILATE_UL_bone_rows(bpy.types.UIList):
+    """A character rig's bone map: a part and a search field over the rig's bones per row."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_property, index=0, flt_flag=0):
+        row = layout.row(align=True)
+        row.label(text=item.name)
+        row.prop_search(item, "bone", data.id_data.data, "bones", text="")
 
 
 # --- slots for the controls of the other parts of issue 24 (each drawn where it belongs) -----------
@@ -143,6 +152,35 @@ class _SubPanel:
         return armature_settings(context) is not None
 
 
+class VIEW3D_PT_assimilate_bone_map(_SubPanel, bpy.types.Panel):
+    """The character rig's bones per part: found automatically, or given by hand."""
+    bl_label = "Character Rig Bones"
+
+    @classmethod
+    def poll(cls, context):
+        return bone_map_ops.character_rig_of(context) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        rig = bone_map_ops.character_rig_of(context)
+        rows = rig.assimilate.bone_rows
+        row = layout.row(align=True)
+        row.operator("assimilate.rig_find_bones", icon="VIEWZOOM")
+        row.operator("assimilate.rig_clear_map", icon="X")
+        row = layout.row(align=True)
+        row.operator("assimilate.rig_load_map", icon="FILE_FOLDER")
+        row.operator("assimilate.rig_save_map", icon="FILE_TICK")
+        if not len(rows):
+            layout.label(text=f"Bones of '{rig.name}' found automatically (Find Bones to see and edit them)")
+            return
+        layout.template_list("ASSIMILATE_UL_bone_rows", "", rig.assimilate, "bone_rows", rig.assimilate,
+                             "active_bone_row", rows=6)
+        layout.operator_menu_enum("assimilate.rig_add_row", "part", text="Add a Bone for", icon="ADD")
+        missing = bone_map_ops.unmapped_parts(rig)
+        if missing:
+            layout.label(text=f"No bone of '{rig.name}' for {', '.join(missing)}", icon="ERROR")
+
+
 class VIEW3D_PT_assimilate_results(_SubPanel, bpy.types.Panel):
     """How results are written, and what the last run found, in plain words."""
     bl_label = "Results"
@@ -200,5 +238,5 @@ class VIEW3D_PT_assimilate_advanced(_SubPanel, bpy.types.Panel):
         col.prop(settings, "cutoff")
 
 
-CLASSES = (ASSIMILATE_UL_parts, VIEW3D_PT_assimilate, VIEW3D_PT_assimilate_results, VIEW3D_PT_assimilate_stages,
-           VIEW3D_PT_assimilate_advanced)
+CLASSES = (ASSIMILATE_UL_parts, ASSIMILATE_UL_bone_rows, VIEW3D_PT_assimilate, VIEW3D_PT_assimilate_bone_map,
+           VIEW3D_PT_assimilate_results, VIEW3D_PT_assimilate_stages, VIEW3D_PT_assimilate_advanced)

@@ -91,6 +91,12 @@ class AssimilatePart(bpy.types.PropertyGroup):
                           min=1e-3, unit="LENGTH", options=set())
 
 
+class AssimilateBoneRow(bpy.types.PropertyGroup):
+    """One row of a character rig's bone map: ``name`` is the part (or link class, e.g. ``neck``)."""
+
+    bone: StringProperty(name="Bone", description="The rig's bone this part drives (empty = the part is not mapped)")
+
+
 class AssimilateSettings(bpy.types.PropertyGroup):
     """Source, start, goal and character for the stages; the last run's figures."""
 
@@ -141,6 +147,10 @@ class AssimilateSettings(bpy.types.PropertyGroup):
     cutoff: FloatProperty(name="Filter Cut-off", default=CUTOFF, min=0.0, soft_max=30.0, precision=1,
                           description="The capture is low-pass filtered at this frequency before its forces are "
                           "computed (Hz; 0 = not filtered)")
+    bone_rows: CollectionProperty(type=AssimilateBoneRow, name="Bone Map",
+                                  description="On a character rig: which of its bones each part drives (empty = "
+                                  "found automatically)")
+    active_bone_row: IntProperty(default=0, options={"HIDDEN"})
     last_report: StringProperty(default="", options={"HIDDEN"}, description="The last run's report (JSON)")
     loading: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"},
                           description="True while a preset is copied in (no 'custom' renaming, no mirroring)")
@@ -215,7 +225,18 @@ def analysis_options(settings) -> AnalysisOptions:
     return AnalysisOptions(rate=settings.state_rate, cutoff=settings.cutoff if settings.cutoff > 0 else None)
 
 
-CLASSES = (AssimilatePart, AssimilateSettings)
+def bone_map_override(settings) -> dict | None:
+    """A character rig's bone map rows as the override of its automatic map (``{class: [bones]}``;
+    a row without a bone unmaps its class), None when there are no rows."""
+    override = {}
+    for row in settings.bone_rows:
+        override.setdefault(row.name, [])
+        if row.bone:
+            override[row.name].append(row.bone)
+    return override or None
+
+
+CLASSES = (AssimilatePart, AssimilateBoneRow, AssimilateSettings)
 
 
 def register_properties() -> None:
@@ -227,5 +248,5 @@ def unregister_properties() -> None:
         del bpy.types.Object.assimilate
 
 
-__all__ = ["AssimilatePart", "AssimilateSettings", "CLASSES", "PartParameters", "analysis_options",
-           "character", "counterpart", "ensure_parts", "last_run", "last_run_document", "set_character", "standard_character"]
+__all__ = ["AssimilateBoneRow", "AssimilatePart", "AssimilateSettings", "CLASSES", "PartParameters",
+           "analysis_options", "bone_map_override", "character", "counterpart", "ensure_parts", "last_run", "last_run_document", "set_character", "standard_character"]

@@ -107,9 +107,13 @@ def character_rig(source_obj, target=None, *, override: dict | None = None) -> C
     problem = target_problem(target)
     if problem:
         raise ValueError(problem)
-    if rigify.is_generated_rig(target) and not override:
+    if rigify.is_generated_rig(target):
         skeleton, bone_map = rigify.body_skeleton(target)
-        return CharacterRig(target, skeleton, Rig(target.name, skeleton, bone_map), baked=True)
+        named = {b for bones in (override or {}).values() for b in ([bones] if isinstance(bones, str) else bones)}
+        if named <= set(skeleton.names):
+            # its ORG bones (an override of them too): the results are baked onto its FK controls
+            bone_map = map_bones(skeleton, override=override) if override else bone_map
+            return CharacterRig(target, skeleton, Rig(target.name, skeleton, bone_map), baked=True)
     skeleton = skeleton_from_armature(target)
     bone_map = map_bones(skeleton, override=override)
     problem = target_problem(target, list(bone_map.bone_class))

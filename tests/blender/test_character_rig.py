@@ -233,3 +233,17 @@ def test_a_rig_that_cannot_take_the_results_is_refused_in_one_line_and_nothing_i
     _refused(source, linked, "linked from .*make a library override")
     for obj in (mesh, squashed, tied, driven, legless, linked):
         bpy.data.objects.remove(obj)
+
+
+def test_a_generated_rigify_rig_s_found_bones_as_rows_keep_it_baked_onto_its_controls(scene):
+    # the panel's Find Bones rows of a generated rig name its ORG- bones; as the override they must
+    # keep the results on the FK controls (not keys on ORG- bones, which the rig's constraints override)
+    from assimilate.blender.bone_map_ops import automatic_map
+    from assimilate.blender.targets import character_rig
+
+    clips, rigs = scene
+    rows = automatic_map(rigs["rigify"]).classes()
+    assert all(bone.startswith("ORG-") for bones in rows.values() for bone in bones)
+    rows["toe_l"] = []  # one edit by hand: the left toe unmapped
+    rig = character_rig(clips["131_01"], rigs["rigify"], override=rows)
+    assert rig.baked and rig.rig.bone_map.classes() == {cls: bones for cls, bones in rows.items() if bones}

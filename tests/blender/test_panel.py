@@ -1,7 +1,8 @@
 """Every panel, sub-panel, list and dynamic menu of the extension drawn in real Blender, in every state
 an animator meets (no armature, an armature without animation, a source, after Generate, after an
 error), through a layout that records what is drawn and checks every call against Blender's own
-UILayout (its functions, their keywords, the properties and operators named)."""
+UILayout (its functions, their keywords, the properties and operators named). The character rig's
+bone map rows: found, edited by hand, used by Generate, saved and loaded into another rig."""
 from __future__ import annotations
 
 import ast
@@ -18,6 +19,7 @@ from conftest import REPO, require_clip  # noqa: E402
 
 from assimilate.blender import addon, panel, properties, user_presets  # noqa: E402
 from assimilate.blender.rigs import new_armature  # noqa: E402
+from assimilate.engine.mapping import read_map_file  # noqa: E402
 from assimilate.engine.options import STATE_RATE  # noqa: E402
 from assimilate.engine.parts import PART_NAMES, load_preset  # noqa: E402
 
@@ -145,7 +147,7 @@ def scene(tmp_path_factory):
     original = user_presets.user_dir
     user_presets.user_dir = lambda create=False: user
     user_presets.save("my-hero", load_preset("heavy"))
-    yield
+    yield tmp_path_factory.mktemp("maps")
     user_presets.user_dir = original
     addon.unregister()
 
@@ -186,7 +188,7 @@ def test_an_armature_without_animation_draws_its_settings_and_every_sub_panel_cl
     obj = active(new_armature("still", humanoid("unreal")))
     drawn = draw_all()
     assert set(drawn) == {"VIEW3D_PT_assimilate", "VIEW3D_PT_assimilate_results", "VIEW3D_PT_assimilate_stages",
-                          "VIEW3D_PT_assimilate_advanced"}
+                          "VIEW3D_PT_assimilate_advanced"}  # no character rig: no bone map
     main = drawn["VIEW3D_PT_assimilate"]
     assert of(main, "operator")[0] == "assimilate.generate"
     assert not bpy.ops.assimilate.generate.poll()  # greyed: "'still' has no animation ..."
@@ -243,7 +245,7 @@ def test_tooltips_say_what_each_value_does_now(scene):
     settings = properties.AssimilateSettings.bl_rna.properties
     assert "captured size" not in settings["height"].description
     assert "changes no result" in settings["height"].description
-    for name in ("budget", "state_rate", "cutoff", "also_adapt", "mass", "preset"):
+    for name in ("budget", "state_rate", "cutoff", "also_adapt", "mass", "preset", "bone_rows"):
         assert len(settings[name].description) > 30, name
 
 
@@ -301,3 +303,92 @@ def test_after_an_error_the_panel_still_draws_the_last_run_and_the_missing_prese
     finally:
         obj.assimilate.also_adapt = ""
         obj.assimilate.last_report = before
+
+
+# --- the character rig's bone map (issue 23 item 2) ----------------------------------------------
+
+UNUSUAL = {"mixamorig:Hips": "Becken", "mixamorig:LeftUpLeg": "Oberschenkel.L", "mixamorig:RightUpLeg": "Oberschenkel.R",
+           "mixamorig:LeftLeg": "Wade.L", "mixamorig:RightLeg": "Wade.R", "mixamorig:LeftFoot": "Fuss.L",
+           "mixamorig:RightFoot": "Fuss.R"}
+
+
+def _unusual_rig(name):
+    """A Mixamo-proportioned rig whose pelvis and legs have German names no table knows."""
+    return new_armature(name, [(UNUSUAL.get(b, b), UNUSUAL.get(p, p), head, tail)
+                               for b, p, head, tail in humanoid("mixamo")])
+
+
+def test_a_rig_s_bones_found_edited_by_hand_used_by_generate_saved_and_loaded_into_another(scene):
+    obj = _walk()
+    rig = _unusual_rig("Held")
+    obj.assimilate.target = rig
+    try:
+        drawn = draw_all()
+        assert "VIEW3D_PT_assimilate_bone_map" in drawn
+        assert bpy.ops.assimilate.rig_find_bones() == {"FINISHED"}
+        rows = {row.name: row.bone for row in rig.assimilate.bone_rows}
+        assert rows["thigh_l"] == "Oberschenkel.L" and rows["pelvis"] == "Becken"  # found by its structure
+        # by hand: the left thigh's row points at the right thigh's bone, and back (a mistake
+        # the map shows and the run follows)
+        for row in rig.assimilate.bone_rows:
+            if row.name in ("thigh_l", "thigh_r"):
+                row.bone = {"thigh_l": "Oberschenkel.R", "thigh_r": "Oberschenkel.L"}[row.name]
+        bone_map = draw_all()["VIEW3D_PT_assimilate_bone_map"]
+        assert of(bone_map, "template_list") == ["bone_rows"]
+        assert of(bone_map, "prop_search").count("bone") == len(rig.assimilate.bone_rows)
+        assert not [t for t in of(bone_map, "label") if t.startswith("No bone")]
+        assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}
+        assert bpy.ops.assimilate.generate() == {"FINISHED"}
+        mapped = json.loads(obj.assimilate.last_report)["report"]["retarget"]["map"]
+        assert mapped["thigh_l"] == ["Oberschenkel.R"] and mapped["thigh_r"] == ["Oberschenkel.L"]
+        assert rig.animation_data.action.name.startswith(f"{obj.assimilate.source_action.name} on {rig.name} | ")
+
+        path = scene / "Held.map.json"
+        assert bpy.ops.assimilate.rig_save_map(filepath=str(path)) == {"FINISHED"}
+        assert read_map_file(path).classes()["thigh_l"] == ["Oberschenkel.R"]
+        other = _unusual_rig("Zweiter")
+        obj.assimilate.target = other
+        assert bpy.ops.assimilate.rig_load_map(filepath=str(path)) == {"FINISHED"}
+        assert [(r.name, r.bone) for r in other.assimilate.bone_rows] == [(r.name, r.bone) for r in
+                                                                           rig.assimilate.bone_rows]
+        # a part without a bone is named in one line, and Generate says which; saved and loaded, it
+        # stays without one
+        for row in other.assimilate.bone_rows:
+            if row.name == "hand_l":
+                row.bone = ""
+        assert bpy.ops.assimilate.rig_save_map(filepath=str(scene / "Zweiter.map.json")) == {"FINISHED"}
+        assert read_map_file(scene / "Zweiter.map.json").classes()["hand_l"] == []
+        assert bpy.ops.assimilate.rig_load_map(filepath=str(scene / "Zweiter.map.json")) == {"FINISHED"}
+        assert [r.bone for r in other.assimilate.bone_rows if r.name == "hand_l"] == [""]
+        assert "No bone of 'Zweiter' for hand_l" in of(draw_all()["VIEW3D_PT_assimilate_bone_map"], "label")
+        with pytest.raises(RuntimeError, match="hand_l"):
+            bpy.ops.assimilate.generate()
+        assert bpy.ops.assimilate.rig_clear_map() == {"FINISHED"} and not len(other.assimilate.bone_rows)
+    finally:
+        obj.assimilate.target = None
+        active(obj)
+
+
+def test_a_bad_map_file_is_refused_in_one_line_and_changes_no_row(scene):
+    obj = _walk()
+    rig = _unusual_rig("Dritter")
+    obj.assimilate.target = rig
+    try:
+        assert bpy.ops.assimilate.rig_find_bones() == {"FINISHED"}
+        rows = [(r.name, r.bone) for r in rig.assimilate.bone_rows]
+        broken = scene / "broken.map.json"
+        broken.write_text('{"format": "assimilate-bone-map", "version": 1, "classes": {"thigh_l": {"bones": '
+                          '["NoSuchBone"]}}}')
+        with pytest.raises(RuntimeError, match="'Dritter' has no bone"):
+            bpy.ops.assimilate.rig_load_map(filepath=str(broken))
+        (scene / "code.json").write_text("__import__('os').system('true')")
+        with pytest.raises(RuntimeError, match="not a readable JSON bone map"):
+            bpy.ops.assimilate.rig_load_map(filepath=str(scene / "code.json"))
+        with pytest.raises(RuntimeError, match="is not a map file"):
+            bpy.ops.assimilate.rig_save_map(filepath=str(scene / "map.txt"))
+        with pytest.raises(RuntimeError, match="does not exist"):
+            bpy.ops.assimilate.rig_save_map(filepath=str(scene / "no" / "such" / "x.json"))
+        assert [(r.name, r.bone) for r in rig.assimilate.bone_rows] == rows
+        assert not (scene / "map.txt").exists()
+    finally:
+        obj.assimilate.target = None
