@@ -32,6 +32,7 @@ STRUCTURE = "structure"  # the scheme name that skips the tables
 OVERRIDE = "override"
 MAP_FORMAT = "assimilate-bone-map"
 MAP_VERSION = 1
+MAX_MAP_BYTES = 1 << 20  # a map of every bone of a big rig is a few kB
 _TABLE_PATH = Path(__file__).with_name("data") / "bone_maps.json"
 
 
@@ -126,6 +127,9 @@ def read_map_file(path) -> BoneMap:
     """A map file (JSON, never executed) as a :class:`BoneMap`; a bad file is one :class:`MappingError` line."""
     path = Path(path)
     try:
+        if path.stat().st_size > MAX_MAP_BYTES:
+            raise MappingError(f"{path.name}: {path.stat().st_size} bytes is too big for a bone map "
+                               f"(at most {MAX_MAP_BYTES})")
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise MappingError(f"{path.name}: not a readable JSON bone map ({error})") from None

@@ -375,3 +375,12 @@ def test_a_map_file_that_is_not_json_is_refused_in_one_line(tmp_path):
     path.write_text("{'head': 'Head'}")
     with pytest.raises(MappingError, match="walk.map.json: not a readable JSON bone map"):
         read_map_file(path)
+
+
+def test_a_huge_map_file_is_refused_in_one_line_before_it_is_read(tmp_path):
+    from assimilate.engine.mapping import MAX_MAP_BYTES
+    path = tmp_path / "huge.map.json"
+    path.write_text('{"format": "assimilate-bone-map", "version": 1, "classes": {}, "pad": "'
+                    + "x" * MAX_MAP_BYTES + '"}')
+    with pytest.raises(MappingError, match="huge.map.json: .* bytes is too big for a bone map"):
+        read_map_file(path)
