@@ -228,6 +228,16 @@ def rest_state(body: Body, contact: ContactModel, at: np.ndarray, dt: float) -> 
     return Motion(dt, state.root_position + [0.0, 0.0, lift], rotation)
 
 
+def offset_toward(body: Body, start: Motion, point: np.ndarray) -> tuple:
+    """The goal offset ``(right, forward, 0)`` m, relative to the direction I (``start``) faces, that
+    puts G's root above the world ``point (3,)`` m (G stands on the floor: the point's height is not
+    used); :func:`goal_from_offset` takes it back to the point."""
+    right, forward, _ = facing_frame(float(heading(body, start.slice(0, 1))[0]))
+    ahead = np.asarray(point, float) - start.root_position[0]
+    ahead[2] = 0.0
+    return float(ahead @ right), float(ahead @ forward), 0.0
+
+
 def check_goal_offset(offset) -> None:
     """Refuse (:class:`StageError`) an offset ``(right, forward, up)`` m whose up would hold G off the
     floor: G is held at rest, so it stands on the floor (which is level, see the module docstring)."""

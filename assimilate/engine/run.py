@@ -11,15 +11,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .clip import ClipAnalysis, analyse_clip
-from .body import body_from_skeleton
+from .body import Body, body_from_skeleton
 from .mapping import BoneMap, map_bones
 from .motion import Motion, motion_from_animation
 from .options import GOAL_OFFSET, SEARCH_BUDGET, AnalysisOptions
 from .parts import Preset, proportions_note, standard_preset
-from .placement import GOAL_REACH, goal_from_offset, rest_state
+from .placement import GOAL_REACH, goal_from_offset, offset_toward, rest_state
 from .report import Report, Retargeting, Source
 from .skeleton import Skeleton, SkeletonAnimation
-from .stages.experiment import STAGES, Generation, generate
+from .stepping import Step, drive
+from .stages.experiment import STAGES, Generation, adapt_to, generation_steps, with_adapted
 from .stages.retarget import Retarget, carry, goal_reach, mean_stride, retarget_clip
 from .stages.states import take
 
@@ -64,6 +65,8 @@ class RunRequest:
     source: Clip
     start: StateChoice = StateChoice()
     goal_offset: tuple = GOAL_OFFSET  # m: right, forward, up relative to I's facing
+    goal_point: tuple | None = None  # (3,) where G's root stands, in the armature's world units (a goal
+                                     # Empty's position); over goal_offset when given
     goal_pose: StateChoice | None = None
     characters: dict = field(default_factory=lambda: {"standard": standard_preset()})  # name -> Preset
     budget: int = SEARCH_BUDGET
@@ -131,10 +134,19 @@ def chosen_state(choice: StateChoice, capture: ClipAnalysis, analysis: ClipAnaly
 
 
 def run_clip(request: RunRequest, progress=None) -> RunResult:
-    """Run the stages up to ``request.stop_after`` on the rig's body (or the capture's). Raises
-    ``ValueError`` with a one-line message on bad input (nothing is made then)."""
+    """Run the stages up to ``request.stop_after`` on the rig's body (or the capture's): :func:`run_steps`
+    through, ``progress(fraction, label)`` called before each step. Raises ``ValueError`` with a
+    one-line message on bad input (nothing is made then)."""
+    return drive(run_steps(request), progress)
+
+
+def run_steps(request: RunRequest):
+    """:func:`run_clip` as a generator of :class:`stepping.Step`: ``analyse`` (the clips and the rig
+    read, I and G placed), then the stages' (:func:`stages.experiment.generation_steps`); returns
+    the :class:`RunResult`."""
     if request.stop_after not in STAGES:
         raise ValueError(f"unknown stage '{request.stop_after}' (stages: {', '.join(STAGES)})")
+    yield Step("analyse")
     standard = request.standard or request.characters.get("standard") or standard_preset()
     capture = analyse(request.source, standard, request.options)
     analysis, retarget = onto_rig(capture, request.target)
@@ -146,13 +158,15 @@ def run_clip(request: RunRequest, progress=None) -> RunResult:
     start = state(request.start, "the start frame")
     pose = state(request.goal_pose, "the goal frame") if request.goal_pose is not None else None
     body = analysis.body
-    goal = goal_from_offset(body, start, request.goal_offset, pose)
-    bodies = {name: (body if name == "standard" else body.with_preset(preset))
-              for name, preset in request.characters.items()}
+    offset = request.goal_offset
+    if request.goal_point is not None:
+        offset = offset_toward(body, start, np.asarray(request.goal_point, float) * analysis.binding.unit_scale)
+    goal = goal_from_offset(body, start, offset, pose)
+    bodies = {name: character_body(body, name, preset) for name, preset in request.characters.items()}
     reach = GOAL_REACH if retarget is None else goal_reach(retarget, capture.motion, GOAL_REACH)
-    generation = generate(body, analysis.motion, analysis.dynamics.contact_model, start, goal, bodies,
-                          source_frames=analysis.info.source_frames, budget=request.budget,
-                          stop_after=request.stop_after, progress=progress, reach=reach)
+    generation = yield from generation_steps(body, analysis.motion, analysis.dynamics.contact_model, start, goal,
+                                             bodies, source_frames=analysis.info.source_frames,
+                                             budget=request.budget, stop_after=request.stop_after, reach=reach)
     info = analysis.info
     rig = request.target
     notes = [proportions_note(preset, "the capture's armature" if rig is None else rig.name)
@@ -165,6 +179,28 @@ def run_clip(request: RunRequest, progress=None) -> RunResult:
                      retarget=None if retarget is None else retargeting(request.target.name, analysis, capture,
                                                                         retarget, generation))
     return RunResult(capture, analysis, retarget, start, goal, generation, bodies, report)
+
+
+def character_body(standard: Body, name: str, preset: Preset) -> Body:
+    """The body a character is adapted on: the stages' own for ``standard``, else its geometry with
+    ``preset``'s masses and strengths."""
+    return standard if name == "standard" else standard.with_preset(preset)
+
+
+def readapt(result: RunResult, name: str, preset: Preset) -> RunResult:
+    """The paper's fifth stage, modify: ``result`` with character ``name`` adapted again, as
+    ``preset`` now says, from the same M_T (no other stage runs; every other character's result
+    stays as it was). ``result`` must have run through compose."""
+    generation = result.generation
+    if generation.composition is None:
+        raise ValueError("there is no composed motion M_T to adapt: generate first")
+    body = character_body(result.analysis.body, name, preset)
+    adapted = adapt_to(generation, result.analysis.body, body, result.goal, is_standard=name == "standard")
+    generation = replace(generation, adapted={**generation.adapted, name: adapted.motion},
+                         report=with_adapted(generation.report, {name: adapted}))
+    report = replace(with_adapted(result.report, {name: adapted}),
+                     characters={**result.report.characters, name: preset.to_json()})
+    return replace(result, generation=generation, bodies={**result.bodies, name: body}, report=report)
 
 
 def retargeting(name: str, analysis: ClipAnalysis, capture: ClipAnalysis, retarget: Retarget,

@@ -17,7 +17,8 @@ from ..costs import transition_costs
 from ..errors import StageError
 from ..motion import Motion
 from ..options import SEARCH_BUDGET
-from ..report import Costs, GoalDistance, Identified, Lengths, Placement, Report, Search, Seconds
+from ..stepping import Step, drive
+from ..report import Adaptation, Costs, GoalDistance, Identified, Lengths, Placement, Quality, Report, Search, Seconds
 # check_goal_offset, goal_from_offset and rest_state are re-exported ("x as x") for cli.py and
 # blender/pipeline.py, which import them from here, until they import them from placement (issue 21)
 from ..placement import GOAL_REACH, bend_toward, level_and_place, path_distance
@@ -53,6 +54,7 @@ class Generation:
     placed_source: Motion
     contact: ContactModel
     threshold: float
+    jump_limit: float  # rad/s: the largest velocity change at a junction the source's own motion makes
     identification: Identification
     complements: tuple | None = None
     composition: Composition | None = None
@@ -64,16 +66,28 @@ class Generation:
 def generate(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
              characters: dict, *, source_frames: np.ndarray | None = None, budget: int = SEARCH_BUDGET,
              stop_after: str = "adapt", progress=None, reach: float = GOAL_REACH) -> Generation:
-    """Run the stages up to ``stop_after`` (one of :data:`STAGES`).
+    """Run the stages up to ``stop_after`` (one of :data:`STAGES`) through: :func:`generation_steps`
+    driven to its end, ``progress(fraction, label)`` called before each stage."""
+    return drive(generation_steps(standard, source, source_contact, start, goal, characters,
+                                  source_frames=source_frames, budget=budget, stop_after=stop_after, reach=reach),
+                 progress)
 
-    ``characters`` maps names to bodies (same geometry, other presets); ``progress(fraction,
-    label)`` is called between stages; ``reach`` (m) is how far from the source's path G may lie.
+
+def generation_steps(standard: Body, source: Motion, source_contact: ContactModel, start: Motion, goal: Motion,
+                     characters: dict, *, source_frames: np.ndarray | None = None, budget: int = SEARCH_BUDGET,
+                     stop_after: str = "adapt", reach: float = GOAL_REACH):
+    """The stages up to ``stop_after`` (one of :data:`STAGES`) as a generator of
+    :class:`stepping.Step` (one before each stage, one before each character's adapt) that returns
+    the :class:`Generation`.
+
+    ``characters`` maps names to bodies (same geometry, other presets); ``reach`` (m) is how far
+    from the source's path G may lie.
     """
     if stop_after not in STAGES:
         raise ValueError(f"unknown stage '{stop_after}' (stages: {', '.join(STAGES)})")
     last = STAGES.index(stop_after)
-    tick = progress or (lambda fraction, label: None)
     seconds = {}
+    yield Step("identify", fraction=0.05)
     clock = time.perf_counter()
     if source.state_count < 4:
         raise StageError(f"the source has {source.state_count} states; at least 4 are needed (1 < i < j < f)")
@@ -97,11 +111,11 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
     report = Report(Placement(float(np.degrees(bent_by)), GoalDistance(straight, nearest)),
                     Identified(float(frames[i]), float(frames[j]), i, j, float(ident.h_start[i]), float(ident.h_goal[j])),
                     Lengths(source.state_count, j - i + 1), Seconds(seconds["identify"]), tuple(notes))
-    generation = Generation(placed, contact, threshold, ident, report=report)
-    tick(0.1, "identify")
+    generation = Generation(placed, contact, threshold, jump_limit, ident, report=report)
     if last == 0:
         return generation
 
+    yield Step("complement", fraction=0.1)
     clock = time.perf_counter()
     i, j = ident.s_star, ident.s_star_star
     pace = Pace.of(placed, source_dynamics.kinematics.joint_step)
@@ -119,10 +133,10 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
         search=Search((c0.expanded, c1.expanded), (c0.gap_cost_before, c1.gap_cost_before),
                       (c0.gap_cost_after, c1.gap_cost_after), budget),
         seconds=Seconds(seconds["identify"], seconds["complement"]))
-    tick(0.5, "complement")
     if last == 1:
         return generation
 
+    yield Step("compose", fraction=0.5)
     clock = time.perf_counter()
     composition = compose(start, c0.states, placed, i, j, c1.states, goal)
     seconds["compose"] = time.perf_counter() - clock
@@ -135,30 +149,58 @@ def generate(standard: Body, source: Motion, source_contact: ContactModel, start
         costs=Costs(float(costs.g.sum()), float(costs.h.sum()), float(costs.h.sum() / max(costs.g.sum(), 1e-30)),
                     threshold),
         seconds=Seconds(seconds["identify"], seconds["complement"], seconds["compose"]))
-    tick(0.6, "compose")
     if last == 2:
         return generation
 
-    seconds["adapt"], qualities, ranges, adaptations = {}, {}, {}, {}
+    adapted = {}
     for done, (name, body) in enumerate(characters.items()):
-        clock = time.perf_counter()
-        if name == "standard" and body is standard:
-            adapted = motion
-        else:
-            adaptation = adapt(evaluator, Evaluator(body, contact), motion, junctions=composition.junctions,
-                               jump_limit=jump_limit)
-            adapted = adaptation.motion
-            adaptations[name] = adaptation.summary()
-        seconds["adapt"][name] = time.perf_counter() - clock
-        generation.adapted[name] = adapted
-        dyn = Evaluator(body, contact).dynamics(hold_ends(adapted))
-        qualities[name] = quality(body, dyn, adapted, goal, composition.junctions, jump_limit)
-        ranges[name] = range_of_motion(body, adapted)
-        tick(0.6 + 0.4 * (done + 1) / max(len(characters), 1), f"adapt {name}")
-    generation.report = replace(report, quality=qualities, range_of_motion=ranges, adaptation=adaptations,
-                                seconds=Seconds(seconds["identify"], seconds["complement"], seconds["compose"],
-                                                seconds["adapt"]))
+        yield Step("adapt", name, 0.6 + 0.4 * done / len(characters))
+        adapted[name] = adapt_to(generation, standard, body, goal, is_standard=name == "standard")
+        generation.adapted[name] = adapted[name].motion
+    generation.report = with_adapted(report, adapted)
     return generation
+
+
+@dataclass(frozen=True)
+class Adapted:
+    """One character's adapt: its motion, what adaptation chose (None: the standard's M_T itself),
+    its quality figures and range of motion, and the seconds it took."""
+
+    motion: Motion
+    adaptation: Adaptation | None
+    quality: Quality
+    range_of_motion: dict  # part -> degrees
+    seconds: float
+
+
+def adapt_to(generation: Generation, standard: Body, body: Body, goal: Motion, *, is_standard: bool) -> Adapted:
+    """Adapt M_T (``generation.composition``, composed on ``standard``) to ``body``: the fourth
+    stage for one character, and the whole of the fifth (modify: a character changed after the
+    run is adapted again from the same M_T, no other stage runs)."""
+    clock = time.perf_counter()
+    composition, contact, jump_limit = generation.composition, generation.contact, generation.jump_limit
+    motion, summary = composition.motion, None
+    if not (is_standard and body is standard):
+        adaptation = adapt(Evaluator(standard, contact), Evaluator(body, contact), motion,
+                           junctions=composition.junctions, jump_limit=jump_limit)
+        motion, summary = adaptation.motion, adaptation.summary()
+    seconds = time.perf_counter() - clock
+    dyn = Evaluator(body, contact).dynamics(hold_ends(motion))
+    return Adapted(motion, summary, quality(body, dyn, motion, goal, composition.junctions, jump_limit),
+                   range_of_motion(body, motion), seconds)
+
+
+def with_adapted(report: Report, adapted: dict) -> Report:
+    """``report`` with the adapt figures of ``adapted`` (character -> :class:`Adapted`) in, over
+    those it holds of the same characters."""
+    seconds = report.seconds
+    return replace(report, quality={**(report.quality or {}), **{n: a.quality for n, a in adapted.items()}},
+                   range_of_motion={**(report.range_of_motion or {}),
+                                    **{n: a.range_of_motion for n, a in adapted.items()}},
+                   adaptation={**(report.adaptation or {}),
+                               **{n: a.adaptation for n, a in adapted.items() if a.adaptation is not None}},
+                   seconds=replace(seconds, adapt={**(seconds.adapt or {}),
+                                                   **{n: a.seconds for n, a in adapted.items()}}))
 
 
 def airborne_notes(body: Body, contact: ContactModel, start: Motion, goal: Motion) -> list:
