@@ -9,9 +9,12 @@ characters), goal 3 m ahead. Each run times ``bpy.ops.assimilate.generate()`` (t
 stages plus every Action, marker and the cost curve written), after one warm-up run, and the
 Actions of a run are removed before the next: once on the capture's own armature
 (``generate_s``), once with Blender's human metarig as the Character Rig (``retarget_generate_s``:
-the capture carried onto the rig's body, the stages on it, the Actions on the rig). Prints one
-line per run, the medians against the 2 s target and a JSON line of the medians; exits 1 when a
-median is over the target and --strict is given.
+the capture carried onto the rig's body, the stages on it, the Actions on the rig). Then, with
+Live on after a Generate, ``live_adapt_s``: from a change of the panel's C_m slider to the
+character's updated Action (the debounce, adapt from the stored M_T, the Action written), the
+timer driven as Blender drives it (called again after the interval it returns). Prints one line
+per run, the medians against their targets (2 s for Generate, 0.5 s for a live change) and a JSON
+line of the medians; exits 1 when a median is over its target and --strict is given.
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-TARGET_S = 2.0
+TARGETS = {"generate_s": 2.0, "retarget_generate_s": 2.0, "live_adapt_s": 0.5}  # s
 WALK = REPO / "data" / "mocap" / "cmu" / "131_01_start_walk_stop_metres.bvh"
 
 
@@ -53,6 +56,7 @@ def main() -> int:
     settings.also_adapt = "strong-muscles, weak-segments"
     settings.goal_offset = (0.0, 3.0, 0.0)
     medians = {"generate_s": time_generate(obj, args.repeats, "generate")}
+    medians["live_adapt_s"] = time_live_change(obj, args.repeats)
     import addon_utils
 
     with contextlib.redirect_stdout(io.StringIO()):
@@ -61,14 +65,17 @@ def main() -> int:
     settings.target = bpy.context.active_object
     bpy.context.view_layer.objects.active = obj
     medians["retarget_generate_s"] = time_generate(obj, args.repeats, "generate onto the metarig")
+    what = {"generate_s": "assimilate.generate on 131_01, standard + strong-muscles + weak-segments, button to "
+                          "Actions written",
+            "retarget_generate_s": "the same onto Blender's human metarig",
+            "live_adapt_s": "Live: a C_m change to the panel character's updated Action"}
     for key, median in medians.items():
-        verdict = "ok" if median <= TARGET_S else "OVER TARGET"
-        print(f"blender {bpy.app.version_string}: {key} (assimilate.generate on 131_01, standard + strong-muscles + "
-              f"weak-segments, button to Actions written): median {median:.3f} s of {args.repeats} "
-              f"(target {TARGET_S:g} s: {verdict})")
+        verdict = "ok" if median <= TARGETS[key] else "OVER TARGET"
+        print(f"blender {bpy.app.version_string}: {key} ({what[key]}): median {median:.3f} s of {args.repeats} "
+              f"(target {TARGETS[key]:g} s: {verdict})")
     print(json.dumps({key: round(median, 4) for key, median in medians.items()}))
     addon.unregister()
-    return 1 if args.strict and max(medians.values()) > TARGET_S else 0
+    return 1 if args.strict and any(median > TARGETS[key] for key, median in medians.items()) else 0
 
 
 def time_generate(obj, repeats: int, label: str) -> float:
@@ -100,6 +107,44 @@ def time_generate(obj, repeats: int, label: str) -> float:
             obj.animation_data.action = source
         for action in written:
             bpy.data.actions.remove(action)
+    return statistics.median(times)
+
+
+def time_live_change(obj, repeats: int) -> float:
+    """The median seconds from a change of the panel's C_m to the updated Action with Live on, over
+    ``repeats`` changes after one Generate (kept) and a warm-up change."""
+    import contextlib
+    import io
+
+    import bpy
+
+    from assimilate.blender import live
+
+    settings = obj.assimilate
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert bpy.ops.assimilate.generate() == {"FINISHED"}
+    settings.live = True
+    times = []
+    for run in range(repeats + 1):
+        before = obj.animation_data.action.as_pointer()
+        clock = time.perf_counter()
+        settings.parts["thigh_l"].C_m = 0.5 + 0.1 * run
+        wait = live.update_pending()  # as the timer does: it runs again after the interval it returns
+        while wait is not None:
+            time.sleep(wait)
+            wait = live.update_pending()
+        seconds = time.perf_counter() - clock
+        assert obj.animation_data.action.as_pointer() != before, "the Action was not updated"
+        if run:
+            times.append(seconds)
+            print(f"live change {run}: {seconds:.3f} s")
+        else:
+            print(f"live change warm-up: {seconds:.3f} s")
+    if bpy.app.timers.is_registered(live.update_pending):
+        bpy.app.timers.unregister(live.update_pending)
+    settings.live = False
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}  # as the other benches have it
     return statistics.median(times)
 
 

@@ -11,9 +11,9 @@ import atexit
 import bpy
 
 from ..engine import workers
-from . import cli_command, library_ops, operators, panel, properties
+from . import cli_command, library_ops, live, operators, panel, properties, result_ops
 
-CLASSES = properties.CLASSES + operators.CLASSES + panel.CLASSES
+CLASSES = properties.CLASSES + operators.CLASSES + result_ops.CLASSES + panel.CLASSES
 
 
 def _import_menu(self, context):
@@ -30,6 +30,7 @@ def register() -> None:
         bpy.utils.register_class(cls)
     properties.register_properties()
     library_ops.register()
+    live.register()
     cli_command.register()  # blender --command assimilate ... (Blender 4.2+)
     bpy.types.TOPBAR_MT_file_import.append(_import_menu)
 
@@ -38,6 +39,7 @@ def unregister() -> None:
     atexit.unregister(unregister)
     bpy.types.TOPBAR_MT_file_import.remove(_import_menu)
     cli_command.unregister()
+    live.unregister()
     library_ops.unregister()
     properties.unregister_properties()
     for cls in reversed(CLASSES):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 
 import bpy
 from bpy.props import StringProperty
@@ -20,7 +21,8 @@ from ..engine.messages import one_line
 from ..engine.parts import PresetError, proportions_note
 from ..engine.report_text import operator_summary
 from ..engine.stages.experiment import STAGES
-from . import pipeline, properties, targets, user_presets
+from ..engine.stepping import drive
+from . import live, pipeline, properties, targets, user_presets
 from .rigs import BODY_PRESET
 
 
@@ -102,7 +104,8 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
-                                 standard=standard, target=settings.target)
+                                 standard=standard, target=settings.target, goal_object=settings.goal_object,
+                                 keep_earlier=settings.keep_earlier)
 
 
 def _snapshot(obj, scene) -> dict:
@@ -135,7 +138,25 @@ def _restore(obj, scene, before: dict) -> None:
             action.use_fake_user = before["fake_users"][action.as_pointer()]
 
 
+@dataclass
+class _StageWork:
+    """A stage button's run under way: what it runs on, the file as it was, and its steps
+    (:func:`pipeline.stage_steps`, which writes nothing before its last step)."""
+
+    obj: object
+    source: object
+    request: pipeline.StageRequest
+    rigs: list
+    before: list
+    steps: object
+    clock: float
+
+
 class _StageOperator:
+    """A stage button. From a script or in background mode it runs through (``execute``); pressed
+    in the interface (``invoke`` with a window) it runs a step per timer event, showing the step
+    and the progress in the status bar, and Esc stops it between two steps with nothing changed."""
+
     bl_options = {"REGISTER", "UNDO"}
     stage = "adapt"
     write = ()
@@ -150,38 +171,100 @@ class _StageOperator:
         return True
 
     def execute(self, context):
-        clock = time.perf_counter()
+        work = self._begin(context)
+        if work is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        try:
+            run = drive(work.steps, lambda fraction, label: wm.progress_update(fraction))
+        except ValueError as error:  # PresetError, MappingError, MotionError, StageError, bad frames
+            return self._failed(context, work, error)
+        finally:
+            wm.progress_end()
+        return self._finish(context, work, run)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:  # no interface to show progress in
+            return self.execute(context)
+        self._work = self._begin(context)
+        if self._work is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        self._timer = wm.event_timer_add(0.01, window=context.window)
+        wm.modal_handler_add(self)
+        self._status(context, f"Assimilate: {self.bl_label} (Esc to cancel)")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC" and event.value == "PRESS":
+            self._work.steps.close()
+            self._stop(context)
+            self.report({"INFO"}, f"{self.bl_label} cancelled: nothing was changed")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"RUNNING_MODAL"}  # the run has the interface until it ends or Esc
+        try:
+            step = next(self._work.steps)
+        except StopIteration as done:
+            self._stop(context)
+            return self._finish(context, self._work, done.value)
+        except ValueError as error:
+            self._stop(context)
+            return self._failed(context, self._work, error)
+        context.window_manager.progress_update(step.fraction)
+        self._status(context, f"Assimilate: {self.bl_label}: {step.label} ({100 * step.fraction:.0f} %), "
+                              "Esc to cancel")
+        return {"RUNNING_MODAL"}
+
+    @staticmethod
+    def _status(context, text) -> None:
+        if context.workspace is not None:
+            context.workspace.status_text_set(text)
+
+    def _stop(self, context) -> None:
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        self._status(context, None)
+
+    def _begin(self, context) -> _StageWork | None:
+        """The run's steps, with the file as it is now (None after an ERROR report when it cannot run)."""
         obj = context.active_object
         problem = stage_problem(context)  # also when called from a script with another context
         if problem:
             self.report({"ERROR"}, problem)
-            return {"CANCELLED"}
+            return None
         settings = obj.assimilate
         source = source_action(obj)
-        scene = context.scene
-        wm = context.window_manager
         rigs = [obj] + ([settings.target] if settings.target not in (None, obj) else [])
-        before = [_snapshot(rig, scene) for rig in rigs]
-        wm.progress_begin(0.0, 1.0)
         try:
             request = request_for(obj, self.stage)
-            run = pipeline.run_stages(obj, source, request, stop_after=self.stop_after or self.stage,
-                                      write=self.write,
-                                      progress=lambda fraction, label: wm.progress_update(fraction))
-        except ValueError as error:  # PresetError, MappingError, MotionError, StageError, bad frames
-            for rig, snapshot in zip(rigs, before):
-                _restore(rig, scene, snapshot)
+        except ValueError as error:  # a preset of Also Adapt To that does not load
             self.report({"ERROR"}, one_line(error))
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        character = next(iter(request.characters))
+            return None
+        steps = pipeline.stage_steps(obj, source, request, stop_after=self.stop_after or self.stage, write=self.write)
+        return _StageWork(obj, source, request, rigs, [_snapshot(rig, context.scene) for rig in rigs], steps,
+                          time.perf_counter())
+
+    def _failed(self, context, work: _StageWork, error) -> set:
+        for rig, snapshot in zip(work.rigs, work.before):
+            _restore(rig, context.scene, snapshot)
+        self.report({"ERROR"}, one_line(error))
+        return {"CANCELLED"}
+
+    def _finish(self, context, work: _StageWork, run: pipeline.StageRun) -> set:
+        settings = work.obj.assimilate
+        character = next(iter(work.request.characters))
         final = run.actions.get(f"adapt {character}") or (list(run.actions.values())[-1] if run.actions else None)
         if final is not None:
             pipeline.assign(run.rig.obj, final)
         if settings.source_action is None:
-            settings.source_action = source
-        seconds = time.perf_counter() - clock
+            settings.source_action = work.source
+        if self.stage == "adapt":
+            live.remember(work.obj, run, work.source, character)
+        seconds = time.perf_counter() - work.clock
         settings.last_report = json.dumps(properties.last_run_document(run.report, self.stage, character, seconds))
         self.report({"INFO"}, operator_summary(run.report, self.stage, character, seconds))
         for note in run.report.notes:  # I or G in mid-air, proportions not applied

@@ -4,7 +4,7 @@ from __future__ import annotations
 import bpy
 
 from ..engine.report_text import panel_lines
-from . import library_ops, properties, user_presets
+from . import library_ops, live, properties, user_presets
 
 
 class ASSIMILATE_UL_parts(bpy.types.UIList):
@@ -16,6 +16,29 @@ class ASSIMILATE_UL_parts(bpy.types.UIList):
         row.prop(item, "mass_share", text="")
         row.prop(item, "C_m", text="")
         row.prop(item, "C_b", text="")
+
+
+def draw_live_and_results(layout, obj) -> None:
+    """The goal Empty, Live, Keep Earlier Results, and the buttons for the last run's results (NLA,
+    comparison), in a box of their own for the panel to place."""
+    s = obj.assimilate
+    box = layout.box()
+    box.prop(s, "goal_object")
+    row = box.row()
+    row.prop(s, "live")
+    row.prop(s, "keep_earlier")
+    if s.live:
+        state = live.stored(obj)
+        if state is None:
+            box.label(text="Generate first: Live adapts the last Generate's motion", icon="INFO")
+        elif state.problem:
+            box.label(text=state.problem, icon="ERROR")
+        else:
+            box.label(text=f"Live: a character change adapts '{state.character}' again", icon="REC")
+    row = box.row(align=True)
+    row.operator("assimilate.push_to_nla", icon="NLA_PUSHDOWN")
+    row.operator("assimilate.compare_characters", icon="OUTLINER_OB_ARMATURE")
+    box.operator("assimilate.remove_comparison", icon="X")
 
 
 class VIEW3D_PT_assimilate(bpy.types.Panel):
@@ -76,6 +99,7 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
         for stage in ("identify", "complement", "compose", "adapt"):
             row.operator(f"assimilate.{stage}")
         col.operator("assimilate.generate", icon="PLAY")
+        draw_live_and_results(layout, obj)
 
         box = layout.box()
         box.operator("assimilate.find_source", icon="VIEWZOOM")

@@ -20,10 +20,11 @@ from ..engine.options import GOAL_OFFSET, SEARCH_BUDGET, AnalysisOptions
 from ..engine.parts import Preset, standard_preset
 from ..engine.report import Report
 from ..engine.skeleton import SkeletonAnimation
+from ..engine.stepping import Step, drive
 from ..engine.stages.experiment import STAGES, Generation
 from ..engine.stages.states import take
 from ..engine.stages.transitions import Evaluator, hold_ends
-from . import stage_actions
+from . import results, stage_actions
 from .armature_data import skeleton_from_armature, write_custom_property_curve
 from .clips import clip_of
 from .targets import CharacterRig, character_rig
@@ -55,6 +56,8 @@ class StageRequest:
     standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
     target: object = None  # the character rig (an armature Object); None = the capture's own armature
     target_map: dict | None = None  # {class: bone(s)} over the target's automatic bone map
+    goal_object: object = None  # an Object (an Empty) where G's root stands, over goal_offset
+    keep_earlier: bool = False  # False: a result replaces the earlier one of its name (results.replace_earlier)
 
 
 @dataclass
@@ -114,31 +117,46 @@ def engine_choice(source_obj, source_action, rig: CharacterRig, choice: StateCho
 def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "adapt", write=STAGES,
                progress=None) -> StageRun:
     """Run the stages up to ``stop_after`` on the rig and write the results of the stages named in
-    ``write``. Raises ``ValueError`` (with a one-line message) on bad input, before anything is written."""
+    ``write``: :func:`stage_steps` through, ``progress(fraction, label)`` called before each step.
+    Raises ``ValueError`` (with a one-line message) on bad input, before anything is written."""
+    return drive(stage_steps(obj, source_action, request, stop_after=stop_after, write=write), progress)
+
+
+def stage_steps(obj, source_action, request: StageRequest, *, stop_after: str = "adapt", write=STAGES):
+    """:func:`run_stages` as a generator of :class:`engine.stepping.Step`: the engine's steps
+    (:func:`engine.run.run_steps`), then ``write``; returns the :class:`StageRun`. Nothing in the
+    file changes before the last step, so a caller that stops between two steps leaves it as it was."""
     rig = character_rig(obj, request.target, override=request.target_map)
+    goal_point = None
+    if request.goal_object is not None:
+        goal_point = tuple(request.goal_object.matrix_world.translation)
     engine_request = engine_run.RunRequest(
         source=clip_of(obj, source_action),
         start=engine_choice(obj, source_action, rig, request.start, request.options.rate),
-        goal_offset=request.goal_offset,
+        goal_offset=request.goal_offset, goal_point=goal_point,
         goal_pose=(None if request.goal_pose is None else
                    engine_choice(obj, source_action, rig, request.goal_pose, request.options.rate)),
         characters=request.characters, budget=request.budget, options=request.options, standard=request.standard,
         target=rig.rig, stop_after=stop_after)
-    result = engine_run.run_clip(engine_request, progress)
-    actions = write_results(rig, result, source_action, [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]])
+    result = yield from engine_run.run_steps(engine_request)
+    yield Step("write", fraction=0.95)
+    actions = write_results(rig, result, source_action, [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]],
+                            keep_earlier=request.keep_earlier)
     report = replace(result.report, actions={label: action.name for label, action in actions.items()})
     if report.retarget is not None:
         report = replace(report, retarget=replace(report.retarget, baked_onto_controls=rig.baked))
     return StageRun(result, actions, report, rig)
 
 
-def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action, stages) -> dict:
+def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action, stages, *,
+                  keep_earlier: bool = False) -> dict:
     """New Actions on ``rig.obj`` for the results of ``stages`` (each character's with its own cost
-    curve g on its body); the last one written stays assigned."""
+    curve g on its body); the last one written stays assigned. Each replaces the earlier result of
+    its name unless ``keep_earlier`` (:func:`results.replace_earlier`)."""
     obj, scene, analysis, generation = rig.obj, bpy.context.scene, result.analysis, result.generation
     frame_start = float(scene.frame_start)
     rate = analysis.motion.rate
-    stem = source_action.name if rig.rig is None else f"{source_action.name} on {obj.name}"
+    stem = result_stem(rig, source_action)
     actions = {}
     ident = generation.identification
     composition = generation.composition
@@ -165,10 +183,7 @@ def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action
             if motion is composition.motion and "compose" in actions:  # the standard character: M_T itself
                 actions[f"adapt {name}"] = actions["compose"]
                 continue
-            action = written(motion, f"adapt | {name}", frame_start)
-            cost = Evaluator(result.bodies[name], generation.contact).costs(hold_ends(motion)).g[0]
-            write_cost_curve(obj, action, np.concatenate(([0.0], cost[1:-1])), rate, frame_start)
-            actions[f"adapt {name}"] = action
+            actions[f"adapt {name}"] = write_character(rig, result, stem, name)
     if composition is not None:
         last = stage_actions.state_frame(composition.motion.state_count - 1, rate, frame_start)
         scene.frame_end = max(scene.frame_end, last)
@@ -176,7 +191,25 @@ def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action
                                    "G": composition.motion.state_count - 1}, rate, frame_start)
     if source_action.library is None:  # a linked one (a library override's) is kept by its library
         source_action.use_fake_user = True
+    if not keep_earlier:
+        results.replace_earlier(actions.values(), keep=(source_action,))
     return actions
+
+
+def result_stem(rig: CharacterRig, source_action) -> str:
+    """The start of every result Action's name: the source [on the rig]."""
+    return source_action.name if rig.rig is None else f"{source_action.name} on {rig.obj.name}"
+
+
+def write_character(rig: CharacterRig, result: engine_run.RunResult, stem: str, name: str):
+    """A new Action on ``rig.obj`` of character ``name``'s adapted motion, with its cost curve g on
+    its own body."""
+    motion, frame_start = result.generation.adapted[name], float(bpy.context.scene.frame_start)
+    action = stage_actions.write_motion(rig, result.analysis, motion, f"{stem} | adapt | {name}",
+                                        frame_start=frame_start)
+    cost = Evaluator(result.bodies[name], result.generation.contact).costs(hold_ends(motion)).g[0]
+    write_cost_curve(rig.obj, action, np.concatenate(([0.0], cost[1:-1])), result.analysis.motion.rate, frame_start)
+    return action
 
 
 def assign(obj, action) -> None:

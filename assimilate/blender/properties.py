@@ -34,6 +34,14 @@ def counterpart(part: str) -> str | None:
     return None
 
 
+CHARACTER_LISTENERS = []  # f(obj) called after the panel's character changed (live.character_changed)
+
+
+def _character_changed(obj) -> None:
+    for listener in CHARACTER_LISTENERS:
+        listener(obj)
+
+
 def _edited(settings) -> None:
     if not settings.loading and settings.character_name != "custom":
         settings.character_name = "custom"
@@ -50,6 +58,7 @@ def _part_update(key: str):
             twin = settings.parts[other]
             if abs(getattr(twin, key) - getattr(self, key)) > 1e-9:  # the twin's own update stops here
                 setattr(twin, key, getattr(self, key))
+        _character_changed(self.id_data)
     return update
 
 
@@ -111,6 +120,15 @@ class AssimilateSettings(bpy.types.PropertyGroup):
     also_adapt: StringProperty(name="Also Adapt To", default="",
                                description="Comma-separated preset names adapted too (e.g. 'strong-muscles, "
                                "weak-segments' for the paper's experiment)")
+    goal_object: PointerProperty(type=bpy.types.Object, name="Goal Empty", poll=lambda self, obj: obj.type == "EMPTY",
+                                 description="An Empty where G stands: its position (on the floor below it) "
+                                 "replaces the goal offset; empty = use the offset")
+    keep_earlier: BoolProperty(name="Keep Earlier Results", default=False,
+                               description="Keep the Actions of earlier runs; off: a run replaces the earlier "
+                               "run's Actions of the same name (those nothing else uses)")
+    live: BoolProperty(name="Live", default=False,
+                       description="After Generate, a change of C_m, C_b or the preset adapts the motion again "
+                       "(only the adapt stage, from the stored M_T) and updates the character's Action")
     budget: IntProperty(name="Search Budget", default=400, min=10, max=100000,
                         description="Node expansions per complement search")
     last_report: StringProperty(default="", options={"HIDDEN"}, description="The last run's report (JSON)")
@@ -153,6 +171,7 @@ def set_character(settings, preset: Preset) -> None:
         settings.character_name = preset.name
     finally:
         settings.loading = False
+    _character_changed(settings.id_data)
 
 
 def character(settings) -> Preset:

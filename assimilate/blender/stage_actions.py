@@ -16,6 +16,7 @@ from ..engine.skeleton import SkeletonAnimation, world_matrices
 from ..engine.stages.compose import resample_for_output
 from . import rigify
 from .armature_data import skeleton_from_armature, write_action
+from .results import RESULT_TAG
 
 
 def scene_fps(scene) -> float:
@@ -35,6 +36,7 @@ def write_motion(rig, analysis, motion: Motion, name: str, *, frame_start: float
         action = rigify.bake(rig.obj, rigify.control_worlds(rig.obj, rig.skeleton, world), name,
                              frame_start=frame_start, frame_step=fps / motion.rate)
         action.use_fake_user = True
+        action[RESULT_TAG] = name
         return action
     skeleton = skeleton_from_armature(rig.obj)
     frames = resample_for_output(motion, fps)
@@ -42,6 +44,7 @@ def write_motion(rig, analysis, motion: Motion, name: str, *, frame_start: float
     bones = rig.keyed_bones(analysis) or [skeleton.names[k] for k in np.flatnonzero(driven)]
     action = write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
     action.use_fake_user = True  # saved with the file whether or not anything plays it
+    action[RESULT_TAG] = name  # ours: a later run of the same name may replace it
     return action
 
 

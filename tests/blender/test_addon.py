@@ -173,7 +173,8 @@ def test_the_panel_character_gives_what_the_pipeline_gives_for_that_preset(walk)
     stem = obj.assimilate.source_action.name
     panel = bpy.data.actions[f"{stem} | adapt | strong-muscles"]
     request = pipeline.StageRequest(characters={"standard": load_preset("standard"),
-                                                "strong-muscles": load_preset("strong-muscles")})
+                                                "strong-muscles": load_preset("strong-muscles")},
+                                    keep_earlier=True)  # the panel's result stays, to compare with
     run = pipeline.run_stages(obj, obj.assimilate.source_action, request, write=("adapt",))
     direct = run.actions["adapt strong-muscles"]
     a, b = curves(panel, obj), curves(direct, obj)
@@ -401,6 +402,7 @@ def test_undo_removes_what_a_stage_wrote(walk):
         assert {"REGISTER", "UNDO"} <= set(getattr(bpy.types, f"ASSIMILATE_OT_{op}").bl_options), op
     obj = armature(walk[0])
     name = obj.name
+    obj.assimilate.keep_earlier = True  # compose adds an Action (replacing the earlier M_T would keep the names)
     scene = bpy.context.scene
     before = state_of_file(scene)
     source_keys = keys_of(obj.assimilate.source_action)
@@ -416,6 +418,7 @@ def test_undo_removes_what_a_stage_wrote(walk):
     obj = bpy.data.objects[name]
     assert obj.animation_data.action.name == assigned
     assert keys_of(obj.assimilate.source_action) == source_keys
+    obj.assimilate.keep_earlier = False
 
 
 class _Layout:
