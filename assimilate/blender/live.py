@@ -22,7 +22,8 @@ from ..engine.report import Report
 from . import pipeline, properties, results
 from .targets import CharacterRig
 
-DEBOUNCE = 0.1  # s after the last change before adapt runs again
+DEBOUNCE = 0.05  # s after the last change before adapt runs again: a slider drag sends a change per frame
+                 # drawn (17 ms at 60 Hz), so 50 ms without one means the hand has stopped
 
 
 @dataclass
