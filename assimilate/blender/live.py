@@ -7,6 +7,10 @@ motion M_T and everything adapt needs); a file load forgets them (a ``load_post`
 the panel says "Generate first" when there is none. Changes are debounced: a slider drag is many
 changes, and adapt runs once, :data:`DEBOUNCE` s after the last, from a ``bpy.app.timers`` timer,
 so the interface never waits on a change.
+
+With Live on, moving the Goal Empty (a ``depsgraph_update_post`` handler sees it) presses Generate
+once it is let go: :data:`GOAL_DEBOUNCE` s after its last move and no transform under way. In the
+interface that Generate runs in steps with progress, and Esc stops it, as the button does.
 """
 from __future__ import annotations
 
@@ -24,6 +28,9 @@ from .targets import CharacterRig
 
 DEBOUNCE = 0.05  # s after the last change before adapt runs again: a slider drag sends a change per frame
                  # drawn (17 ms at 60 Hz), so 50 ms without one means the hand has stopped
+
+
+GOAL_DEBOUNCE = 0.3  # s without a move of the Goal Empty before Generate runs toward it
 
 
 @dataclass
@@ -44,6 +51,7 @@ class LiveRun:
 
 _runs = {}     # armature Object name -> LiveRun
 _pending = {}  # armature Object name -> time.monotonic() of its character's last change
+_goal_pending = {}  # armature Object name -> time.monotonic() of its Goal Empty's last move
 
 
 def remember(obj, run: pipeline.StageRun, source_action, character: str) -> None:
@@ -62,6 +70,7 @@ def forget_all(*_args) -> None:
     """Forget every stored run (another file is open: its objects are others)."""
     _runs.clear()
     _pending.clear()
+    _goal_pending.clear()
 
 
 def character_changed(obj) -> None:
@@ -117,14 +126,72 @@ def update(obj):
     return action
 
 
+@bpy.app.handlers.persistent
+def goal_moved(_scene, depsgraph) -> None:
+    """The depsgraph handler: a moved Goal Empty of an armature with Live on and a stored run
+    schedules a Generate toward it (:func:`generate_pending`)."""
+    moved = {update.id.original.name for update in depsgraph.updates
+             if isinstance(update.id, bpy.types.Object) and update.is_updated_transform}
+    if not moved:
+        return
+    for name in list(_runs):
+        obj = bpy.data.objects.get(name)
+        goal = obj.assimilate.goal_object if obj is not None and obj.assimilate.live else None
+        if goal is not None and goal.name in moved:
+            _goal_pending[name] = time.monotonic()
+            if not bpy.app.timers.is_registered(generate_pending):
+                bpy.app.timers.register(generate_pending, first_interval=GOAL_DEBOUNCE)
+
+
+def _transforming() -> bool:
+    """True while a transform (a grab of the Empty) is under way in a window."""
+    return any(op.bl_idname.startswith("TRANSFORM_OT") for window in bpy.context.window_manager.windows
+               for op in window.modal_operators)
+
+
+def generate_pending() -> float | None:
+    """The timer: press Generate for every armature whose Goal Empty was let go
+    :data:`GOAL_DEBOUNCE` s ago; returns when to look again (None: nothing is pending)."""
+    now = time.monotonic()
+    if _transforming():
+        return GOAL_DEBOUNCE
+    for name, moved in list(_goal_pending.items()):
+        if now - moved >= GOAL_DEBOUNCE:
+            del _goal_pending[name]
+            obj = bpy.data.objects.get(name)
+            if obj is not None:
+                generate_toward_goal(obj)
+    if not _goal_pending:
+        return None
+    return max(0.01, GOAL_DEBOUNCE - (now - max(_goal_pending.values())))
+
+
+def generate_toward_goal(obj) -> None:
+    """Press Generate on ``obj`` as its button does (in steps, with progress, in a window; through
+    in background mode); a reason it cannot run is kept for the panel."""
+    windows = bpy.context.window_manager.windows
+    override = {"active_object": obj, "object": obj}
+    if len(windows):
+        override["window"] = windows[0]
+    with bpy.context.temp_override(**override):
+        try:
+            bpy.ops.assimilate.generate("INVOKE_DEFAULT")
+        except RuntimeError as error:  # greyed out, or an ERROR report (background mode raises it)
+            _runs[obj.name].problem = f"the Goal Empty moved, but Generate cannot run: {one_line(error)}"
+
+
 def register() -> None:
     properties.CHARACTER_LISTENERS.append(character_changed)
     bpy.app.handlers.load_post.append(forget_all)
+    bpy.app.handlers.depsgraph_update_post.append(goal_moved)
 
 
 def unregister() -> None:
-    if bpy.app.timers.is_registered(update_pending):
-        bpy.app.timers.unregister(update_pending)
+    for timer in (update_pending, generate_pending):
+        if bpy.app.timers.is_registered(timer):
+            bpy.app.timers.unregister(timer)
+    if goal_moved in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.remove(goal_moved)
     if forget_all in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(forget_all)
     if character_changed in properties.CHARACTER_LISTENERS:

@@ -99,9 +99,8 @@ def test_generate_runs_in_named_steps_and_stopping_between_any_two_changes_nothi
 
 
 def test_a_run_replaces_the_earlier_runs_results_and_goes_to_a_goal_empty(generated):
-    """The second Generate (toward an Empty 2 m ahead of I) leaves no .001: each result took the
-    place of the earlier one, which nothing else used; an Action of the user's and a result on the
-    NLA are kept."""
+    """The second Generate (Live on, the Goal Empty moved 2 m ahead of I) leaves no .001: each result
+    took the place of the earlier one, which nothing else used; an Action of the user's is kept."""
     obj = active(generated)
     s = obj.assimilate
     stem = s.source_action.name
@@ -115,12 +114,19 @@ def test_a_run_replaces_the_earlier_runs_results_and_goes_to_a_goal_empty(genera
     scale = state.result.analysis.binding.unit_scale  # m per Blender unit
     empty = bpy.data.objects.new("Goal", None)
     bpy.context.scene.collection.objects.link(empty)
-    empty.location = (start.root_position[0] + 2.0 * forward) / scale
-    s.goal_object = empty
-    try:
-        assert bpy.ops.assimilate.generate() == {"FINISHED"}
+    bpy.context.view_layer.update()
+    s.goal_object, s.live = empty, True
+    try:  # with Live on, moving the Empty and letting it go presses Generate
+        empty.location = (start.root_position[0] + 2.0 * forward) / scale
+        moved = time.monotonic()
+        bpy.context.view_layer.update()  # the depsgraph handler sees the move
+        assert bpy.app.timers.is_registered(live.generate_pending)
+        assert live.generate_pending() is not None  # not yet: the Empty may still be moving
+        time.sleep(max(0.0, live.GOAL_DEBOUNCE - (time.monotonic() - moved)) + 0.01)
+        assert live.generate_pending() is None and live.stored(obj).problem is None
+        bpy.app.timers.unregister(live.generate_pending)
     finally:
-        s.goal_object = None
+        s.goal_object, s.live = None, False
     assert result_names(stem) == sorted(names + [mine.name]) and not any(".0" in n for n in result_names(stem))
     assert not earlier & {a.as_pointer() for a in bpy.data.actions}, "an earlier result was kept"
     assert bpy.data.actions.get(mine.name) == mine
@@ -240,6 +246,14 @@ def test_live_adapts_only_the_panels_character_again_from_m_t_after_a_slider_cha
     bpy.app.timers.unregister(live.update_pending)
     assert [a.name for a in bpy.data.actions if a.name.startswith(f"{stem} | adapt | custom")] == [name]
     assert obj.animation_data.action.name == name
+    changed = time.monotonic()
+    assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}  # loading a preset: the same
+    assert bpy.app.timers.is_registered(live.update_pending)
+    time.sleep(max(0.0, live.DEBOUNCE - (time.monotonic() - changed)) + 0.01)
+    assert live.update_pending() is None
+    bpy.app.timers.unregister(live.update_pending)
+    assert obj.animation_data.action.name == f"{stem} | adapt | standard"
+    assert same(keys(obj.animation_data.action, obj), composed)  # the standard character's motion is M_T
     s.live = False
 
 
