@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -96,6 +97,48 @@ def test_generate_runs_in_named_steps_and_stopping_between_any_two_changes_nothi
     assert file_state() == before
     modal = operators.ASSIMILATE_OT_generate
     assert callable(getattr(modal, "modal", None)) and callable(getattr(modal, "invoke", None))
+
+
+class _Pressed(operators._StageOperator):
+    """The Identify button's own code as the interface runs it: its ``modal`` fed one event at a
+    time (Blender's event loop does not run in background mode, so the test sends the events; the
+    set-up is ``invoke``'s with a window, without the modal handler only a registered operator gets)."""
+
+    bl_label, stage, write = "Identify", "identify", ("identify",)
+
+    def __init__(self, context):
+        self.reports = []
+        self._work = self._begin(context)
+        self._timer = context.window_manager.event_timer_add(0.01, window=context.window)
+
+    def report(self, kind, text):
+        self.reports.append((next(iter(kind)), text))
+
+    def events(self, context, *types):
+        return [next(iter(self.modal(context, SimpleNamespace(type=t, value="PRESS")))) for t in types]
+
+
+def test_the_pressed_button_runs_a_step_per_event_shows_it_and_esc_changes_nothing(generated):
+    obj = active(generated)
+    context = bpy.context
+    before = file_state()
+    pressed = _Pressed(context)
+    statuses = []
+    original = pressed._status
+    pressed._status = lambda ctx, text: (statuses.append(text), original(ctx, text))
+    assert pressed.events(context, "TIMER", "MOUSEMOVE", "TIMER") == ["RUNNING_MODAL"] * 3
+    assert statuses[-1].startswith("Assimilate: Identify: identify") and "Esc to cancel" in statuses[-1]
+    assert pressed.events(context, "ESC") == ["CANCELLED"]
+    assert statuses[-1] is None and file_state() == before
+    assert pressed.reports == [("INFO", "Identify cancelled: nothing was changed")]
+    pressed = _Pressed(context)
+    results_before = {a.as_pointer() for a in bpy.data.actions}
+    outcome = pressed.events(context, *["TIMER"] * 4)
+    assert outcome == ["RUNNING_MODAL"] * 3 + ["FINISHED"]  # analyse, identify, write; then it ends
+    stem = obj.assimilate.source_action.name
+    written = bpy.data.actions[f"{stem} | identify | M_R"]
+    assert written.as_pointer() not in results_before and obj.animation_data.action == written
+    assert json.loads(obj.assimilate.last_report)["stage"] == "identify"
 
 
 def test_a_run_replaces_the_earlier_runs_results_and_goes_to_a_goal_empty(generated):
