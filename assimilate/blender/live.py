@@ -28,8 +28,6 @@ from .targets import CharacterRig
 
 DEBOUNCE = 0.05  # s after the last change before adapt runs again: a slider drag sends a change per frame
                  # drawn (17 ms at 60 Hz), so 50 ms without one means the hand has stopped
-
-
 GOAL_DEBOUNCE = 0.3  # s without a move of the Goal Empty before Generate runs toward it
 
 

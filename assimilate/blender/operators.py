@@ -218,6 +218,11 @@ class _StageOperator:
                               "Esc to cancel")
         return {"RUNNING_MODAL"}
 
+    def cancel(self, context):
+        """Blender ends the run (a file loaded, the window closed): stop it where it is."""
+        self._work.steps.close()
+        self._stop(context)
+
     @staticmethod
     def _status(context, text) -> None:
         if context.workspace is not None:
