@@ -5,8 +5,9 @@ it again, and only that (:func:`engine.run.readapt`), and writes the character's
 The last Generate of each armature is kept in memory (:data:`_runs`, by the armature's name: the
 motion M_T and everything adapt needs); a file load forgets them (a ``load_post`` handler), and
 the panel says "Generate first" when there is none. Changes are debounced: a slider drag is many
-changes, and adapt runs once, :data:`DEBOUNCE` s after the last, from a ``bpy.app.timers`` timer,
-so the interface never waits on a change.
+changes, and adapt runs once, :data:`DEBOUNCE` s after the last, started by a ``bpy.app.timers``
+timer in a thread of its own (the engine reads no Blender data), and the timer writes the Action
+when it is done: the interface never waits on adapt, only on writing one Action.
 
 With Live on, moving the Goal Empty (a ``depsgraph_update_post`` handler sees it) presses Generate
 once it is let go: :data:`GOAL_DEBOUNCE` s after its last move and no transform under way. In the
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import bpy
@@ -29,6 +31,7 @@ from .targets import CharacterRig
 DEBOUNCE = 0.05  # s after the last change before adapt runs again: a slider drag sends a change per frame
                  # drawn (17 ms at 60 Hz), so 50 ms without one means the hand has stopped
 GOAL_DEBOUNCE = 0.3  # s without a move of the Goal Empty before Generate runs toward it
+POLL = 0.01  # s between the timer's looks at an adapt under way
 
 
 @dataclass
@@ -50,6 +53,9 @@ class LiveRun:
 _runs = {}     # armature Object name -> LiveRun
 _pending = {}  # armature Object name -> time.monotonic() of its character's last change
 _goal_pending = {}  # armature Object name -> time.monotonic() of its Goal Empty's last move
+_adapting = {}  # armature Object name -> (Future of engine.run.readapt, the LiveRun it adapts, the Preset,
+               # perf_counter at its start)
+_executor = None  # the thread adapt runs in, made at the first live change
 
 
 def remember(obj, run: pipeline.StageRun, source_action, character: str) -> None:
@@ -69,6 +75,7 @@ def forget_all(*_args) -> None:
     _runs.clear()
     _pending.clear()
     _goal_pending.clear()
+    _adapting.clear()  # an adapt under way finishes in its thread, and nothing writes it
 
 
 def character_changed(obj) -> None:
@@ -81,36 +88,58 @@ def character_changed(obj) -> None:
 
 
 def update_pending() -> float | None:
-    """The timer: update every armature whose last change is :data:`DEBOUNCE` s old; returns when
-    to run again (None: nothing is pending, the timer stops)."""
+    """The timer: writes the Action of every adapt that has finished, and starts adapt for every
+    armature whose last change is :data:`DEBOUNCE` s old (one at a time per armature); returns when
+    to run again (None: nothing is pending or adapting, the timer stops)."""
+    for name, (future, run, preset, clock) in list(_adapting.items()):
+        if future.done():
+            del _adapting[name]
+            obj = bpy.data.objects.get(name)
+            if obj is not None and _runs.get(name) is run:  # not a Generate's since, which it would undo
+                write_adapted(obj, future, preset, clock)
     now = time.monotonic()
     for name, changed in list(_pending.items()):
-        if now - changed >= DEBOUNCE:
+        if now - changed >= DEBOUNCE and name not in _adapting:
             del _pending[name]
             obj = bpy.data.objects.get(name)
             if obj is not None and name in _runs:
-                update(obj)
+                start_adapt(obj)
+    if _adapting:
+        return POLL
     if not _pending:
         return None
     return max(0.01, DEBOUNCE - (now - max(_pending.values())))
 
 
-def update(obj):
-    """Adapt ``obj``'s stored run to the panel's character now and write its Action (assigned to the
-    rig; it replaces the earlier one of its name unless Keep Earlier Results). Returns the Action,
-    or None when it cannot (the reason is kept for the panel: :attr:`LiveRun.problem`)."""
+def start_adapt(obj) -> None:
+    """Adapt ``obj``'s stored run to the panel's character as it is now, in a thread beside the
+    interface (the engine touches no Blender data); :func:`update_pending` writes the result."""
+    live = _runs[obj.name]
+    try:
+        preset = properties.character(obj.assimilate)
+    except ValueError as error:  # a broken character
+        live.problem = one_line(error)
+        return
+    global _executor
+    _executor = _executor or ThreadPoolExecutor(max_workers=1, thread_name_prefix="assimilate-live")
+    _adapting[obj.name] = (_executor.submit(engine_run.readapt, live.result, preset.name, preset), live, preset,
+                           time.perf_counter())
+
+
+def write_adapted(obj, future, preset, clock: float):
+    """Write the character's Action of a finished adapt (assigned to the rig; it replaces the earlier
+    one of its name unless Keep Earlier Results). Returns the Action, or None when it cannot (the
+    reason is kept for the panel: :attr:`LiveRun.problem`)."""
     live = _runs[obj.name]
     settings = obj.assimilate
-    clock = time.perf_counter()
     try:
+        result = future.result()
         source, rig_obj = bpy.data.actions.get(live.source_name), bpy.data.objects.get(live.rig_name)
         if source is None or rig_obj is None:
             raise ValueError(f"'{live.source_name if source is None else live.rig_name}' is gone: generate again")
         rig = replace(live.rig, obj=rig_obj)
-        preset = properties.character(settings)
-        result = engine_run.readapt(live.result, preset.name, preset)
         action = pipeline.write_character(rig, result, pipeline.result_stem(rig, source), preset.name)
-    except ValueError as error:  # a broken character, a rig or source removed since
+    except ValueError as error:  # a character adapt refuses, a rig or source removed since
         live.problem = one_line(error)
         return None
     if not settings.keep_earlier:
@@ -185,9 +214,13 @@ def register() -> None:
 
 
 def unregister() -> None:
+    global _executor
     for timer in (update_pending, generate_pending):
         if bpy.app.timers.is_registered(timer):
             bpy.app.timers.unregister(timer)
+    if _executor is not None:
+        _executor.shutdown(wait=True)  # an adapt under way ends before the extension goes
+        _executor = None
     if goal_moved in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.remove(goal_moved)
     if forget_all in bpy.app.handlers.load_post:

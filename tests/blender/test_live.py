@@ -53,6 +53,14 @@ def file_state():
              for o in bpy.data.objects})
 
 
+def settle():
+    """Call the live timer as Blender does (again after the interval it returns) until it stops."""
+    wait = live.update_pending()
+    while wait is not None:
+        time.sleep(wait)
+        wait = live.update_pending()
+
+
 def result_names(stem):
     return sorted(a.name for a in bpy.data.actions if a.name.startswith(f"{stem} |"))
 
@@ -265,12 +273,16 @@ def test_live_adapts_only_the_panels_character_again_from_m_t_after_a_slider_cha
     s.parts["thigh_l"].C_m = 0.5
     assert not bpy.app.timers.is_registered(live.update_pending)  # Live off: nothing runs
     s.live = True
-    changed = time.monotonic()
+    assigned = obj.animation_data.action.name
     s.parts["thigh_l"].C_m = 0.3  # Left and Right Together: the right thigh's update comes too
     assert bpy.app.timers.is_registered(live.update_pending)
     assert live.update_pending() is not None  # too soon after the change: it waits (debounced)
-    time.sleep(max(0.0, live.DEBOUNCE - (time.monotonic() - changed)) + 0.01)
-    assert live.update_pending() is None  # updated; nothing is pending
+    time.sleep(live.DEBOUNCE)
+    clock = time.perf_counter()
+    assert live.update_pending() == live.POLL  # adapt started, beside the interface
+    started_in = time.perf_counter() - clock
+    assert obj.animation_data.action.name == assigned  # not yet: nothing is written before adapt ends
+    settle()  # the timer writes the Action once adapt is done
     bpy.app.timers.unregister(live.update_pending)
     action = obj.animation_data.action
     assert action.name == f"{stem} | adapt | custom" and action[results.RESULT_TAG] == action.name
@@ -280,20 +292,18 @@ def test_live_adapts_only_the_panels_character_again_from_m_t_after_a_slider_cha
     assert same(keys(bpy.data.actions[f"{stem} | compose | M_T"], obj), composed)  # M_T itself as it was
     assert same(keys(bpy.data.actions[f"{stem} | adapt | {CHARACTERS[1]}"], obj), other)  # the other character too
     report = json.loads(s.last_report)["report"]
+    assert started_in < 0.5 * report["seconds"]["adapt"]["custom"]  # the timer did not wait for adapt
     assert report["characters"]["custom"]["parts"]["thigh_r"]["C_m"] == pytest.approx(0.3)
     assert report["actions"]["adapt custom"] == action.name
-    name, changed = action.name, time.monotonic()
+    name = action.name
     s.parts["thigh_l"].C_m = 0.4  # a second change: the Action of the same name is replaced, not piled up
-    time.sleep(max(0.0, live.DEBOUNCE - (time.monotonic() - changed)) + 0.01)
-    assert live.update_pending() is None
+    settle()
     bpy.app.timers.unregister(live.update_pending)
     assert [a.name for a in bpy.data.actions if a.name.startswith(f"{stem} | adapt | custom")] == [name]
     assert obj.animation_data.action.name == name
-    changed = time.monotonic()
     assert bpy.ops.assimilate.preset_load(name="standard") == {"FINISHED"}  # loading a preset: the same
     assert bpy.app.timers.is_registered(live.update_pending)
-    time.sleep(max(0.0, live.DEBOUNCE - (time.monotonic() - changed)) + 0.01)
-    assert live.update_pending() is None
+    settle()
     bpy.app.timers.unregister(live.update_pending)
     assert obj.animation_data.action.name == f"{stem} | adapt | standard"
     assert same(keys(obj.animation_data.action, obj), composed)  # the standard character's motion is M_T
