@@ -12,7 +12,7 @@ import bpy
 
 from ..engine.report_text import panel_lines
 from ..engine.stages.experiment import STAGES
-from . import adapt_list, bone_map_ops, library_ops, properties, user_presets
+from . import adapt_list, bone_map_ops, library_ops, live, properties, user_presets
 
 STAGE_SYMBOLS = {"identify": "S*, S**, M_R", "complement": "M_C0, M_C1", "compose": "M_T, g", "adapt": "C_m, C_b"}
 
@@ -43,25 +43,37 @@ class ASSIMILATE_UL_bone_rows(bpy.types.UIList):
         row.prop_search(item, "bone", data.id_data.data, "bones", text="")
 
 
-# --- slots for the controls of the other parts of issue 24 (each drawn where it belongs) -----------
-
-def draw_progress(layout, context) -> None:
-    """Generate's progress and Cancel, under Generate (issue 24 item 2)."""
-
+# --- live adjustment and result management (issue 24 items 7 and 8) -----------------------------
 
 def draw_goal_object(layout, settings) -> None:
-    """The goal as an Empty of the scene, in the motion box (issue 24 item 8)."""
+    """The goal as an Empty of the scene, in the motion box."""
+    layout.prop(settings, "goal_object")
 
 
 def draw_live(layout, settings) -> None:
-    """The Live toggle, by the character's sliders (issue 24 item 8)."""
+    """The Live toggle by the character's sliders, and what it will adapt."""
+    layout.prop(settings, "live")
+    if not settings.live:
+        return
+    state = live.stored(settings.id_data)
+    if state is None:
+        layout.label(text="Generate first: Live adapts the last Generate's motion", icon="INFO")
+    elif state.problem:
+        layout.label(text=state.problem, icon="ERROR")
+    else:
+        layout.label(text=f"Live: a character change adapts '{state.character}' again", icon="REC")
 
 
 def draw_result_options(layout, settings) -> None:
-    """How results are written and compared, at the top of Results (issue 24 items 3 and 7: Key every
-    frame, Keep earlier results, push to the NLA, Compare characters)."""
+    """How results are written and compared, at the top of Results."""
+    row = layout.row()
+    row.prop(settings, "keep_earlier")
     if hasattr(settings, "key_every_frame"):
-        layout.prop(settings, "key_every_frame")
+        row.prop(settings, "key_every_frame")
+    row = layout.row(align=True)
+    row.operator("assimilate.push_to_nla", icon="NLA_PUSHDOWN")
+    row.operator("assimilate.compare_characters", icon="OUTLINER_OB_ARMATURE")
+    layout.operator("assimilate.remove_comparison", icon="X")
 
 
 # --- the main panel --------------------------------------------------------------------------------
@@ -131,7 +143,6 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         draw_generate(layout)
-        draw_progress(layout, context)
         layout.operator("assimilate.import_bvh", icon="IMPORT")
         settings = armature_settings(context)
         if settings is None:
