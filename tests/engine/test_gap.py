@@ -6,6 +6,7 @@ from assimilate.engine.kinematics import forward_kinematics
 from assimilate.engine.motion import Motion
 from assimilate.engine.stages import gap as G
 from assimilate.engine.stages.legs import legs_of
+from assimilate.engine.stages.states import batch
 from assimilate.engine.stages.transitions import Evaluator
 
 from synthetic import body, still, with_rotation
@@ -111,3 +112,11 @@ def test_a_ranked_choice_keeps_the_lowest_of_the_first_tier_that_beats_the_chain
     assert best.figures.path_cost == 5.0 and best.states.root_position[0, 0] == 1.0  # the earlier of equals
     assert G.best_admissible(tiers, admits, rank, (5.0,)).figures.path_cost == 1.0  # none in the first beats 5
     assert G.best_admissible(tiers, admits, rank, (1.0,)) is None
+
+
+def test_a_chain_that_inserts_no_state_is_measured_and_crouches_no_lower_than_anything():
+    b = body()
+    empty = still(b, 0)  # a repair may propose going straight from s0 to s1
+    figures = _gap().support(batch([empty, empty]))
+    assert figures.lowest_root.tolist() == [np.inf, np.inf]
+    assert figures.jumps.shape == (2, 2)  # the junctions at s0 and s1

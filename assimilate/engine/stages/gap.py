@@ -169,8 +169,9 @@ class Gap:
         residual = np.sqrt(np.mean(np.sum(dyn.residual_force[:, chain] ** 2, axis=-1), axis=-1))
         cost = np.sum(1.0 + transition_costs(dyn).g[:, lead:lead + count + 1] / self.threshold, axis=-1)
         depth = self.evaluator.contact.depth(dyn.soles[:, chain]).max(axis=-1)  # (N, k + 2, 2) m below planted
+        lowest_root = np.min(states.root_position[..., 2], axis=-1, initial=np.inf)  # a chain of no states: inf
         return Figures(velocity_jumps(dyn)[:, chain], unborne=unborne, residual=residual, path_cost=cost, depth=depth,
-                       down=dyn.planted[:, lead].any(axis=-1), lowest_root=states.root_position[..., 2].min(axis=-1))
+                       down=dyn.planted[:, lead].any(axis=-1), lowest_root=lowest_root)
 
     @property
     def leading(self) -> Motion:
