@@ -15,7 +15,7 @@ import numpy as np
 
 import bpy
 
-from ..engine.rotations import euler_to_quat, quat_normalize
+from ..engine.rotations import euler_to_quat, quat_make_continuous, quat_normalize
 from ..engine.skeleton import Skeleton, SkeletonAnimation
 
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
@@ -25,8 +25,11 @@ _ROTATION_CHANNELS = {
     "AXIS_ANGLE": ("rotation_axis_angle", (0.0, 0.0, 1.0, 0.0)),
     **{order: ("rotation_euler", (0.0, 0.0, 0.0)) for order in EULER_ORDERS},
 }
-_LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
-_CONSTANT = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["CONSTANT"].value
+_KEYFRAME = bpy.types.Keyframe.bl_rna.properties
+_LINEAR = _KEYFRAME["interpolation"].enum_items["LINEAR"].value
+_CONSTANT = _KEYFRAME["interpolation"].enum_items["CONSTANT"].value
+_BEZIER = _KEYFRAME["interpolation"].enum_items["BEZIER"].value
+_AUTO_CLAMPED = _KEYFRAME["handle_left_type"].enum_items["AUTO_CLAMPED"].value
 
 
 # --- actions, slots, channelbags -------------------------------------------------------------
@@ -276,13 +279,24 @@ def _axis_angle_to_quat(values: np.ndarray) -> np.ndarray:
 
 # --- arrays -> new action --------------------------------------------------------------------
 
-def _write_keys(fcurve, frames: np.ndarray, values: np.ndarray) -> None:
-    """Key ``values (F,)`` at ``frames (F,)`` in bulk, LINEAR interpolation."""
-    n = len(frames)
+def _write_keys(fcurve, frames: np.ndarray, values: np.ndarray, *, smooth: bool = False) -> None:
+    """Key ``values (F,)`` at ``frames (F,)`` in bulk (see :func:`set_interpolation`)."""
     points = fcurve.keyframe_points
-    points.add(n)
+    points.add(len(frames))
     points.foreach_set("co", np.column_stack((frames, values)).astype(np.float32).ravel())
-    points.foreach_set("interpolation", np.full(n, _LINEAR, dtype=np.int32))
+    set_interpolation(fcurve, smooth=smooth)
+
+
+def set_interpolation(fcurve, *, smooth: bool) -> None:
+    """Make every key of ``fcurve`` LINEAR, or (``smooth``) Bezier with automatic clamped handles, so
+    that the velocity is continuous through each key and no segment overshoots its keys; in bulk.
+    ``fcurve.update()`` then sorts the keys and computes the automatic handles."""
+    points = fcurve.keyframe_points
+    n = len(points)
+    points.foreach_set("interpolation", np.full(n, _BEZIER if smooth else _LINEAR, dtype=np.int32))
+    if smooth:
+        for side in ("handle_left_type", "handle_right_type"):
+            points.foreach_set(side, np.full(n, _AUTO_CLAMPED, dtype=np.int32))
     fcurve.update()
 
 
@@ -303,13 +317,14 @@ def _assign(obj, action, slot) -> None:
 
 
 def write_action(obj, name: str, skeleton_names, location, rotation, *, frame_start: float,
-                 frame_step: float = 1.0, bone_names=None) -> bpy.types.Action:
+                 frame_step: float = 1.0, bone_names=None, smooth: bool = False) -> bpy.types.Action:
     """Key a NEW action with pose-basis channels and assign it to ``obj``; returns the action.
 
     ``location (F, K, 3)`` (armature units) and ``rotation (F, K, 4)`` (w-x-y-z, normalised
     here) follow ``skeleton_names (K,)``; keys go at frames ``frame_start + frame_step * i``
-    for the bones in ``bone_names`` (default: all), written in bulk, LINEAR, one F-Curve group
-    per bone. On 4.4+ the action gets an Object slot named after ``obj`` (layer, keyframe strip
+    for the bones in ``bone_names`` (default: all), written in bulk, LINEAR (``smooth``: Bezier with
+    automatic clamped handles, :func:`set_interpolation`), one F-Curve group per bone. Consecutive
+    quaternions are kept on one hemisphere, so neither interpolation turns the long way round. On 4.4+ the action gets an Object slot named after ``obj`` (layer, keyframe strip
     and channelbag) assigned with it. Existing actions are never modified, except that the
     previously assigned one gets ``use_fake_user = True`` so it is kept. Side effect: the
     written pose bones' ``rotation_mode`` is set to ``'QUATERNION'`` (a pose-bone setting on
@@ -336,11 +351,11 @@ def write_action(obj, name: str, skeleton_names, location, rotation, *, frame_st
     slot = action.slots.new(id_type="OBJECT", name=obj.name) if is_slotted(action) else None
     for n in write:
         b = names.index(n)
-        quats = quat_normalize(rotation[:, b])
+        quats = quat_make_continuous(quat_normalize(rotation[:, b]), axis=0)
         for prop, values in (("location", location[:, b]), ("rotation_quaternion", quats)):
             path = _bone_path(n, prop)
             for i in range(values.shape[1]):
-                _write_keys(_new_fcurve(action, slot, path, i, n), frames, values[:, i])
+                _write_keys(_new_fcurve(action, slot, path, i, n), frames, values[:, i], smooth=smooth)
         obj.pose.bones[n].rotation_mode = "QUATERNION"
     _assign(obj, action, slot)
     return action

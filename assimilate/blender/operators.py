@@ -102,7 +102,8 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
-                                 standard=standard, target=settings.target)
+                                 standard=standard, target=settings.target,
+                                 key_every_frame=settings.key_every_frame)
 
 
 def _snapshot(obj, scene) -> dict:

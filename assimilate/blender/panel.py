@@ -18,6 +18,11 @@ class ASSIMILATE_UL_parts(bpy.types.UIList):
         row.prop(item, "C_b", text="")
 
 
+def draw_keying(layout, settings) -> None:
+    """How the results are keyed (smooth keys at the states, or every frame)."""
+    layout.prop(settings, "key_every_frame")
+
+
 class VIEW3D_PT_assimilate(bpy.types.Panel):
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
@@ -76,6 +81,7 @@ class VIEW3D_PT_assimilate(bpy.types.Panel):
         for stage in ("identify", "complement", "compose", "adapt"):
             row.operator(f"assimilate.{stage}")
         col.operator("assimilate.generate", icon="PLAY")
+        draw_keying(layout, s)
 
         box = layout.box()
         box.operator("assimilate.find_source", icon="VIEWZOOM")

@@ -55,6 +55,7 @@ class StageRequest:
     standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
     target: object = None  # the character rig (an armature Object); None = the capture's own armature
     target_map: dict | None = None  # {class: bone(s)} over the target's automatic bone map
+    key_every_frame: bool = False  # key every scene frame, LINEAR (default: the states, Bezier)
 
 
 @dataclass
@@ -125,16 +126,19 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
         characters=request.characters, budget=request.budget, options=request.options, standard=request.standard,
         target=rig.rig, stop_after=stop_after)
     result = engine_run.run_clip(engine_request, progress)
-    actions = write_results(rig, result, source_action, [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]])
+    actions = write_results(rig, result, source_action, [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]],
+                            every_frame=request.key_every_frame)
     report = replace(result.report, actions={label: action.name for label, action in actions.items()})
     if report.retarget is not None:
         report = replace(report, retarget=replace(report.retarget, baked_onto_controls=rig.baked))
     return StageRun(result, actions, report, rig)
 
 
-def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action, stages) -> dict:
+def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action, stages, *,
+                  every_frame: bool = False) -> dict:
     """New Actions on ``rig.obj`` for the results of ``stages`` (each character's with its own cost
-    curve g on its body); the last one written stays assigned."""
+    curve g on its body), keyed as :func:`stage_actions.write_motion` says; the last one written
+    stays assigned."""
     obj, scene, analysis, generation = rig.obj, bpy.context.scene, result.analysis, result.generation
     frame_start = float(scene.frame_start)
     rate = analysis.motion.rate
@@ -145,7 +149,8 @@ def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action
     reused_at = composition.reused[0] if composition is not None else 0
 
     def written(motion, name, start):
-        return stage_actions.write_motion(rig, analysis, motion, f"{stem} | {name}", frame_start=start)
+        return stage_actions.write_motion(rig, analysis, motion, f"{stem} | {name}", frame_start=start,
+                                          every_frame=every_frame)
 
     if "identify" in stages:
         reused = take(generation.placed_source, np.arange(ident.s_star, ident.s_star_star + 1))

@@ -113,6 +113,10 @@ class AssimilateSettings(bpy.types.PropertyGroup):
                                "weak-segments' for the paper's experiment)")
     budget: IntProperty(name="Search Budget", default=400, min=10, max=100000,
                         description="Node expansions per complement search")
+    key_every_frame: BoolProperty(name="Key Every Frame", default=False,
+                                  description="Key the results at every frame, straight lines between the "
+                                  "states (off: keys at the states only, 30 per second, with smooth curves "
+                                  "between them)")
     last_report: StringProperty(default="", options={"HIDDEN"}, description="The last run's report (JSON)")
     loading: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"},
                           description="True while a preset is copied in (no 'custom' renaming, no mirroring)")

@@ -27,7 +27,7 @@ import bpy
 from ..engine.mapping import BoneMap
 from ..engine.rotations import matrix_to_quat
 from ..engine.skeleton import Skeleton
-from .armature_data import write_action
+from .armature_data import action_fcurves, object_slot, set_interpolation, write_action
 
 SIDES = ("L", "R")
 METARIG_PARENT = {"spine": None, "spine.001": "spine", "spine.002": "spine.001", "spine.003": "spine.002",
@@ -90,11 +90,15 @@ def control_worlds(obj, skeleton: Skeleton, world: np.ndarray) -> dict:
     return out
 
 
-def bake(obj, worlds: dict, name: str, *, frame_start: float, frame_step: float) -> bpy.types.Action:
+def bake(obj, worlds: dict, name: str, *, frame_start: float, frame_step: float,
+         every_frame: bool = False) -> bpy.types.Action:
     """A new Action ``name`` on ``obj`` keying each control of ``worlds`` (``{control: (T, 4, 4)}``,
-    armature space) where the matrices put it, at frames ``frame_start + frame_step * t``, through
-    Blender's evaluation of the rig (module docstring), with the IK/FK switches keyed to FK. Nothing
-    else of the rig changes: the helper armature and the constraints are removed again."""
+    armature space) where the matrices put it at frames ``frame_start + frame_step * t``, through
+    Blender's evaluation of the rig (module docstring), with the IK/FK switches keyed to FK. The keys
+    go at those frames, Bezier with automatic clamped handles (every frame when ``frame_step`` is not
+    a whole number of frames), or with ``every_frame`` at every frame, LINEAR, as
+    :func:`stage_actions.write_motion` keys a plain rig. Nothing else of the rig changes: the helper
+    armature and the constraints are removed again."""
     controls = list(worlds)
     count = len(next(iter(worlds.values())))
     helper = _helper(obj, controls)
@@ -103,11 +107,12 @@ def bake(obj, worlds: dict, name: str, *, frame_start: float, frame_step: float)
         basis = np.linalg.inv(rest)[None] @ np.stack([worlds[c] for c in controls], axis=1)  # (T, C, 4, 4)
         rotation = basis[..., :3, :3] / np.linalg.norm(basis[..., :3, :3], axis=-2, keepdims=True)
         write_action(helper, f"{name} (helper)", controls, basis[..., :3, 3], matrix_to_quat(rotation),
-                     frame_start=frame_start, frame_step=frame_step)
+                     frame_start=frame_start, frame_step=frame_step, smooth=not every_frame)
         for control in controls:
             constraint = obj.pose.bones[control].constraints.new("COPY_TRANSFORMS")
             constraint.name, constraint.target, constraint.subtarget = BAKE_CONSTRAINT, helper, control
-        action = _visual_bake(obj, controls, frame_start, frame_start + frame_step * (count - 1), frame_step)
+        action = _visual_bake(obj, controls, frame_start, frame_start + frame_step * (count - 1),
+                              1.0 if every_frame else frame_step)
     finally:
         for control in controls:
             bone = obj.pose.bones[control]
@@ -115,6 +120,8 @@ def bake(obj, worlds: dict, name: str, *, frame_start: float, frame_step: float)
                 bone.constraints.remove(bone.constraints[BAKE_CONSTRAINT])
         _remove_helper(helper)
     action.name = name
+    for fcurve in action_fcurves(action, object_slot(obj, action)):  # whatever the user's keying preferences
+        set_interpolation(fcurve, smooth=not every_frame)
     for bone, prop in SWITCHES:
         _key_switch(obj, bone, prop, frame_start)
     return action
@@ -176,7 +183,9 @@ def _visual_bake(obj, controls, first: float, last: float, step: float) -> bpy.t
             bpy.ops.object.mode_set(mode="POSE")
             for bone in obj.pose.bones:
                 _select(bone, bone.name in controls)
-            whole = step >= 1 and abs(step - round(step)) < 1e-9  # else every frame (the helper interpolates)
+            # A whole step when rounding it moves no key by half a frame, else every frame (the helper
+            # interpolates between the states).
+            whole = step >= 1 and abs(step - round(step)) * (last - first) / step < 0.5
             with contextlib.redirect_stdout(io.StringIO()):
                 bpy.ops.nla.bake(frame_start=int(np.floor(first)), frame_end=int(np.ceil(last)),
                                  step=int(round(step)) if whole else 1,

@@ -22,25 +22,32 @@ def scene_fps(scene) -> float:
     return scene.render.fps / scene.render.fps_base
 
 
-def write_motion(rig, analysis, motion: Motion, name: str, *, frame_start: float) -> bpy.types.Action:
+def write_motion(rig, analysis, motion: Motion, name: str, *, frame_start: float,
+                 every_frame: bool = False) -> bpy.types.Action:
     """Write ``motion`` (states at the working rate, on the body of ``analysis``: the clip on the rig
-    ``rig``, a :class:`targets.CharacterRig`) as a new Action on ``rig.obj`` at the scene's frame rate: pose channels of its bones, or on a
-    generated Rigify rig its FK controls baked once per state (:mod:`.rigify`). The Action keeps a
-    fake user, so that it is saved with the file whether or not anything plays it."""
+    ``rig``, a :class:`targets.CharacterRig`) as a new Action on ``rig.obj`` for the scene's frame
+    rate: pose channels of its bones, or on a generated Rigify rig its FK controls (:mod:`.rigify`).
+
+    The keys go at the states (every ``scene fps / working rate`` frames), Bezier with automatic
+    clamped handles, so velocities run on smoothly between them; ``every_frame`` keys every scene
+    frame instead, LINEAR between the states as the engine resamples them. The Action keeps a fake
+    user, so that it is saved with the file whether or not anything plays it."""
     fps = scene_fps(bpy.context.scene)
     if rig.baked:
         location, rotation, _ = pose_channels(analysis.body, analysis.binding, rig.skeleton, motion)
         world = world_matrices(rig.skeleton, SkeletonAnimation(motion.rate, frame_start, fps / motion.rate,
                                                                location, rotation))
         action = rigify.bake(rig.obj, rigify.control_worlds(rig.obj, rig.skeleton, world), name,
-                             frame_start=frame_start, frame_step=fps / motion.rate)
+                             frame_start=frame_start, frame_step=fps / motion.rate, every_frame=every_frame)
         action.use_fake_user = True
         return action
     skeleton = skeleton_from_armature(rig.obj)
-    frames = resample_for_output(motion, fps)
-    location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, frames)
+    keyed = resample_for_output(motion, fps) if every_frame else motion
+    location, rotation, driven = pose_channels(analysis.body, analysis.binding, skeleton, keyed)
     bones = rig.keyed_bones(analysis) or [skeleton.names[k] for k in np.flatnonzero(driven)]
-    action = write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start, bone_names=bones)
+    action = write_action(rig.obj, name, skeleton.names, location, rotation, frame_start=frame_start,
+                          frame_step=1.0 if every_frame else fps / motion.rate, bone_names=bones,
+                          smooth=not every_frame)
     action.use_fake_user = True  # saved with the file whether or not anything plays it
     return action
 

@@ -154,8 +154,8 @@ def test_generate_writes_the_stages_actions_markers_and_cost_without_touching_th
             assert {(f"{path}.location", i) for i in range(3)} <= set(fcs)
             assert {(f"{path}.rotation_quaternion", i) for i in range(4)} <= set(fcs)
         counts = {len(fc.keyframe_points) for (p, _), fc in fcs.items() if p.startswith("pose.bones")}
-        assert counts == {int(marks["G"] - marks["I"]) + 1}
-        assert tuple(new[name].frame_range) == (marks["I"], marks["G"])
+        assert counts == {round((marks["G"] - marks["I"]) / 4) + 1}  # keys at the states: 120 fps, 30 a second
+        assert new[name].frame_range[:] == pytest.approx((marks["I"], marks["G"]), abs=0.5)
         for fc in fcs.values():
             assert np.isfinite(key_values(fc)).all()
     cost = curves(new[f"{stem} | compose | M_T"], obj)[('["assimilate_cost_g"]', 0)]

@@ -11,9 +11,10 @@ bpy = pytest.importorskip("bpy")
 from character_rigs import humanoid, rolled  # noqa: E402
 from conftest import REPO, require_clip  # noqa: E402
 
-from assimilate.blender import addon, pipeline  # noqa: E402
+from assimilate.blender import addon, pipeline, stage_actions  # noqa: E402
 from assimilate.blender.armature_data import action_fcurves, object_slot  # noqa: E402
 from assimilate.blender.clips import import_clip  # noqa: E402
+from assimilate.blender.rigify import CONTROL_OF  # noqa: E402
 from assimilate.blender.rigs import new_armature  # noqa: E402
 from assimilate.engine.contact import rest_clearance, sole_positions  # noqa: E402
 from assimilate.engine.kinematics import forward_kinematics  # noqa: E402
@@ -98,6 +99,19 @@ def test_the_capture_goes_onto_the_rig_reaching_g_with_its_feet_planted_and_its_
     assert retarget.baked_onto_controls == (rig == "rigify")
     assert abs(quality.planted_sole_height_cm.median) < 1.0
     assert _reused_standing_height(run) < 0.01  # where the capture stands, the rig's soles are on the floor
+
+
+def test_the_rigify_controls_are_keyed_at_the_states_with_smooth_curves(runs):
+    run = runs["131_01", "rigify"][0]
+    step = stage_actions.scene_fps(bpy.context.scene) / run.analysis.motion.rate
+    controls = [fc for fc in action_fcurves(run.actions["compose"], None) if fc.data_path.startswith("pose.bones[")
+                and len(fc.keyframe_points) > 1]  # not the IK/FK switches' one key
+    assert len(controls) >= 3 * len(CONTROL_OF)
+    for fc in controls:
+        frames = np.array([k.co[0] for k in fc.keyframe_points])
+        assert np.all(np.diff(frames) == round(step)), fc.data_path  # 120 fps: every 4th frame, 30 a second
+        assert {k.interpolation for k in fc.keyframe_points} == {"BEZIER"}
+        assert {(k.handle_left_type, k.handle_right_type) for k in fc.keyframe_points} == {("AUTO_CLAMPED",) * 2}
 
 
 def _reused_standing_height(run) -> float:
