@@ -12,6 +12,11 @@ Actions of a run are removed before the next: once on the capture's own armature
 the capture carried onto the rig's body, the stages on it, the Actions on the rig). Prints one
 line per run, the medians against the 2 s target and a JSON line of the medians; exits 1 when a
 median is over the target and --strict is given.
+
+Then the standard character's Action on the capture's armature, keyed every frame (``before``:
+"Key Every Frame") and at the states (``after``: the default): ``keys_per_result`` (its pose keys)
+and ``max_velocity_step`` (the largest change of a bone head's velocity from one frame to the next,
+m/s, as the Action plays), printed and in the JSON line.
 """
 from __future__ import annotations
 
@@ -53,6 +58,7 @@ def main() -> int:
     settings.also_adapt = "strong-muscles, weak-segments"
     settings.goal_offset = (0.0, 3.0, 0.0)
     medians = {"generate_s": time_generate(obj, args.repeats, "generate")}
+    keys = key_figures(obj)
     import addon_utils
 
     with contextlib.redirect_stdout(io.StringIO()):
@@ -66,9 +72,40 @@ def main() -> int:
         print(f"blender {bpy.app.version_string}: {key} (assimilate.generate on 131_01, standard + strong-muscles + "
               f"weak-segments, button to Actions written): median {median:.3f} s of {args.repeats} "
               f"(target {TARGET_S:g} s: {verdict})")
-    print(json.dumps({key: round(median, 4) for key, median in medians.items()}))
+    for name, unit in (("keys_per_result", ""), ("max_velocity_step", " m/s")):
+        print(f"blender {bpy.app.version_string}: {name} (131_01, the standard character's Action): "
+              f"before (Key Every Frame) {keys[name + '_before']:g}{unit}, after (keys at the states) "
+              f"{keys[name + '_after']:g}{unit}")
+    print(json.dumps({key: round(median, 4) for key, median in {**medians, **keys}.items()}))
     addon.unregister()
     return 1 if args.strict and max(medians.values()) > TARGET_S else 0
+
+
+def key_figures(obj) -> dict:
+    """``keys_per_result`` and ``max_velocity_step`` (m/s) ``_before`` (Key Every Frame) and ``_after``
+    (keys at the states) of the Action Generate writes for the panel's character on ``obj``."""
+    import contextlib
+    import io
+
+    import bpy
+
+    from assimilate.blender import key_quality
+
+    settings = obj.assimilate
+    figures = {}
+    for label, every_frame in (("before", True), ("after", False)):
+        settings.key_every_frame = every_frame
+        keep = {a.as_pointer() for a in bpy.data.actions}
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert bpy.ops.assimilate.generate() == {"FINISHED"}
+        action = obj.animation_data.action
+        figures[f"keys_per_result_{label}"] = key_quality.pose_key_count(obj, action)
+        figures[f"max_velocity_step_{label}"] = key_quality.max_velocity_step(obj, action, *action.frame_range)
+        obj.animation_data.action = settings.source_action
+        for written in [a for a in bpy.data.actions if a.as_pointer() not in keep]:
+            bpy.data.actions.remove(written)
+    settings.key_every_frame = False
+    return figures
 
 
 def time_generate(obj, repeats: int, label: str) -> float:
