@@ -18,6 +18,14 @@ BVH_ADDON = "io_anim_bvh"
 TO_FILE = axis_conversion(from_forward="Y", from_up="Z", to_forward="-Z", to_up="Y").to_4x4()
 
 
+def holds_animation(scene) -> bool:
+    """True when an armature of ``scene`` plays an Action or NLA strips (a capture or a result), whose
+    timing a new frame rate would change."""
+    return any(obj.type == "ARMATURE" and obj.animation_data is not None
+               and (obj.animation_data.action is not None or len(obj.animation_data.nla_tracks))
+               for obj in scene.objects)
+
+
 def new_empty_scene() -> None:
     """Reset Blender to an empty factory state (no objects, no actions), for headless use."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -56,15 +64,16 @@ def _has_keys(obj) -> bool:
 
 
 def import_bvh(path, *, rotate_mode: str = "QUATERNION", global_scale: float = 1.0,
-               update_scene_fps: bool = False, frames: tuple | None = None,
+               update_scene_fps: bool = False, fit_scene_rate: bool = False, frames: tuple | None = None,
                rate: float | None = STATE_RATE) -> bpy.types.Object:
     """Import a BVH file with Blender's importer and return the new armature Object.
 
-    The scene's frame rate and range are left alone unless ``update_scene_fps`` (note that
-    ``animation_from_action`` takes its frame rate from the scene, so a 120 Hz clip read with
-    the default scene rate reports that rate, e.g. 24 Hz). Keys start at scene frame 1, one
-    key per BVH frame (``use_fps_scale=False``); with ``frames=(first, last)`` only those frames
-    are read, keyed at their own frame numbers. ``rotate_mode`` is the importer's:
+    The scene's frame rate and range are left alone unless ``update_scene_fps``. Keys start at scene
+    frame 1, one key per BVH frame; with ``frames=(first, last)`` only those frames are read, keyed
+    at their own frame numbers. Note that ``animation_from_action`` takes its frame rate from the
+    scene, so a 120 Hz clip read in a 24 fps scene would play 5 times slower: ``fit_scene_rate``
+    (without ``update_scene_fps``) spaces the keys for the scene's rate instead (the importer's
+    ``use_fps_scale``), so the clip plays at its own speed whatever the scene's rate. ``rotate_mode`` is the importer's:
     ``"QUATERNION"``, ``"NATIVE"`` (the file's Euler order) or an Euler order like ``"XYZ"``.
 
     The file is checked first (:func:`engine.bvh_text.read_bvh`: a clip of more states at
@@ -76,22 +85,22 @@ def import_bvh(path, *, rotate_mode: str = "QUATERNION", global_scale: float = 1
     _ensure_bvh_addon()
     text = checked.import_text()
     if text is None:
-        return _import_checked(checked.path, checked, rotate_mode, global_scale, update_scene_fps)
+        return _import_checked(checked.path, checked, rotate_mode, global_scale, update_scene_fps, fit_scene_rate)
     with tempfile.TemporaryDirectory(prefix="assimilate-bvh-") as folder:
         copy = os.path.join(folder, os.path.basename(checked.path))  # the armature is named after the file
         with open(copy, "w", encoding=io.text_encoding(None)) as file:  # as the importer reads it
             file.write(text)
-        return _import_checked(copy, checked, rotate_mode, global_scale, update_scene_fps)
+        return _import_checked(copy, checked, rotate_mode, global_scale, update_scene_fps, fit_scene_rate)
 
 
 def _import_checked(path: str, checked: BvhFile, rotate_mode: str, global_scale: float,
-                    update_scene_fps: bool) -> bpy.types.Object:
+                    update_scene_fps: bool, fit_scene_rate: bool) -> bpy.types.Object:
     """Blender's importer on ``path`` (the text of ``checked``); see :func:`import_bvh`."""
     before = {name: _pointers(getattr(bpy.data, name)) for name in ("objects", "armatures", "actions")}
     try:
         result = bpy.ops.import_anim.bvh(
             filepath=path, rotate_mode=rotate_mode, global_scale=global_scale, frame_start=checked.frames[0],
-            use_fps_scale=False, update_scene_fps=update_scene_fps, update_scene_duration=False)
+            use_fps_scale=fit_scene_rate, update_scene_fps=update_scene_fps, update_scene_duration=False)
     except RuntimeError as error:
         _remove_new(before)
         last = [line for line in str(error).splitlines() if line.strip()]

@@ -34,7 +34,7 @@ def load_target(target: Target, options):
         if obj.animation_data is not None and obj.animation_data.action is not None:
             obj.animation_data.action.use_fake_user = True
         return obj
-    obj = import_clip(target.bvh, options, all_frames=True)
+    obj = import_clip(target.bvh, options, all_frames=True, set_scene_rate=False)
     action = obj.animation_data.action
     obj.animation_data.action = None
     bpy.data.actions.remove(action)
@@ -53,7 +53,7 @@ def run_files(run: FileRun, plan: OutputPlan) -> pipeline.StageRun:
     lenders = []  # armatures imported only to lend an action to I or G
 
     def action_of(path):
-        other = import_clip(path, options, all_frames=True)
+        other = import_clip(path, options, all_frames=True, set_scene_rate=False)
         if [b.name for b in other.data.bones] != [b.name for b in obj.data.bones]:
             raise ValueError(f"{Path(path).name} has another skeleton than the source (the bone names differ)")
         lenders.append(other)

@@ -13,7 +13,7 @@ import math
 import time
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from ..engine.messages import one_line
@@ -101,7 +101,7 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
     if STAGES.index(stage) < STAGES.index("adapt"):  # identify, complement, compose: the standard motion
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
-                                 goal_pose=goal_pose, characters=characters, budget=settings.budget,
+                                 goal_in_world_units=True, goal_pose=goal_pose, characters=characters, budget=settings.budget,
                                  standard=standard, target=settings.target,
                                  key_every_frame=settings.key_every_frame)
 
@@ -235,6 +235,10 @@ class ASSIMILATE_OT_import_bvh(bpy.types.Operator, ImportHelper):
     bl_options = {"REGISTER", "UNDO"}
     filename_ext = ".bvh"
     filter_glob: StringProperty(default="*.bvh", options={"HIDDEN"})
+    set_scene_rate: BoolProperty(
+        name="Set Scene Frame Rate", description="Give the scene the clip's frame rate. Off: the scene keeps "
+        "its rate and the clip's keys are spaced for it, so what is already animated keeps its speed (the "
+        "default when an armature in the scene is animated: a capture or a result)")
 
     @classmethod
     def poll(cls, context):
@@ -243,14 +247,29 @@ class ASSIMILATE_OT_import_bvh(bpy.types.Operator, ImportHelper):
             return False
         return True
 
+    def _choose_scene_rate(self, context) -> None:
+        """Set the scene's frame rate only for a scene with nothing animated, unless told otherwise."""
+        from .bvh import holds_animation
+
+        if not self.properties.is_property_set("set_scene_rate"):
+            self.set_scene_rate = not holds_animation(context.scene)
+
+    def invoke(self, context, event):
+        self._choose_scene_rate(context)  # shown so in the file browser's options
+        return ImportHelper.invoke(self, context, event)
+
     def execute(self, context):
         from .bvh import import_bvh
+        from .clips import stand_in_metres
 
+        self._choose_scene_rate(context)
         try:
-            obj = import_bvh(self.filepath, update_scene_fps=True)
+            obj = import_bvh(self.filepath, update_scene_fps=self.set_scene_rate,
+                             fit_scene_rate=not self.set_scene_rate)
         except ValueError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
+        stand_in_metres(obj)  # so that the goal's metres are the scene's
         for other in context.view_layer.objects:
             other.select_set(other == obj)
         context.view_layer.objects.active = obj

@@ -56,6 +56,7 @@ class StageRequest:
     target: object = None  # the character rig (an armature Object); None = the capture's own armature
     target_map: dict | None = None  # {class: bone(s)} over the target's automatic bone map
     key_every_frame: bool = False  # key every scene frame, LINEAR (default: the states, Bezier)
+    goal_in_world_units: bool = False  # goal_offset in Blender units (the panel's length), else the body's metres
 
 
 @dataclass
@@ -120,7 +121,7 @@ def run_stages(obj, source_action, request: StageRequest, *, stop_after: str = "
     engine_request = engine_run.RunRequest(
         source=clip_of(obj, source_action),
         start=engine_choice(obj, source_action, rig, request.start, request.options.rate),
-        goal_offset=request.goal_offset,
+        goal_offset=request.goal_offset, goal_in_world_units=request.goal_in_world_units,
         goal_pose=(None if request.goal_pose is None else
                    engine_choice(obj, source_action, rig, request.goal_pose, request.options.rate)),
         characters=request.characters, budget=request.budget, options=request.options, standard=request.standard,

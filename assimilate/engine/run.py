@@ -71,6 +71,7 @@ class RunRequest:
     standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
     target: Rig | None = None  # None: the capture's own skeleton
     stop_after: str = "adapt"
+    goal_in_world_units: bool = False  # goal_offset in the armature's world units (Blender's), not the body's metres
 
 
 @dataclass
@@ -146,7 +147,7 @@ def run_clip(request: RunRequest, progress=None) -> RunResult:
     start = state(request.start, "the start frame")
     pose = state(request.goal_pose, "the goal frame") if request.goal_pose is not None else None
     body = analysis.body
-    goal = goal_from_offset(body, start, request.goal_offset, pose)
+    goal = goal_from_offset(body, start, goal_metres(request, analysis), pose)
     bodies = {name: (body if name == "standard" else body.with_preset(preset))
               for name, preset in request.characters.items()}
     reach = GOAL_REACH if retarget is None else goal_reach(retarget, capture.motion, GOAL_REACH)
@@ -165,6 +166,16 @@ def run_clip(request: RunRequest, progress=None) -> RunResult:
                      retarget=None if retarget is None else retargeting(request.target.name, analysis, capture,
                                                                         retarget, generation))
     return RunResult(capture, analysis, retarget, start, goal, generation, bodies, report)
+
+
+def goal_metres(request: RunRequest, analysis: ClipAnalysis) -> tuple:
+    """The goal offset in the body's metres: as given, or from the world's units by the metres per
+    unit the figure's standing height gave (``binding.unit_scale``): in a world whose units are
+    metres a centimetre armature scaled by 0.01 and one standing 1.8 units tall both go 5 units
+    for 5 m."""
+    if not request.goal_in_world_units:
+        return request.goal_offset
+    return tuple(float(v) * analysis.binding.unit_scale for v in request.goal_offset)
 
 
 def retargeting(name: str, analysis: ClipAnalysis, capture: ClipAnalysis, retarget: Retarget,

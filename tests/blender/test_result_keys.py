@@ -5,6 +5,8 @@ motion is then also written with "Key Every Frame", so both keyings of the same 
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,42 @@ def test_smooth_keys_are_lighter_and_their_largest_velocity_step_falls(keyed):
     steps = {name: key_quality.max_velocity_step(obj, action, first, last)
              for name, action in (("smooth", smooth), ("every", every))}
     assert steps["smooth"] < 0.75 * steps["every"], steps
+
+
+def test_a_second_import_keeps_the_scene_s_frame_rate_and_its_clip_plays_at_its_own_speed(keyed, tmp_path):
+    obj = keyed[0]
+    scene = bpy.context.scene
+    rate = stage_actions.scene_fps(scene)
+    assert rate == pytest.approx(120, rel=1e-3)  # the first import, into an empty scene, took the walk's rate
+    slow = tmp_path / "walk_at_30.bvh"  # the walk's frames, 30 a second
+    slow.write_text(re.sub(r"Frame Time:\s*\S+", "Frame Time: 0.0333333", WALK.read_text()))
+    assert bpy.ops.assimilate.import_bvh(filepath=str(slow)) == {"FINISHED"}
+    assert stage_actions.scene_fps(scene) == rate  # the results keep playing at their speed
+    other = bpy.context.active_object
+    walk_span = np.ptp(tuple(obj.assimilate.source_action.frame_range))
+    span = np.ptp(tuple(other.animation_data.action.frame_range))
+    assert span == pytest.approx(4 * walk_span, rel=1e-3)  # 4 scene frames per frame of the file
+    assert bpy.ops.assimilate.import_bvh(filepath=str(slow), set_scene_rate=True) == {"FINISHED"}
+    assert stage_actions.scene_fps(scene) == pytest.approx(30, rel=1e-3)  # when asked, it changes
+
+
+@pytest.mark.parametrize("scene_metres_per_unit", [1.0, 0.01])
+def test_a_centimetre_capture_comes_in_standing_in_metres_and_its_goal_is_metres_in_the_scene(
+        keyed, scene_metres_per_unit):
+    path = require_clip("accad", "Male1_B3_Walk.bvh")  # in centimetres: 180 units tall as the file has it
+    units = bpy.context.scene.unit_settings
+    units.scale_length = scene_metres_per_unit  # 0.01: a scene whose units are centimetres
+    try:
+        assert bpy.ops.assimilate.import_bvh(filepath=str(path)) == {"FINISHED"}
+        obj = bpy.context.active_object
+        assert tuple(obj.scale) == pytest.approx((0.01 / scene_metres_per_unit,) * 3)  # 1.8 m tall in the scene
+        settings = obj.assimilate
+        settings.goal_offset = (0.0, 5.0 / scene_metres_per_unit, 0.0)  # what the panel holds for "5 m"
+        run = pipeline.run_stages(obj, settings.source_action, operators.request_for(obj, "identify"),
+                                  stop_after="identify", write=())
+    finally:
+        units.scale_length = 1.0
+    metres = np.linalg.norm(run.result.goal.root_position[0, :2] - run.result.start.root_position[0, :2])
+    assert metres == pytest.approx(5.0, rel=1e-6)  # the body goes 5 m ...
+    world = metres / run.analysis.binding.unit_scale * scene_metres_per_unit
+    assert world == pytest.approx(5.0, rel=1e-6)  # ... and so does the figure in the scene, not 500 m
