@@ -38,7 +38,7 @@ from .engine.options import PAPER_PRESETS
 from .engine.outputs import OutputPlan, json_text, temporaries_of, write_atomic
 from .engine.report import Report
 from .engine.report_text import SUMMARY_COLUMNS, summary_row
-from .runfiles import FileRun, Outputs, bvh_paths
+from .runfiles import FileRun, Outputs, bvh_paths, output_plan
 
 STOPPED = 130  # the exit code of a batch stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it)
 
@@ -163,7 +163,7 @@ def library_plan(args, presets) -> OutputPlan:
     """An output plan whose inputs are the library's clips, the --start clip and the ``presets``."""
     from .blender.library import library_files
 
-    plan = OutputPlan()
+    plan = output_plan()
     plan.read(*library_files(args.library), *preset_files(presets))
     if args.start is not None:
         plan.read(parse_start(args.start, args.library)[0])

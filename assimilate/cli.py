@@ -20,10 +20,9 @@ from .arguments import (BUNDLED_CLIP, UsageError, add_clip_options, add_run_opti
                         goal_offset, output_path, preset, preset_files, require_bpy, target_of)
 from .engine.messages import one_line, quote
 from .engine.options import PAPER_PRESETS
-from .engine.outputs import OutputPlan
 from .engine.parts import list_presets, load_preset
 from .engine.report_text import command_lines
-from .runfiles import FileRun, Outputs, bvh_paths
+from .runfiles import FileRun, Outputs, bvh_paths, output_plan
 
 STOPPED = 130  # the exit code of a command stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it)
 
@@ -57,7 +56,7 @@ def print_summary(name: str, analysis, out=sys.stdout) -> None:
 
 
 def command_dynamics(args) -> int:
-    plan = OutputPlan()
+    plan = output_plan()
     plan.read(args.clip, *preset_files([args.preset]))
     out = plan.write(output_path(args.out, ".npz", "--out"), "--out")
     plan.check()

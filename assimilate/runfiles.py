@@ -10,6 +10,15 @@ from .engine.options import GOAL_OFFSET, SEARCH_BUDGET, AnalysisOptions
 from .engine.outputs import OutputPlan
 from .engine.parts import preset_from_json
 
+# Blender installs an extension as the package ``bl_ext.<repository>.<id>``: its folder (this one's
+# parent) is Blender's to manage, and nothing a command writes goes there.
+EXTENSION_FOLDER = Path(__file__).resolve().parents[1] if (__package__ or "").startswith("bl_ext.") else None
+
+
+def output_plan() -> OutputPlan:
+    """An :class:`engine.outputs.OutputPlan` that refuses outputs in the installed extension's folder."""
+    return OutputPlan(protected=EXTENSION_FOLDER)
+
 
 @dataclass(frozen=True)
 class Target:
@@ -79,7 +88,7 @@ class FileRun:
     def plan(self) -> OutputPlan:
         """The run's outputs checked against its inputs (:class:`engine.outputs.OutputPlan`), before
         anything is read."""
-        plan = OutputPlan()
+        plan = output_plan()
         plan.read(self.source, self.start_clip, self.goal_clip, *(self.target.files() if self.target else ()),
                   *self.preset_files)
         self.outputs.planned(plan)

@@ -27,8 +27,10 @@ def holds_animation(scene) -> bool:
 
 
 def new_empty_scene() -> None:
-    """Reset Blender to an empty factory state (no objects, no actions), for headless use."""
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    """A new empty file from the factory startup (no objects, no actions), for headless use. The
+    preferences stay as they are: loading the factory ones would disable the installed extension
+    that runs this."""
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
 
 
 def _ensure_bvh_addon() -> None:

@@ -98,4 +98,5 @@ def save_outputs(plan: OutputPlan, run: FileRun, result: pipeline.StageRun) -> N
         pipeline.assign(obj, first)
         writing.text(run.outputs.report, report)
         with contextlib.redirect_stdout(io.StringIO()):  # Blender's "Info: Saved copy as ..." line
-            bpy.ops.wm.save_as_mainfile(filepath=str(writing.temporary(run.outputs.blend)), copy=True)
+            # absolute: Blender resolves a relative path against $PWD, not the process's folder
+            bpy.ops.wm.save_as_mainfile(filepath=str(writing.temporary(run.outputs.blend).absolute()), copy=True)

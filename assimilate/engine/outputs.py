@@ -104,6 +104,12 @@ def same_file(a, b) -> bool:
         return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
 
 
+def is_within(path, folder) -> bool:
+    """Whether ``path`` (resolved, as it would be written) lies in ``folder`` or below it."""
+    resolved, root = (os.path.normcase(os.path.realpath(p)) for p in (path, folder))
+    return resolved == root or resolved.startswith(root.rstrip(os.sep) + os.sep)
+
+
 def _existing_ancestor(path: Path) -> Path:
     for parent in path.absolute().parents:
         if parent.exists():
@@ -114,9 +120,10 @@ def _existing_ancestor(path: Path) -> Path:
 class OutputPlan:
     """The files one command reads and the ones it writes (see the module)."""
 
-    def __init__(self):
+    def __init__(self, protected: Path | None = None):
         self.inputs: list = []
         self.outputs: list = []  # (path, what it is for messages: "--out", "the report", ...)
+        self.protected = protected  # a folder nothing goes into (an installed extension's own)
 
     def read(self, *paths) -> None:
         """Add inputs (None is skipped)."""
@@ -132,6 +139,9 @@ class OutputPlan:
         for path, what in self.outputs:
             if path.is_dir():
                 raise OutputError(f"{what} names a folder, not a file: {path}")
+            if self.protected is not None and is_within(path, self.protected):
+                raise OutputError(f"{what} would go into the extension's own folder {self.protected}: give a "
+                                  f"path elsewhere, or run from another folder: {path}")
             clash = next((source for source in self.inputs if same_file(path, source)), None)
             if clash is not None:
                 raise OutputError(f"{what} would overwrite an input, {clash}: {path}")

@@ -91,9 +91,32 @@ def _child(zip_path: str, out_path: str) -> None:
     bpy.context.view_layer.objects.active = obj
     result["settings_kept"] = obj.assimilate.source_action is not None and len(obj.assimilate.parts) == 16
     result["identify_again"] = sorted(bpy.ops.assimilate.identify())
+    # ``blender --command assimilate run``: the function Blender calls with the arguments after it
+    cli = next(m for n, m in sys.modules.items() if n.startswith(package) and n.endswith(".blender.cli_command"))
+    work = os.path.join(os.path.dirname(os.environ["BLENDER_USER_RESOURCES"]), "work")  # the user's folder
+    os.makedirs(work)
+    result["run_without_source"] = _command(cli, work, "run")
+    result["run_in_extension_folder"] = _command(cli, ext_dir, "run", "--source", str(WALK))
+    result["run"] = _command(cli, work, "run", "--source", str(WALK), "--preset", "standard")  # last: a new file
+    result["run_wrote"] = sorted(os.listdir(os.path.join(work, "out")))
     result["extension_files_unchanged"] = sorted(listing() ^ before)
     with open(out_path, "w") as f:
         json.dump(result, f)
+
+
+def _command(cli, folder: str, *argv: str) -> list:
+    """``[exit code, stderr]`` of the extension's command line run in ``folder``."""
+    import contextlib
+    import io
+
+    stderr, cwd = io.StringIO(), os.getcwd()
+    os.chdir(folder)
+    try:
+        with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+            code = cli.command(list(argv))
+    finally:
+        os.chdir(cwd)
+    return [code, stderr.getvalue()]
 
 
 def _blender_ext(*args: str) -> subprocess.CompletedProcess:
@@ -154,6 +177,16 @@ def test_the_installed_extension_runs_generate_and_keeps_presets_outside_its_fol
     assert installed["import"] == ["FINISHED"] and installed["generate"] == ["FINISHED"]
     assert any(" | adapt | " in a or " | compose | " in a for a in installed["actions"])
     assert installed["user_preset"] and installed["user_dir_outside"]
+    assert installed["extension_files_unchanged"] == []
+
+
+def test_the_installed_command_line_needs_a_source_and_writes_in_the_current_folder_only(installed):
+    code, message = installed["run_without_source"]
+    assert code == 2 and message.count("\n") == 1 and "--source" in message, message
+    code, message = installed["run_in_extension_folder"]
+    assert code == 2 and message.count("\n") == 1 and "extension's own folder" in message, message
+    assert installed["run"][0] == 0, installed["run"][1]
+    assert installed["run_wrote"] == ["assimilate.blend", "assimilate.json"]  # out/ in the current folder
     assert installed["extension_files_unchanged"] == []
 
 

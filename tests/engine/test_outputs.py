@@ -101,3 +101,18 @@ def test_json_text_refuses_what_json_cannot_hold_and_names_where():
         with pytest.raises(OutputError, match=r"quality\.standard\.residual_force_peak_N is (nan|inf|-inf), not a "
                                               "finite number: nothing written"):
             json_text({"quality": {"standard": {"goal": 1.0, "residual_force_peak_N": value}}})
+
+
+def test_nothing_goes_into_the_protected_folder_by_any_path_to_it(tmp_path):
+    extension = tmp_path / "extension"
+    (extension / "assimilate").mkdir(parents=True)
+    (tmp_path / "link").symlink_to(extension)
+    for path in (extension / "out" / "a.blend", extension / "assimilate" / ".." / "a.blend",
+                 tmp_path / "link" / "a.blend"):
+        plan = OutputPlan(protected=extension)
+        plan.write(path, "--out")
+        with pytest.raises(OutputError, match="--out would go into the extension's own folder"):
+            plan.check()
+    beside = OutputPlan(protected=extension)
+    beside.write(tmp_path / "extension-notes" / "a.blend", "--out")  # a name that starts alike is elsewhere
+    beside.check()
