@@ -101,9 +101,10 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
     if STAGES.index(stage) < STAGES.index("adapt"):  # identify, complement, compose: the standard motion
         characters = {"standard": standard}
     return pipeline.StageRequest(start=start, goal_offset=tuple(float(v) for v in settings.goal_offset),
-                                 goal_in_world_units=True, goal_pose=goal_pose, characters=characters, budget=settings.budget,
+                                 goal_pose=goal_pose, characters=characters, budget=settings.budget,
                                  standard=standard, target=settings.target,
-                                 key_every_frame=settings.key_every_frame)
+                                 key_every_frame=settings.key_every_frame,
+                                 goal_in_world_units=True)  # a length in the scene's units
 
 
 def _snapshot(obj, scene) -> dict:
