@@ -15,6 +15,11 @@ character's updated Action (the debounce, adapt from the stored M_T, the Action 
 timer driven as Blender drives it (called again after the interval it returns). Prints one line
 per run, the medians against their targets (2 s for Generate, 0.5 s for a live change) and a JSON
 line of the medians; exits 1 when a median is over its target and --strict is given.
+
+Then the standard character's Action on the capture's armature, keyed every frame (``before``:
+"Key Every Frame") and at the states (``after``: the default): ``keys_per_result`` (its pose keys)
+and ``max_velocity_step`` (the largest change of a bone head's velocity from one frame to the next,
+m/s, as the Action plays), printed and in the JSON line.
 """
 from __future__ import annotations
 
@@ -57,6 +62,7 @@ def main() -> int:
     settings.goal_offset = (0.0, 3.0, 0.0)
     medians = {"generate_s": time_generate(obj, args.repeats, "generate")}
     medians["live_adapt_s"] = time_live_change(obj, args.repeats)
+    keys = key_figures(obj)
     import addon_utils
 
     with contextlib.redirect_stdout(io.StringIO()):
@@ -73,9 +79,40 @@ def main() -> int:
         verdict = "ok" if median <= TARGETS[key] else "OVER TARGET"
         print(f"blender {bpy.app.version_string}: {key} ({what[key]}): median {median:.3f} s of {args.repeats} "
               f"(target {TARGETS[key]:g} s: {verdict})")
-    print(json.dumps({key: round(median, 4) for key, median in medians.items()}))
+    for name, unit in (("keys_per_result", ""), ("max_velocity_step", " m/s")):
+        print(f"blender {bpy.app.version_string}: {name} (131_01, the standard character's Action): "
+              f"before (Key Every Frame) {keys[name + '_before']:g}{unit}, after (keys at the states) "
+              f"{keys[name + '_after']:g}{unit}")
+    print(json.dumps({key: round(median, 4) for key, median in {**medians, **keys}.items()}))
     addon.unregister()
     return 1 if args.strict and any(median > TARGETS[key] for key, median in medians.items()) else 0
+
+
+def key_figures(obj) -> dict:
+    """``keys_per_result`` and ``max_velocity_step`` (m/s) ``_before`` (Key Every Frame) and ``_after``
+    (keys at the states) of the Action Generate writes for the panel's character on ``obj``."""
+    import contextlib
+    import io
+
+    import bpy
+
+    from assimilate.blender import key_quality
+
+    settings = obj.assimilate
+    figures = {}
+    for label, every_frame in (("before", True), ("after", False)):
+        settings.key_every_frame = every_frame
+        keep = {a.as_pointer() for a in bpy.data.actions}
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert bpy.ops.assimilate.generate() == {"FINISHED"}
+        action = obj.animation_data.action
+        figures[f"keys_per_result_{label}"] = key_quality.pose_key_count(obj, action)
+        figures[f"max_velocity_step_{label}"] = key_quality.max_velocity_step(obj, action, *action.frame_range)
+        obj.animation_data.action = settings.source_action
+        for written in [a for a in bpy.data.actions if a.as_pointer() not in keep]:
+            bpy.data.actions.remove(written)
+    settings.key_every_frame = False
+    return figures
 
 
 def time_generate(obj, repeats: int, label: str) -> float:

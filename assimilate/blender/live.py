@@ -138,7 +138,8 @@ def write_adapted(obj, future, preset, clock: float):
         if source is None or rig_obj is None:
             raise ValueError(f"'{live.source_name if source is None else live.rig_name}' is gone: generate again")
         rig = replace(live.rig, obj=rig_obj)
-        action = pipeline.write_character(rig, result, pipeline.result_stem(rig, source), preset.name)
+        action = pipeline.write_character(rig, result, pipeline.result_stem(rig, source), preset.name,
+                                          every_frame=settings.key_every_frame)
     except ValueError as error:  # a character adapt refuses, a rig or source removed since
         live.problem = one_line(error)
         return None

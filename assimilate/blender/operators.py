@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from ..engine.messages import one_line
@@ -107,7 +107,8 @@ def request_for(obj, stage: str) -> pipeline.StageRequest:
                                  goal_pose=goal_pose, characters=characters, budget=settings.budget,
                                  options=properties.analysis_options(settings), standard=standard,
                                  target=settings.target, goal_object=settings.goal_object,
-                                 keep_earlier=settings.keep_earlier,
+                                 keep_earlier=settings.keep_earlier, key_every_frame=settings.key_every_frame,
+                                 goal_in_world_units=True,  # a length in the scene's units
                                  target_map=properties.bone_map_override(rig.assimilate) if rig else None)
 
 
@@ -325,6 +326,10 @@ class ASSIMILATE_OT_import_bvh(bpy.types.Operator, ImportHelper):
     bl_options = {"REGISTER", "UNDO"}
     filename_ext = ".bvh"
     filter_glob: StringProperty(default="*.bvh", options={"HIDDEN"})
+    set_scene_rate: BoolProperty(
+        name="Set Scene Frame Rate", description="Give the scene the clip's frame rate. Off: the scene keeps "
+        "its rate and the clip's keys are spaced for it, so what is already animated keeps its speed (the "
+        "default when an armature in the scene is animated: a capture or a result)")
 
     @classmethod
     def poll(cls, context):
@@ -333,14 +338,29 @@ class ASSIMILATE_OT_import_bvh(bpy.types.Operator, ImportHelper):
             return False
         return True
 
+    def _choose_scene_rate(self, context) -> None:
+        """Set the scene's frame rate only for a scene with nothing animated, unless told otherwise."""
+        from .bvh import holds_animation
+
+        if not self.properties.is_property_set("set_scene_rate"):
+            self.set_scene_rate = not holds_animation(context.scene)
+
+    def invoke(self, context, event):
+        self._choose_scene_rate(context)  # shown so in the file browser's options
+        return ImportHelper.invoke(self, context, event)
+
     def execute(self, context):
         from .bvh import import_bvh
+        from .clips import stand_in_metres
 
+        self._choose_scene_rate(context)
         try:
-            obj = import_bvh(self.filepath, update_scene_fps=True)
+            obj = import_bvh(self.filepath, update_scene_fps=self.set_scene_rate,
+                             fit_scene_rate=not self.set_scene_rate)
         except ValueError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
+        stand_in_metres(obj)  # so that the goal's metres are the scene's
         for other in context.view_layer.objects:
             other.select_set(other == obj)
         context.view_layer.objects.active = obj

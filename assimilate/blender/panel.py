@@ -68,8 +68,7 @@ def draw_result_options(layout, settings) -> None:
     """How results are written and compared, at the top of Results."""
     row = layout.row()
     row.prop(settings, "keep_earlier")
-    if hasattr(settings, "key_every_frame"):
-        row.prop(settings, "key_every_frame")
+    row.prop(settings, "key_every_frame")
     row = layout.row(align=True)
     row.operator("assimilate.push_to_nla", icon="NLA_PUSHDOWN")
     row.operator("assimilate.compare_characters", icon="OUTLINER_OB_ARMATURE")

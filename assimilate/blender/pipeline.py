@@ -58,6 +58,8 @@ class StageRequest:
     target_map: dict | None = None  # {class: bone(s)} over the target's automatic bone map
     goal_object: object = None  # an Object (an Empty) where G's root stands, over goal_offset
     keep_earlier: bool = False  # False: a result replaces the earlier one of its name (results.replace_earlier)
+    key_every_frame: bool = False  # key every scene frame, LINEAR (default: the states, Bezier)
+    goal_in_world_units: bool = False  # goal_offset in Blender units (the panel's length), else the body's metres
 
 
 @dataclass
@@ -133,7 +135,7 @@ def stage_steps(obj, source_action, request: StageRequest, *, stop_after: str = 
     engine_request = engine_run.RunRequest(
         source=clip_of(obj, source_action),
         start=engine_choice(obj, source_action, rig, request.start, request.options.rate),
-        goal_offset=request.goal_offset, goal_point=goal_point,
+        goal_offset=request.goal_offset, goal_point=goal_point, goal_in_world_units=request.goal_in_world_units,
         goal_pose=(None if request.goal_pose is None else
                    engine_choice(obj, source_action, rig, request.goal_pose, request.options.rate)),
         characters=request.characters, budget=request.budget, options=request.options, standard=request.standard,
@@ -141,7 +143,7 @@ def stage_steps(obj, source_action, request: StageRequest, *, stop_after: str = 
     result = yield from engine_run.run_steps(engine_request)
     yield Step("write", fraction=0.95)
     actions = write_results(rig, result, source_action, [s for s in write if s in STAGES[:STAGES.index(stop_after) + 1]],
-                            keep_earlier=request.keep_earlier)
+                            keep_earlier=request.keep_earlier, every_frame=request.key_every_frame)
     report = replace(result.report, actions={label: action.name for label, action in actions.items()},
                      markers=written_markers() if result.generation.composition is not None else None)
     if report.retarget is not None:
@@ -150,10 +152,11 @@ def stage_steps(obj, source_action, request: StageRequest, *, stop_after: str = 
 
 
 def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action, stages, *,
-                  keep_earlier: bool = False) -> dict:
+                  keep_earlier: bool = False, every_frame: bool = False) -> dict:
     """New Actions on ``rig.obj`` for the results of ``stages`` (each character's with its own cost
-    curve g on its body); the last one written stays assigned. Each replaces the earlier result of
-    its name unless ``keep_earlier`` (:func:`results.replace_earlier`)."""
+    curve g on its body), keyed as :func:`stage_actions.write_motion` says; the last one written
+    stays assigned. Each replaces the earlier result of its name unless ``keep_earlier``
+    (:func:`results.replace_earlier`)."""
     obj, scene, analysis, generation = rig.obj, bpy.context.scene, result.analysis, result.generation
     frame_start = float(scene.frame_start)
     rate = analysis.motion.rate
@@ -164,7 +167,8 @@ def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action
     reused_at = composition.reused[0] if composition is not None else 0
 
     def written(motion, name, start):
-        return stage_actions.write_motion(rig, analysis, motion, f"{stem} | {name}", frame_start=start)
+        return stage_actions.write_motion(rig, analysis, motion, f"{stem} | {name}", frame_start=start,
+                                          every_frame=every_frame)
 
     if "identify" in stages:
         reused = take(generation.placed_source, np.arange(ident.s_star, ident.s_star_star + 1))
@@ -184,7 +188,7 @@ def write_results(rig: CharacterRig, result: engine_run.RunResult, source_action
             if motion is composition.motion and "compose" in actions:  # the standard character: M_T itself
                 actions[f"adapt {name}"] = actions["compose"]
                 continue
-            actions[f"adapt {name}"] = write_character(rig, result, stem, name)
+            actions[f"adapt {name}"] = write_character(rig, result, stem, name, every_frame=every_frame)
     if composition is not None:
         last = stage_actions.state_frame(composition.motion.state_count - 1, rate, frame_start)
         scene.frame_end = max(scene.frame_end, last)
@@ -207,12 +211,13 @@ def result_stem(rig: CharacterRig, source_action) -> str:
     return source_action.name if rig.rig is None else f"{source_action.name} on {rig.obj.name}"
 
 
-def write_character(rig: CharacterRig, result: engine_run.RunResult, stem: str, name: str):
-    """A new Action on ``rig.obj`` of character ``name``'s adapted motion, with its cost curve g on
-    its own body."""
+def write_character(rig: CharacterRig, result: engine_run.RunResult, stem: str, name: str, *,
+                    every_frame: bool = False):
+    """A new Action on ``rig.obj`` of character ``name``'s adapted motion (keyed as
+    :func:`stage_actions.write_motion` says), with its cost curve g on its own body."""
     motion, frame_start = result.generation.adapted[name], float(bpy.context.scene.frame_start)
     action = stage_actions.write_motion(rig, result.analysis, motion, f"{stem} | adapt | {name}",
-                                        frame_start=frame_start)
+                                        frame_start=frame_start, every_frame=every_frame)
     cost = Evaluator(result.bodies[name], result.generation.contact).costs(hold_ends(motion)).g[0]
     write_cost_curve(rig.obj, action, np.concatenate(([0.0], cost[1:-1])), result.analysis.motion.rate, frame_start)
     return action

@@ -169,6 +169,10 @@ class AssimilateSettings(bpy.types.PropertyGroup):
                                   description="On a character rig: which of its bones each part drives (empty = "
                                   "found automatically)")
     active_bone_row: IntProperty(default=0, options={"HIDDEN"})
+    key_every_frame: BoolProperty(name="Key Every Frame", default=False,
+                                  description="Key the results at every frame, straight lines between the "
+                                  "states (off: keys at the states only, 30 per second, with smooth curves "
+                                  "between them)")
     last_report: StringProperty(default="", options={"HIDDEN"}, description="The last run's report (JSON)")
     loading: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"},
                           description="True while a preset is copied in (no 'custom' renaming, no mirroring)")

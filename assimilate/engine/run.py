@@ -75,6 +75,7 @@ class RunRequest:
     standard: Preset | None = None  # the stages' standard character; None = characters["standard"] or the paper's
     target: Rig | None = None  # None: the capture's own skeleton
     stop_after: str = "adapt"
+    goal_in_world_units: bool = False  # goal_offset in the armature's world units (Blender's), not the body's metres
 
 
 @dataclass
@@ -159,7 +160,7 @@ def run_steps(request: RunRequest):
     start = state(request.start, "the start frame")
     pose = state(request.goal_pose, "the goal frame") if request.goal_pose is not None else None
     body = analysis.body
-    offset = request.goal_offset
+    offset = goal_metres(request, analysis)
     if request.goal_point is not None:
         offset = offset_toward(body, start, np.asarray(request.goal_point, float) * analysis.binding.unit_scale)
     goal = goal_from_offset(body, start, offset, pose)
@@ -204,6 +205,16 @@ def readapt(result: RunResult, name: str, preset: Preset) -> RunResult:
     report = replace(with_adapted(result.report, {name: adapted}),
                      characters={**result.report.characters, name: preset.to_json()})
     return replace(result, generation=generation, bodies={**result.bodies, name: body}, report=report)
+
+
+def goal_metres(request: RunRequest, analysis: ClipAnalysis) -> tuple:
+    """The goal offset in the body's metres: as given, or from the world's units by the metres per
+    unit the figure's standing height gave (``binding.unit_scale``): in a world whose units are
+    metres a centimetre armature scaled by 0.01 and one standing 1.8 units tall both go 5 units
+    for 5 m."""
+    if not request.goal_in_world_units:
+        return request.goal_offset
+    return tuple(float(v) * analysis.binding.unit_scale for v in request.goal_offset)
 
 
 def retargeting(name: str, analysis: ClipAnalysis, capture: ClipAnalysis, retarget: Retarget,
