@@ -455,7 +455,9 @@ def cmd_test(args, pytest_args: list[str]) -> int:
     explicit = [a for a in pytest_args
                 if not a.startswith("-") and os.path.exists(os.path.join(REPO, a.split("::")[0]))]
     totals = {"passed": 0, "failed": 0, "skipped": 0}
-    runnable = [n for n in names if n in ready]
+    # the longest first (the Blender envs that run every test), so that the short ones fill in after
+    runnable = sorted((n for n in names if n in ready),
+                      key=lambda n: (not n.startswith("blender-"), n in MIDDLE))
     jobs = max(1, min(args.jobs, len(runnable) or 1))
     if jobs > 1:
         print(f"==> running {len(runnable)} environments, {jobs} at a time (each one's output follows when it ends)",

@@ -58,14 +58,16 @@ def test_run_onto_a_rig_in_a_blend_reports_it_and_leaves_the_blend_as_it_was(ont
 
 def test_the_saved_blend_holds_the_rig_with_its_results_and_its_own_action(onto_hero):
     out, _, _ = onto_hero
+    written = json.loads((out / "hero.json").read_text())["actions"]  # label -> name (4.2 cuts names at 63 bytes)
+    assert {"identify", "compose", "adapt strong-muscles", "adapt weak-segments"} <= set(written)
     bpy.ops.wm.open_mainfile(filepath=str(out / "hero.blend"))
     try:
         rig = bpy.data.objects[HERO]
         names = {a.name for a in bpy.data.actions}
-        for stage in ("identify | M_R", "compose | M_T", "adapt | strong-muscles", "adapt | weak-segments"):
-            assert f"{WALK.stem} on {HERO} | {stage}" in names, stage
+        for label, name in written.items():
+            assert name in names and name.startswith(f"{WALK.stem} on {HERO} | "), label
         # the standard character is the analysis's own: its motion is M_T, which the rig plays
-        assert rig.animation_data.action.name == f"{WALK.stem} on {HERO} | compose | M_T"
+        assert rig.animation_data.action.name == written["compose"] == f"{WALK.stem} on {HERO} | compose | M_T"
         assert bpy.data.actions["hero idle"].use_fake_user  # the rig's own action is kept
     finally:
         bpy.ops.wm.read_factory_settings(use_empty=True)
