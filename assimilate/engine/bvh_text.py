@@ -39,6 +39,9 @@ from .messages import quote
 from .motion import MotionError, check_state_count
 
 MAX_JOINTS = 1000
+# Frames x joints Blender's importer may be given: it holds about 1.25 KB for each, so that a run
+# of 29,000 frames of 31 joints at 120 Hz (899,000) peaks at 1.93 GB (motion.MAX_STATES: the stages).
+MAX_JOINT_FRAMES = 900_000
 MAX_LINE = 1 << 20  # characters: a row of 1000 joints' six channels is about 80,000
 MAX_OFFSET = 1e5  # file units: a limb this long is not a person's in any unit (100 m in mm)
 MAX_VALUE = 1e6  # a channel value, file units or degrees: 1 km in mm, or 2,800 turns
@@ -97,7 +100,8 @@ def read_bvh(path, *, frames: tuple | None = None, rate: float | None = None) ->
     Args:
         frames: ``(first, last)`` 1-based frames to read (None: all).
         rate: the working state rate (Hz); when given, a clip of more states than
-            :data:`motion.MAX_STATES` is refused before its rows are parsed.
+            :data:`motion.MAX_STATES` is refused before its rows are parsed (as is, whatever
+            the rate, a clip of more frames x joints than :data:`MAX_JOINT_FRAMES`).
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -168,6 +172,7 @@ class _Reader:
         header = tuple(self.lines[:-1])
         count, frame_time = self.motion_header()
         first, last = self.frames_wanted(frames, count)
+        self.check_import_size(last - first + 1, len(joints), first)
         if rate is not None:
             try:
                 check_state_count(last - first + 1, 1.0 / frame_time, rate, first)
@@ -274,6 +279,14 @@ class _Reader:
             self.fail(f"Frame Time {frame_time:g} s is not {FRAME_TIME[0]:g} to {FRAME_TIME[1]:g} s "
                       f"({1 / FRAME_TIME[1]:g} to {1 / FRAME_TIME[0]:g} frames per second)")
         return count, frame_time
+
+    def check_import_size(self, count: int, joints: int, first: int) -> None:
+        """Refuse more frames x joints than :data:`MAX_JOINT_FRAMES`, saying how to cut the clip."""
+        if count * joints > MAX_JOINT_FRAMES:
+            last = first + MAX_JOINT_FRAMES // joints - 1
+            raise BvhError(f"the clip has {count} frames of {joints} joints, more than Blender's importer reads in "
+                           f"2 GB ({MAX_JOINT_FRAMES:,} frames x joints): use a part of it, e.g. --frames "
+                           f"{first}-{last} (in Blender: the action's Manual Frame Range): {self.path}")
 
     def frames_wanted(self, frames, count: int) -> tuple:
         if frames is None:

@@ -32,7 +32,10 @@ from .skeleton import Skeleton, SkeletonAnimation, world_matrices
 
 
 
-MAX_STATES = 20_000  # a longer clip is refused (cut it with --frames): its reading alone passes 3 GB
+# A longer clip is refused (cut it with --frames), so that a run of any clip it lets through peaks
+# under 2 GB: the stages hold about 0.2 MB a state (a 30 Hz clip of 10,000 states peaks at 2.4 GB,
+# of 20,000 at 4.4 GB; see also bvh_text.MAX_JOINT_FRAMES, what Blender's importer is given).
+MAX_STATES = 7_500
 MAX_REACH_M = 1000.0  # m from where the root starts: no capture volume is larger
 MAX_JUMP_M = 50.0  # m a joint may move between two frames (faster than anything a body does at any rate)
 

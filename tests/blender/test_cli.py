@@ -239,8 +239,11 @@ def test_a_clip_too_long_is_refused_fast_and_frames_a_to_b_read_a_part(tmp_path)
     out = tmp_path / "out" / "long.npz"
     refused = run("dynamics", long, "--out", out)
     assert refused.returncode == 2 and not out.parent.exists(), refused.stderr
-    assert ("more than 20000: use a part of it, e.g. --frames 1-80000 (in Blender: the action's Manual Frame "
-            "Range)") in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    assert ("the clip has 80010 frames of 31 joints, more than Blender's importer reads in 2 GB (900,000 frames x "
+            "joints): use a part of it, e.g. --frames 1-29032 (in Blender: the action's Manual Frame Range)"
+            ) in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    states = run("dynamics", long, "--out", out, "--frames", "1-29032", "--rate", "120")
+    assert states.returncode == 2 and "more than 7500: use a part of it, e.g. --frames 1-7500" in states.stderr
     part = run("dynamics", long, "--out", out, "--frames", "101-500")
     assert part.returncode == 0, part.stderr
     data = np.load(out)

@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from assimilate.engine.bvh_text import BvhError, read_bvh
+from assimilate.engine.bvh_text import MAX_JOINT_FRAMES, BvhError, read_bvh
+from assimilate.engine.motion import MAX_STATES
 from assimilate.engine.parts import Preset, PresetError, load_preset
 
 from fuzz import broken_bvh, broken_preset, small_bvh, walk_bvh
@@ -100,11 +101,24 @@ def test_frames_a_to_b_keep_only_those_rows_and_the_state_limit_names_the_cut(tm
     assert "Frames: 5\n" in text and text.splitlines()[-5].startswith("1.000 90.000") and text.endswith("\n")
     with pytest.raises(BvhError, match="--frames 3-13 is not within the clip's frames 1 to 12"):
         read_bvh(path, frames=(3, 13))
-    long = tmp_path / "long.bvh"  # 20,001 states at 30 per second: refused before its rows are parsed
+    long = tmp_path / "long.bvh"  # one state more than the limit at 30 per second: refused before its rows are parsed
     rows = small_bvh(2).split("Frame Time: 0.033333\n")[1].splitlines()[0]
-    long.write_text(small_bvh(1).split("Frames:")[0] + "Frames: 20002\nFrame Time: 0.033333\n"
-                    + (rows + "\n") * 20002)
-    with pytest.raises(BvhError, match=r"20001 states at 30 per second .* more than 20000: use a part of it, "
-                                       r"e\.g\. --frames 1-20000"):
+    frames = MAX_STATES + 2  # a frame time of 0.033333 s: 30.0003 Hz
+    long.write_text(small_bvh(1).split("Frames:")[0] + f"Frames: {frames}\nFrame Time: 0.033333\n"
+                    + (rows + "\n") * frames)
+    with pytest.raises(BvhError, match=rf"{MAX_STATES + 1} states at 30 per second .* more than {MAX_STATES}: use a "
+                                       rf"part of it, e\.g\. --frames 1-{MAX_STATES}"):
         read_bvh(long, rate=30.0)
-    assert read_bvh(long, rate=30.0, frames=(1, 20000)).frames == (1, 20000)
+    assert read_bvh(long, rate=30.0, frames=(1, MAX_STATES)).frames == (1, MAX_STATES)
+
+
+def test_a_clip_of_more_frames_x_joints_than_the_importer_reads_in_2_gb_is_refused_at_its_header(tmp_path):
+    header, rows = small_bvh(2).split("Frames:")
+    joints = header.count("ROOT") + header.count("JOINT")
+    frames = MAX_JOINT_FRAMES // joints + 1
+    path = tmp_path / "long.bvh"
+    path.write_text(header + f"Frames: {frames}\nFrame Time: 0.033333\n")  # no rows: the header alone is refused
+    last = MAX_JOINT_FRAMES // joints
+    with pytest.raises(BvhError, match=rf"the clip has {frames} frames of {joints} joints, more than Blender's "
+                                       rf"importer reads in 2 GB .*--frames 1-{last} "):
+        read_bvh(path)
