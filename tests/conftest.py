@@ -27,3 +27,22 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("ends"):
             item.add_marker(skip)
+
+
+_EXIT_STATUS = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS[0] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End a process that imported bpy without running its C++ static destructors: once Rigify has
+    been enabled (and disabled again), the bpy module of Blender 4.2 crashes there and 4.5's hangs
+    for ever (its delayed file-close thread), after every test has passed. The report and the
+    junit file are written by then."""
+    if "bpy" in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[0])

@@ -61,6 +61,7 @@ def scene(rigify_blend):
     rigs = _make_rigs(rigify_blend)
     yield clips, rigs
     addon.unregister()
+    addon_utils.disable("rigify", default_set=True)
 
 
 class _Runs(dict):
