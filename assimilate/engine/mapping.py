@@ -62,6 +62,13 @@ class BoneMap:
         """``{class: [bones]}`` in :data:`CLASSES` order (what an override takes)."""
         return {cls: self.bones_of(cls) for cls in CLASSES if cls in self.found_by}
 
+    def one_sided(self) -> list:
+        """The parts (``clavicle``, ``toe``, ...) mapped on one side of the body and not the other: a
+        body is mirror-symmetric, so the two sides were likely cut differently (a helper or prop
+        bone taken for a limb's end, a bone missing on one side)."""
+        sided = {cls[:-2] for cls in self.found_by if cls.endswith(("_l", "_r"))}
+        return sorted(part for part in sided if (f"{part}_l" in self.found_by) != (f"{part}_r" in self.found_by))
+
     def describe(self) -> str:
         """How the bones were found, in a few words: ``table cmu_motionbuilder``, ``structure``,
         ``structure; override for hand_l, hand_r``."""

@@ -173,6 +173,8 @@ def run_steps(request: RunRequest):
     rig = request.target
     notes = [proportions_note(preset, "the capture's armature" if rig is None else rig.name)
              for preset in request.characters.values() if rig is None or preset.name != rig.body_of]
+    notes += [one_sided_note(capture.binding.bone_map, "the capture's"),
+              None if rig is None else one_sided_note(analysis.binding.bone_map, f"{rig.name}'s")]
     report = replace(generation.report, notes=generation.report.notes + tuple(n for n in notes if n),
                      source=Source(request.source.name, len(info.source_frames), info.source_rate,
                                    analysis.motion.state_count, analysis.motion.rate, capture.binding.unit_name),
@@ -183,6 +185,16 @@ def run_steps(request: RunRequest):
                      capture=contact_figures(analysis.dynamics, slice(generation.identification.s_star,
                                                                       generation.identification.s_star_star + 1)))
     return RunResult(capture, analysis, retarget, start, goal, generation, bodies, report)
+
+
+def one_sided_note(bone_map: BoneMap, whose: str) -> str | None:
+    """A line for people when ``bone_map`` maps a part on one side of the body only (:meth:`BoneMap.one_sided`)."""
+    parts = bone_map.one_sided()
+    if not parts:
+        return None
+    mapped = ", ".join(f"{p}: {'left' if f'{p}_l' in bone_map.found_by else 'right'} only" for p in parts)
+    return (f"{whose} bone map has parts on one side only ({mapped}): the two sides may be mapped differently; "
+            f"check the map (report 'mapping') and give the bones by hand if so (--map PART=BONE)")
 
 
 def character_body(standard: Body, name: str, preset: Preset) -> Body:

@@ -14,6 +14,7 @@ from skeletons import make_skeleton, rotation_x
 from assimilate.engine.mapping import (CLASSES, MAP_FORMAT, BoneMap, MappingError, bone_map_from_json, map_bones,
                                        parse_map_arguments, present_override, read_map_file, schemes, write_map_file)
 from assimilate.engine.parts import PART_NAMES
+from assimilate.engine.run import one_sided_note
 from assimilate.engine.structure import name_side, name_tokens
 
 
@@ -217,6 +218,18 @@ def test_a_skeleton_that_is_not_humanoid_is_refused_saying_why(bones, why):
     with pytest.raises(MappingError, match=why) as error:
         map_bones(make_skeleton(bones))
     assert "\n" not in str(error.value) and "--map" in str(error.value)
+
+
+def test_a_part_mapped_on_one_side_only_is_named_in_a_note():
+    # a helper bone from the right forearm, reaching past the hand (seen in a capture with damaged
+    # helpers): the right arm is cut without a clavicle, the left with one
+    lopsided = map_bones(nameless(extras=(("helper", "RightLowerArm", (-1.51, 0.0, 1.42), (-1.51, 0.0, 1.45)),)
+                                  ).skeleton())
+    assert lopsided.one_sided() == ["clavicle"]
+    note = one_sided_note(lopsided, "the capture's")
+    assert note.startswith("the capture's bone map has parts on one side only (clavicle: left only)")
+    symmetric = map_bones(nameless().skeleton())
+    assert symmetric.one_sided() == [] and one_sided_note(symmetric, "the capture's") is None
 
 
 def test_missing_parts_are_all_listed_and_only_them():
