@@ -1,6 +1,7 @@
 """Shared helpers for the Blender-layer tests: finding the real mocap clips."""
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
@@ -68,3 +69,23 @@ def append_rigify_rigs(path) -> tuple:
     for obj in data_to.objects:
         bpy.context.scene.collection.objects.link(obj)
     return tuple(data_to.objects)
+
+
+@contextlib.contextmanager
+def extension_in_empty_file(tmp_path_factory):
+    """An empty file with the extension registered and the user's presets in a folder of the test's
+    own (never the real user's config); yields that folder. Unregisters again afterwards."""
+    import bpy
+
+    from assimilate.blender import addon, user_presets
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon.register()
+    user = tmp_path_factory.mktemp("user-presets")
+    original = user_presets.user_dir
+    user_presets.user_dir = lambda create=False: user
+    try:
+        yield user
+    finally:
+        user_presets.user_dir = original
+        addon.unregister()

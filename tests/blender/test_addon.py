@@ -20,9 +20,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from conftest import REPO, require_clip  # noqa: E402
+from conftest import REPO, extension_in_empty_file, require_clip  # noqa: E402
 
-from assimilate.blender import addon, operators, pipeline, properties, user_presets  # noqa: E402
+from assimilate.blender import operators, pipeline, properties, user_presets  # noqa: E402
 from assimilate.blender.armature_data import action_fcurves, is_slotted, object_slot  # noqa: E402
 from assimilate.blender.clips import analyse_action  # noqa: E402
 from assimilate.blender.targets import character_rig  # noqa: E402
@@ -67,16 +67,9 @@ def state_of_file(scene):
 def walk(tmp_path_factory):
     """A fresh file with the bundled walk imported through the extension's Import BVH button."""
     require_clip("cmu", WALK.name)
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon.register()
-    user = tmp_path_factory.mktemp("user-presets")
-    original = user_presets.user_dir
-    user_presets.user_dir = lambda create=False: user  # never the real user's config in tests
-    assert bpy.ops.assimilate.import_bvh(filepath=str(WALK)) == {"FINISHED"}
-    obj = bpy.context.active_object
-    yield obj.name, user
-    user_presets.user_dir = original
-    addon.unregister()
+    with extension_in_empty_file(tmp_path_factory) as user:
+        assert bpy.ops.assimilate.import_bvh(filepath=str(WALK)) == {"FINISHED"}
+        yield bpy.context.active_object.name, user
 
 
 def armature(name):

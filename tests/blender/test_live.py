@@ -17,9 +17,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from conftest import REPO, require_clip  # noqa: E402
+from conftest import REPO, extension_in_empty_file, require_clip  # noqa: E402
 
-from assimilate.blender import addon, live, operators, panel, pipeline, results, user_presets  # noqa: E402
+from assimilate.blender import live, operators, panel, pipeline, results  # noqa: E402
 from assimilate.blender.armature_data import action_fcurves, is_slotted, object_slot  # noqa: E402
 from assimilate.engine.placement import facing_frame, heading  # noqa: E402
 from assimilate.engine.stages import experiment  # noqa: E402
@@ -69,19 +69,13 @@ def result_names(stem):
 def generated(tmp_path_factory):
     """The walk imported and generated once for two characters; yields the armature's name."""
     require_clip("cmu", WALK.name)
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon.register()
-    original = user_presets.user_dir
-    user = tmp_path_factory.mktemp("user-presets")
-    user_presets.user_dir = lambda create=False: user
-    assert bpy.ops.assimilate.import_bvh(filepath=str(WALK)) == {"FINISHED"}
-    obj = bpy.context.active_object
-    assert bpy.ops.assimilate.preset_load(name=CHARACTERS[0]) == {"FINISHED"}
-    obj.assimilate.also_adapt = CHARACTERS[1]
-    assert bpy.ops.assimilate.generate() == {"FINISHED"}
-    yield obj.name
-    user_presets.user_dir = original
-    addon.unregister()
+    with extension_in_empty_file(tmp_path_factory):
+        assert bpy.ops.assimilate.import_bvh(filepath=str(WALK)) == {"FINISHED"}
+        obj = bpy.context.active_object
+        assert bpy.ops.assimilate.preset_load(name=CHARACTERS[0]) == {"FINISHED"}
+        obj.assimilate.also_adapt = CHARACTERS[1]
+        assert bpy.ops.assimilate.generate() == {"FINISHED"}
+        yield obj.name
 
 
 def active(name):

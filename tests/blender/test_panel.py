@@ -15,7 +15,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from character_rigs import humanoid  # noqa: E402
-from conftest import REPO, require_clip  # noqa: E402
+from conftest import REPO, extension_in_empty_file, require_clip  # noqa: E402
 
 from assimilate.blender import addon, panel, properties, user_presets  # noqa: E402
 from assimilate.blender.rigs import new_armature  # noqa: E402
@@ -141,15 +141,9 @@ def enum_identifiers(data, name) -> tuple:
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     """A fresh file with the extension, one preset of the user's, and nothing else yet."""
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    addon.register()
-    user = tmp_path_factory.mktemp("user-presets")
-    original = user_presets.user_dir
-    user_presets.user_dir = lambda create=False: user
-    user_presets.save("my-hero", load_preset("heavy"))
-    yield tmp_path_factory.mktemp("maps")
-    user_presets.user_dir = original
-    addon.unregister()
+    with extension_in_empty_file(tmp_path_factory):
+        user_presets.save("my-hero", load_preset("heavy"))
+        yield tmp_path_factory.mktemp("maps")
 
 
 def active(obj):
